@@ -1,0 +1,1 @@
+"""Co-simulation of the AUV loop, and its monolithic reference."""
