@@ -126,16 +126,18 @@ class SimulationResult:
     def summary(self, steady_from: float = 10.0) -> dict[str, Any]:
         """Headline figures: steady-state position and attitude errors."""
         w = self.window(steady_from)
-        pos = np.linalg.norm(self.e_r[w], axis=1) if w.any() else np.array([np.nan])
+        steady = w.any()
         return {
             "name": self.experiment.name,
             "seed": self.experiment.seed,
             "t_end": float(self.t[-1]),
             "steady_from": steady_from,
-            "steady_position_error_max": float(np.max(np.abs(self.e_r[w]))) if w.any() else None,
-            "steady_position_error_norm_max": float(np.max(pos)),
-            "steady_one_minus_abs_eta_max": float(np.max(1 - np.abs(self.eta_tilde[w])))
-            if w.any() else None,
+            "steady_position_error_max":
+                float(np.max(np.abs(self.e_r[w]))) if steady else None,
+            "steady_position_error_norm_max":
+                float(np.max(np.linalg.norm(self.e_r[w], axis=1))) if steady else None,
+            "steady_one_minus_abs_eta_max":
+                float(np.max(1 - np.abs(self.eta_tilde[w]))) if steady else None,
             "final_attitude_error_rad": float(self.attitude_error[-1]),
             "wall_time_s": self.wall_time,
             "failure": self.failure,
@@ -203,6 +205,10 @@ def simulate(exp: str | Experiment = "TEST3", overrides: Mapping[str, Any] | Non
     E = tab.E if tab.E is not None else np.zeros(tab.n_stages)
     err_exp = 1.0 / (tab.error_order + 1) if tab.adaptive else 0.0
     y = initial_state()
+    # a zero-length call first, so that wall_time excludes loading the kernel
+    _closed_loop(y.copy(), 0.0, ex.Ts, 0, ex.substeps, tab.adaptive, ex.rtol, ex.atol,
+                 tab.A, tab.B, tab.C, E, err_exp, p, c, traj, 1,
+                 T, Y, CMD, SIG, ER, ETA, RD, QD)
     t0 = time.perf_counter()
     j, bad, n_acc, n_rej = _closed_loop(
         y, 0.0, ex.Ts, n_steps, ex.substeps, tab.adaptive, ex.rtol, ex.atol,

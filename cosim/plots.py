@@ -1,0 +1,132 @@
+"""The paper's figure panels for a run, and an overlay of two runs (PNG).
+
+Works on any result with the attributes of
+:class:`cosim.monolithic.SimulationResult` (``t, r, quat, nu, tau, e_r,
+eta_tilde, r_d, q_d``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from plant.quaternion import euler_from_quat  # noqa: E402
+
+_ANGLES = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")
+
+
+def _euler_deg(quat: np.ndarray) -> np.ndarray:
+    return np.rad2deg(np.unwrap(euler_from_quat(quat), axis=0))
+
+
+def _save(fig: Any, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
+                steady_from: float = 10.0) -> list[Path]:
+    """Write the panels of one run into ``out_dir``; returns the PNG paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    title = title or getattr(getattr(res, "experiment", None), "name", "run")
+    t = res.t
+    paths = []
+
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    e, ed = _euler_deg(res.quat), _euler_deg(res.q_d)
+    for i in range(3):
+        ax[i].plot(t, e[:, i], label="actual")
+        ax[i].plot(t, ed[:, i], "--", label="desired")
+        ax[i].set_ylabel(f"{_ANGLES[i]} (deg)")
+        ax[i].grid(True, alpha=0.3)
+    ax[0].legend()
+    ax[0].set_title(f"{title}: attitude (zyx Euler angles)")
+    ax[-1].set_xlabel("t (s)")
+    paths.append(_save(fig, out / "attitude.png"))
+
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, n in enumerate("uvw"):
+        ax[0].plot(t, res.nu[:, i], label=n)
+    for i, n in enumerate("pqr"):
+        ax[1].plot(t, res.nu[:, 3 + i], label=n)
+    ax[0].set_ylabel("linear (m/s)")
+    ax[1].set_ylabel("angular (rad/s)")
+    ax[0].set_title(f"{title}: body velocities")
+    for a in ax:
+        a.legend(ncol=3)
+        a.grid(True, alpha=0.3)
+    ax[-1].set_xlabel("t (s)")
+    paths.append(_save(fig, out / "velocities.png"))
+
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i, n in enumerate(("$\\eta$", "$\\epsilon_1$", "$\\epsilon_2$", "$\\epsilon_3$")):
+        ax[0].plot(t, res.quat[:, i], label=n)
+    ax[0].set_ylabel("quaternion")
+    ax[0].legend(ncol=4)
+    ax[0].set_title(f"{title}: attitude quaternion and error $\\tilde\\eta$")
+    ax[1].plot(t, res.eta_tilde)
+    ax[1].set_ylabel("$\\tilde\\eta$")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    ax[-1].set_xlabel("t (s)")
+    paths.append(_save(fig, out / "quaternion.png"))
+
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6))
+    for i, n in enumerate("xyz"):
+        ax[0].plot(t, res.e_r[:, i], label=f"$e_{n}$")
+    ax[0].set_ylabel("position error (m)")
+    ax[0].legend(ncol=3)
+    ax[0].set_title(f"{title}: position error $r - r_d$")
+    w = t >= steady_from
+    if w.any():
+        for i, n in enumerate("xyz"):
+            ax[1].plot(t[w], res.e_r[w, i], label=f"$e_{n}$")
+        ax[1].axhline(5e-4, color="k", lw=0.8, ls=":")
+        ax[1].axhline(-5e-4, color="k", lw=0.8, ls=":")
+        ax[1].set_ylabel(f"zoom, t >= {steady_from:g} s (m)")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.set_xlabel("t (s)")
+    paths.append(_save(fig, out / "position_error.png"))
+
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for i in range(3):
+        ax[0].plot(t, res.tau[:, i], label=f"$\\tau_{i + 1}$")
+        ax[1].plot(t, res.tau[:, 3 + i], label=f"$\\tau_{i + 4}$")
+    ax[0].set_ylabel("force (N)")
+    ax[1].set_ylabel("torque (N m)")
+    ax[0].set_title(f"{title}: actuator forces and torques")
+    for a in ax:
+        a.legend(ncol=3)
+        a.grid(True, alpha=0.3)
+    ax[-1].set_xlabel("t (s)")
+    paths.append(_save(fig, out / "forces.png"))
+    return paths
+
+
+def plot_comparison(runs: Sequence[Any], labels: Sequence[str], path: str | Path) -> Path:
+    """Overlay of position error, attitude error angle and forces of runs."""
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    for res, label in zip(runs, labels):
+        ax[0].plot(res.t, np.linalg.norm(res.e_r, axis=1), label=label)
+        ang = 2 * np.arccos(np.clip(np.abs(res.eta_tilde), 0, 1))
+        ax[1].plot(res.t, np.rad2deg(ang), label=label)
+        ax[2].plot(res.t, np.linalg.norm(res.tau[:, :3], axis=1), label=label)
+    ax[0].set_ylabel("|r - r_d| (m)")
+    ax[0].set_yscale("log")
+    ax[1].set_ylabel("attitude error (deg)")
+    ax[1].set_yscale("log")
+    ax[2].set_ylabel("|force| (N)")
+    ax[2].set_xlabel("t (s)")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+        a.legend()
+    return _save(fig, Path(path))
