@@ -1,0 +1,72 @@
+"""Where an FMU takes its ``plant`` and ``controller`` packages from.
+
+Every FMU bundles both packages under ``resources/``.  Imported from there
+they would work, but a host extracts an FMU to a fresh temporary folder each
+time, and numba caches its compiled kernels next to the source: every
+extraction would recompile (about 13 s for the plant on a 2-core machine).
+So the bundled packages are copied once to a folder named by the hash of
+their sources (``$XDG_CACHE_HOME/auv2sm-fmus/<hash>/``, else
+``~/.cache/...``) and imported from there; the numba cache then survives
+across extractions and processes.  If the host process has already imported
+``plant`` and ``controller`` (a Python master that uses them too), the FMU
+uses those: all pythonfmu FMUs share one interpreter and ``sys.modules``.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import sys
+from pathlib import Path
+
+PACKAGES = ("plant", "controller")
+
+
+def source_hash(root: Path) -> str:
+    """SHA-256 (first 16 hex digits) over the ``.py`` files of :data:`PACKAGES`
+    under ``root``, names and contents."""
+    h = hashlib.sha256()
+    for pkg in PACKAGES:
+        for f in sorted((root / pkg).glob("*.py")):
+            h.update(f"{pkg}/{f.name}\n".encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def cache_root() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "auv2sm-fmus"
+
+
+def _stable_copy(resources: Path) -> Path:
+    """The content-addressed copy of the bundled packages (made if missing);
+    ``resources`` itself if the cache folder cannot be written."""
+    target = cache_root() / source_hash(resources)
+    if all((target / pkg / "__init__.py").is_file() for pkg in PACKAGES):
+        return target
+    try:
+        staging = target.with_name(f"{target.name}.tmp{os.getpid()}")
+        for pkg in PACKAGES:
+            shutil.copytree(resources / pkg, staging / pkg, dirs_exist_ok=True,
+                            ignore=shutil.ignore_patterns("__pycache__"))
+        try:
+            staging.rename(target)
+        except OSError:  # another process made it first
+            shutil.rmtree(staging, ignore_errors=True)
+        return target
+    except OSError:
+        return resources
+
+
+def provide_packages(resources: str | None) -> str:
+    """Make ``import plant`` and ``import controller`` resolve for an FMU whose
+    bundle is at ``resources``; returns where they come from."""
+    if all(pkg in sys.modules for pkg in PACKAGES):
+        return str(Path(sys.modules["plant"].__file__).parent.parent)
+    if resources is None or not (Path(resources) / "plant").is_dir():
+        return "sys.path"
+    root = str(_stable_copy(Path(resources)))
+    if root in sys.path:
+        sys.path.remove(root)
+    sys.path.insert(0, root)
+    return root

@@ -1,0 +1,58 @@
+"""Actuator FMU: ``tau_dot = H tau + cmd``, eq. (18), diagonal Hurwitz ``H``.
+
+``cmd[1..6]`` is held over a communication step; ``tau`` is the state
+(no direct feedthrough), advanced by :class:`plant.stepping.Stepper`.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fmus._runtime import provide_packages
+
+provide_packages(str(Path(__file__).resolve().parent))
+
+from fmus.slave import INPUT, OUTPUT, PARAMETER, PortSlave  # noqa: E402
+from plant.integrators import FIXED_STEP  # noqa: E402
+from plant.parameters import ActuatorParameters, ParameterError  # noqa: E402
+from plant.stepping import ACTUATOR, Stepper  # noqa: E402
+
+FORCE_UNITS = ["N"] * 3 + ["N.m"] * 3
+DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
+
+
+class Actuator(PortSlave):
+    """First-order actuator (18) between the controller's ``cmd`` and ``tau``."""
+
+    description = "Actuator dynamics tau_dot = H tau + cmd (Bartolini & Pisano, eq. 18)"
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.cmd = self.reals("cmd", 6, INPUT, ["N/s"] * 3 + ["N.m/s"] * 3,
+                              "controller command (rate of the force/torque)", labels=DOF)
+        self.tau = self.reals("tau", 6, OUTPUT, FORCE_UNITS, "force/torque applied to the vehicle",
+                              initial="exact", labels=DOF)
+        self.H = self.reals("H", 6, PARAMETER, "1/s", "diagonal of H (Hurwitz: every entry < 0)",
+                            ActuatorParameters().H, labels=DOF)
+        self.string("solver", "dopri5", "fixed-step integrator per communication step: "
+                    + ", ".join(FIXED_STEP))
+        self.ports_done()
+        self.y = self.v[self.tau]
+        self.u = self.v[self.cmd]
+
+    def initialize(self) -> None:
+        self.actuator = ActuatorParameters(H=self.v[self.H])
+        solver = self.value("solver")
+        if solver not in FIXED_STEP:
+            raise ParameterError(
+                f"solver: {solver!r} is unknown (choose one of: {', '.join(FIXED_STEP)})")
+        bad = self.first_non_finite(self.tau)
+        if bad is not None:
+            raise ParameterError(f"initial state {bad} is not finite")
+        self.p = self.actuator.packed()
+        self.stepper = Stepper(ACTUATOR, 6, solver, 1)
+
+    def step(self, t: float, h: float) -> bool:
+        if not self.stepper.advance(self.y, t, h, self.u, self.p):
+            bad = self.check_inputs(self.cmd)
+            return self.refuse(bad or "the state became non-finite; reduce the step size")
+        return True

@@ -1,0 +1,115 @@
+"""SMController FMU: the 2-SM tracking law (55) with the references (57) and
+(58) or (27), sampled at the communication points.
+
+Direct feedthrough: ``cmd`` read at ``t_k`` after the inputs are set is
+``cmd_k = -a sign(sigma_k) - b sign(sigma_k - sigma_{k-1})`` (55), (76) computed
+from those inputs (lazily: on the first read, or at ``doStep`` if nobody read it);
+``doStep`` only moves the memory ``sigma_{k-1} := sigma_k``.  Before the first
+step ``sigma_{-1} := sigma_0`` (DESIGN.md section 3), as in
+:mod:`cosim.monolithic`.
+
+``attitude_reference`` is a String parameter: ``proposed`` (58) or
+``fossen`` (27).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fmus._runtime import provide_packages
+
+provide_packages(str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+
+from controller.parameters import ATTITUDE_REFERENCES, ControllerParameters  # noqa: E402
+from controller.smc import sliding_vector, twisting_law  # noqa: E402
+from fmus.slave import INPUT, OUTPUT, PARAMETER, PortSlave  # noqa: E402
+
+DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
+#: FMU parameter names that differ from the ControllerParameters fields
+FIELD_NAMES = {"lam": "lambda"}
+
+
+class SMController(PortSlave):
+    """Second-order sliding-mode controller (Bartolini & Pisano, eqs. 48, 55-58)."""
+
+    description = "2-SM position and attitude tracking controller (Bartolini & Pisano, eqs. 48, 55-58, 76)"
+    STATE = ("sigma_prev", "has_prev")
+    LAZY = True
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.r = self.reals("r", 3, INPUT, "m", "measured position", labels=["x", "y", "z"])
+        self.quat = self.reals("quat", 4, INPUT, "1", "measured attitude quaternion",
+                               start=(1.0, 0.0, 0.0, 0.0),
+                               labels=["eta", "eps1", "eps2", "eps3"])
+        self.nu = self.reals("nu", 6, INPUT, ["m/s"] * 3 + ["rad/s"] * 3,
+                             "measured body velocity", labels=list("uvwpqr"))
+        self.r_d = self.reals("r_d", 3, INPUT, "m", "desired position")
+        self.r_d_dot = self.reals("r_d_dot", 3, INPUT, "m/s", "desired velocity, inertial frame")
+        self.q_d = self.reals("q_d", 4, INPUT, "1", "desired attitude quaternion",
+                              start=(1.0, 0.0, 0.0, 0.0))
+        self.omega_d = self.reals("omega_d", 3, INPUT, "rad/s", "desired angular velocity (24)")
+        inputs = [f"{n}[{i + 1}]" for n, k in
+                  (("r", 3), ("quat", 4), ("nu", 6), ("r_d", 3), ("r_d_dot", 3), ("q_d", 4),
+                   ("omega_d", 3)) for i in range(k)]
+        self.cmd = self.reals("cmd", 6, OUTPUT, ["N/s"] * 3 + ["N.m/s"] * 3,
+                              "2-SM command (55), input of the actuator", initial="calculated",
+                              labels=DOF)
+        self.sigma = self.reals("sigma", 6, OUTPUT, ["m/s"] * 3 + ["rad/s"] * 3,
+                                "sliding vector nu - nu_r (48)", initial="calculated",
+                                labels=DOF)
+        self.e_r = self.reals("e_r", 3, OUTPUT, "m", "position error r - r_d",
+                              initial="calculated")
+        self.eta_tilde = self.real("eta_tilde", OUTPUT, "1",
+                                   "scalar part of the attitude error quaternion (28)",
+                                   initial="calculated")
+        for name in [f"{n}[{i + 1}]" for n, k in (("cmd", 6), ("sigma", 6), ("e_r", 3))
+                     for i in range(k)] + ["eta_tilde"]:
+            self.depends_on[name] = inputs
+        d = ControllerParameters()
+        self.a = self.real("a", PARAMETER, "N/s", "twisting gain on sign(sigma), a > b (56)", d.a)
+        self.b = self.real("b", PARAMETER, "N/s", "gain on sign(sigma_k - sigma_{k-1}) (76)", d.b)
+        self.lam = self.real("lambda", PARAMETER, "1/s", "position error rate (57)", d.lam)
+        self.k = self.real("k", PARAMETER, "1/s", "attitude error rate of the proposed reference (58)", d.k)
+        self.Kp = self.real("Kp", PARAMETER, "1/s", "gain of Fossen's reference (27)", d.Kp)
+        self.string("attitude_reference", d.attitude_reference,
+                    "attitude reference: " + " | ".join(ATTITUDE_REFERENCES)
+                    + " (proposed: eq. 58, shorter rotation; fossen: eq. 27)")
+        self.ports_done()
+        self.inputs = slice(self.r.start, self.omega_d.stop)
+        self.sigma_prev = np.zeros(6)
+        self.has_prev = False
+
+    def initialize(self) -> None:
+        try:
+            params = ControllerParameters(
+                a=self.v[self.a], b=self.v[self.b], lam=self.v[self.lam], k=self.v[self.k],
+                Kp=self.v[self.Kp], attitude_reference=self.value("attitude_reference"))
+        except ValueError as exc:
+            msg = str(exc)
+            for field, name in FIELD_NAMES.items():
+                if msg.startswith(f"{field}:"):
+                    msg = name + msg[len(field):]
+            raise ValueError(msg) from None
+        self.c = params.packed()
+
+    def outputs(self) -> None:
+        """Outputs at ``t_k`` from the inputs at ``t_k``, eqs. (48), (55), (76)."""
+        v = self.v
+        sigma, e_r, eta_t = sliding_vector(
+            v[self.r], v[self.quat], v[self.nu], v[self.r_d], v[self.r_d_dot], v[self.q_d],
+            v[self.omega_d], self.c)
+        sigma_prev = self.sigma_prev if self.has_prev else sigma  # sigma_{-1} := sigma_0
+        v[self.cmd] = twisting_law(sigma, sigma_prev, self.c[0], self.c[1])
+        v[self.sigma] = sigma
+        v[self.e_r] = e_r
+        v[self.eta_tilde] = eta_t
+
+    def step(self, t: float, h: float) -> bool:
+        bad = self.check_inputs(self.inputs)
+        if bad is not None:
+            return self.refuse(bad)
+        self.sigma_prev[:] = self.v[self.sigma]  # sigma_{k-1} of the next sample
+        self.has_prev = True
+        return True

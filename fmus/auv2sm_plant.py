@@ -1,0 +1,107 @@
+"""AUVPlant FMU: the vehicle (10)-(17) with its kinematics (5)-(9).
+
+Inputs ``tau[1..6]`` (actuator force/torque) and ``delta[1..6]``
+(disturbance) are held over a communication step; the state
+``[r, quat, nu]`` is advanced by :class:`plant.stepping.Stepper` with the
+``solver`` and ``substeps`` parameters.  No direct feedthrough: the outputs
+are the state.  The initial state is the outputs' start values (settable
+before initialization, FMI 2.0 ``initial="exact"``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fmus._runtime import provide_packages
+
+provide_packages(str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+
+from fmus.slave import INPUT, OUTPUT, PARAMETER, PortSlave  # noqa: E402
+from plant.integrators import TABLEAUS  # noqa: E402
+from plant.parameters import PAPER_M, ParameterError, VehicleParameters  # noqa: E402
+from plant.stepping import PLANT, Stepper  # noqa: E402
+
+FORCE_UNITS = ["N"] * 3 + ["N.m"] * 3
+VELOCITY_UNITS = ["m/s"] * 3 + ["rad/s"] * 3
+DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
+
+
+def mass_unit(i: int, j: int) -> str:
+    """Unit of ``M[i,j]`` (0-based): kg, kg m or kg m^2 by block of (13)."""
+    return ("kg", "kg.m", "kg.m2")[(i >= 3) + (j >= 3)]
+
+
+class AUVPlant(PortSlave):
+    """The AUV, eq. (10): ``M nu_dot + C(nu) nu + D(nu) nu + g(q) = tau + delta``."""
+
+    description = "AUV rigid body with added mass, damping and restoring forces (Bartolini & Pisano, eqs. 5-17)"
+    STATE = ("y", "h_adaptive")
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.tau = self.reals("tau", 6, INPUT, FORCE_UNITS, "actuator force/torque", labels=DOF)
+        self.delta = self.reals("delta", 6, INPUT, FORCE_UNITS, "disturbance force/torque",
+                                labels=DOF)
+        self.r = self.reals("r", 3, OUTPUT, "m", "position in the inertial NED frame",
+                            initial="exact", labels=["x", "y", "z"])
+        self.quat = self.reals("quat", 4, OUTPUT, "1", "attitude quaternion, scalar first",
+                               start=(1.0, 0.0, 0.0, 0.0), initial="exact",
+                               labels=["eta", "eps1", "eps2", "eps3"])
+        self.nu = self.reals("nu", 6, OUTPUT, VELOCITY_UNITS, "body velocity",
+                             initial="exact", labels=list("uvwpqr"))
+        self.M = slice(len(self.vars), len(self.vars) + 36)
+        for i in range(6):
+            for j in range(6):
+                self.real(f"M[{i + 1},{j + 1}]", PARAMETER, mass_unit(i, j),
+                          "inertia matrix incl. added mass (symmetric positive definite)",
+                          PAPER_M[i][j])
+        d = VehicleParameters()
+        self.DL = self.reals("DL", 6, PARAMETER, ["N.s/m"] * 3 + ["N.m.s/rad"] * 3,
+                             "linear damping", d.DL, labels=DOF)
+        self.DQ = self.reals("DQ", 6, PARAMETER, ["N.s2/m2"] * 3 + ["N.m.s2/rad2"] * 3,
+                             "quadratic damping", d.DQ, labels=DOF)
+        self.rG = self.reals("rG", 3, PARAMETER, "m", "centre of gravity, body frame", d.rG)
+        self.rB = self.reals("rB", 3, PARAMETER, "m", "centre of buoyancy, body frame", d.rB)
+        self.W = self.real("W", PARAMETER, "N", "weight", d.W)
+        self.B = self.real("B", PARAMETER, "N", "buoyancy", d.B)
+        self.string("solver", "dopri5", "integrator per communication step: "
+                    + ", ".join(TABLEAUS) + " (adaptive: Dormand-Prince 5(4) with error control)")
+        self.integer("substeps", 1, "equal integrator steps per communication step (fixed-step solvers)")
+        self.real("rtol", PARAMETER, "1", "relative tolerance of the adaptive solver", 1e-10)
+        self.real("atol", PARAMETER, "1", "absolute tolerance of the adaptive solver", 1e-12)
+        self.ports_done()
+        self.y = self.v[self.r.start:self.nu.stop]  # [r, q, nu]: contiguous, a view
+        self.u = self.v[self.tau.start:self.delta.stop]  # [tau, delta]
+        self.h_adaptive = np.zeros(1)
+
+    def initialize(self) -> None:
+        v = self.v
+        self.vehicle = VehicleParameters(
+            M=v[self.M].reshape(6, 6), DL=v[self.DL], DQ=v[self.DQ], rG=v[self.rG],
+            rB=v[self.rB], W=v[self.W], B=v[self.B])
+        solver = self.value("solver")
+        if solver not in TABLEAUS:
+            raise ParameterError(
+                f"solver: {solver!r} is unknown (choose one of: {', '.join(TABLEAUS)})")
+        substeps = self.value("substeps")
+        if substeps < 1:
+            raise ParameterError(f"substeps: must be >= 1, got {substeps}")
+        for name in ("rtol", "atol"):
+            if not self.value(name) > 0:
+                raise ParameterError(f"{name}: must be > 0, got {self.value(name)}")
+        bad = self.first_non_finite(slice(self.r.start, self.nu.stop))
+        if bad is not None:
+            raise ParameterError(f"initial state {bad} is not finite")
+        self.p = self.vehicle.packed()
+        self.stepper = Stepper(PLANT, 13, solver, substeps, self.value("rtol"), self.value("atol"))
+        self.stepper.h_adaptive = self.h_adaptive  # saved with the FMU state
+
+    def step(self, t: float, h: float) -> bool:
+        bad = self.check_inputs(self.tau, self.delta)
+        if bad is not None:
+            return self.refuse(bad)
+        if not self.stepper.advance(self.y, t, h, self.u, self.p):
+            return self.refuse(
+                "the state became non-finite; reduce the step size or raise substeps")
+        return True

@@ -1,0 +1,106 @@
+"""Call cost of the FMUs: ``python -m fmus.benchmark [--fmus DIR] [--json FILE]``.
+
+For each FMU, one co-simulation step as a master does it through
+``fmpy.fmi2.FMU2Slave``: set all inputs (one batched call), ``doStep``, get
+all outputs (one batched call); timed over ``--steps`` steps after a warm-up,
+both with fmpy's ``setReal``/``getReal`` (new ctypes arrays per call) and with
+preallocated ctypes arrays passed to ``fmi2SetReal``/``fmi2GetReal``.
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any, Sequence
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from .build import DEFAULT_OUT, FMUS
+
+TS = 2e-4
+
+
+def measure(fmu: Path, steps: int) -> dict[str, Any]:
+    """Microseconds per set + doStep + get for ``fmu``."""
+    md = read_model_description(str(fmu))
+    ins = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bench")
+    t0 = time.perf_counter()
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    t_init = time.perf_counter() - t0
+    values = [0.0] * len(ins)
+    if "quat[1]" in {v.name for v in md.modelVariables if v.causality == "input"}:
+        names = [v.name for v in md.modelVariables if v.causality == "input"]
+        values[names.index("quat[1]")] = values[names.index("q_d[1]")] = 1.0
+
+    def run_fmpy(n: int, t: float) -> float:
+        for k in range(n):
+            if ins:
+                slave.setReal(ins, values)
+            slave.doStep(t + k * TS, TS)
+            slave.getReal(outs)
+        return t + n * TS
+
+    vr_in = (ctypes.c_uint * len(ins))(*ins)
+    val_in = (ctypes.c_double * len(ins))(*values)
+    vr_out = (ctypes.c_uint * len(outs))(*outs)
+    val_out = (ctypes.c_double * len(outs))()
+    comp = slave.component
+
+    def run_ctypes(n: int, t: float) -> float:
+        set_real, do_step, get_real = slave.fmi2SetReal, slave.fmi2DoStep, slave.fmi2GetReal
+        for k in range(n):
+            if ins:
+                set_real(comp, vr_in, len(ins), val_in)
+            do_step(comp, t + k * TS, TS, 1)
+            get_real(comp, vr_out, len(outs), val_out)
+        return t + n * TS
+
+    t = run_fmpy(200, 0.0)
+    result: dict[str, Any] = {"inputs": len(ins), "outputs": len(outs),
+                              "instantiate_to_initialized_s": t_init}
+    for label, run in (("fmpy_us", run_fmpy), ("ctypes_us", run_ctypes)):
+        t0 = time.perf_counter()
+        t = run(steps, t)
+        result[label] = (time.perf_counter() - t0) / steps * 1e6
+    slave.terminate()
+    slave.freeInstance()
+    return result
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m fmus.benchmark", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--fmus", type=Path, default=DEFAULT_OUT,
+                        help="folder with the built FMUs (python -m fmus.build)")
+    parser.add_argument("--steps", type=int, default=5000, help="timed steps per FMU")
+    parser.add_argument("--json", type=Path, default=None,
+                        help="write the figures here (default: <fmus>/benchmark.json)")
+    args = parser.parse_args(argv)
+    results = {}
+    for name in FMUS:
+        fmu = args.fmus / f"{name}.fmu"
+        if not fmu.is_file():
+            raise SystemExit(f"{fmu} not found: build the FMUs first (python -m fmus.build "
+                             f"--out {args.fmus})")
+        results[name] = r = measure(fmu, args.steps)
+        print(f"{name:13s} {r['inputs']:2d} in {r['outputs']:2d} out   set+doStep+get "
+              f"{r['fmpy_us']:6.1f} us (fmpy)  {r['ctypes_us']:6.1f} us (ctypes)   "
+              f"init {r['instantiate_to_initialized_s'] * 1e3:.0f} ms")
+    out = args.json or args.fmus / "benchmark.json"
+    out.write_text(json.dumps({"python": sys.version, "steps": args.steps, "fmus": results},
+                              indent=2))
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,226 @@
+"""Build the five FMUs: ``python -m fmus.build [--out DIR]``.
+
+For each slave module pythonfmu's builder makes the ``.fmu`` (bundling the
+``plant`` and ``controller`` packages, the slave support code of this
+package and a ``requirements.txt`` under ``resources/``); then the
+``modelDescription.xml`` inside is completed with what pythonfmu does not
+write (DESIGN.md section 5): ``UnitDefinitions`` and ``unit=`` on every
+physical variable, exact start values, ``ModelStructure`` with the
+dependencies of every output and the ``InitialUnknowns``, and a
+``DefaultExperiment`` (0-20 s, step 2e-4 s, the paper's ``Ts``).  On Linux
+the status shim (``fmus/shim/status_shim.c``, compiled with ``gcc``) is put
+in front of pythonfmu's binary so that refused calls return ``fmi2Error``.
+"""
+from __future__ import annotations
+
+import argparse
+import importlib
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Sequence
+from xml.dom.minidom import parseString
+from xml.etree import ElementTree as ET
+
+import fmpy
+from pythonfmu import FmuBuilder
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+DEFAULT_OUT = ROOT / "build" / "fmus"
+
+#: model identifier -> slave module (unique top-level names: pythonfmu FMUs
+#: share one interpreter and ``sys.modules``)
+FMUS = {
+    "AUVPlant": "auv2sm_plant",
+    "Actuator": "auv2sm_actuator",
+    "SMController": "auv2sm_controller",
+    "Trajectory": "auv2sm_trajectory",
+    "Disturbance": "auv2sm_disturbance",
+}
+
+#: SI base-unit exponents of every unit the slaves use
+UNITS = {
+    "1": {},
+    "s": {"s": 1},
+    "1/s": {"s": -1},
+    "m": {"m": 1},
+    "m/s": {"m": 1, "s": -1},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "kg": {"kg": 1},
+    "kg.m": {"kg": 1, "m": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "N/s": {"kg": 1, "m": 1, "s": -3},
+    "N.m/s": {"kg": 1, "m": 2, "s": -3},
+    "N.s/m": {"kg": 1, "s": -1},
+    "N.m.s/rad": {"kg": 1, "m": 2, "s": -1, "rad": -1},
+    "N.s2/m2": {"kg": 1, "m": -1},
+    "N.m.s2/rad2": {"kg": 1, "m": 2, "rad": -2},
+}
+
+DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "20.0", "stepSize": "0.0002"}
+#: order of the children of fmiModelDescription in the FMI 2.0 schema
+SCHEMA_ORDER = ["CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
+                "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure"]
+REQUIREMENTS = "numpy>=1.26\nnumba>=0.59  # optional: the kernels also run uncompiled\n"
+
+
+def slave_instance(module: str):
+    """An instance of the slave class of ``fmus.<module>`` (for its metadata)."""
+    mod = importlib.import_module(f"fmus.{module}")
+    cls = next(c for c in vars(mod).values()
+               if isinstance(c, type) and c.__module__ == mod.__name__)
+    return cls(instance_name="build")
+
+
+def complete_model_description(xml: bytes, slave) -> bytes:
+    """Add units, exact start values, dependencies, InitialUnknowns and the
+    default experiment to pythonfmu's ``modelDescription.xml``."""
+    root = ET.fromstring(xml)
+    for el in root.iter():  # drop pythonfmu's pretty-printing before printing again
+        if el.text is not None and not el.text.strip():
+            el.text = None
+        if el.tail is not None and not el.tail.strip():
+            el.tail = None
+    for tag in ("UnitDefinitions", "DefaultExperiment", "ModelStructure"):
+        for old in root.findall(tag):
+            root.remove(old)
+    used = sorted(set(slave.units.values()))
+    unknown = [u for u in used if u not in UNITS]
+    if unknown:
+        raise ValueError(f"{slave.modelName}: units {unknown} have no entry in fmus.build.UNITS")
+    unit_defs = ET.Element("UnitDefinitions")
+    for u in used:
+        ET.SubElement(ET.SubElement(unit_defs, "Unit", name=u), "BaseUnit",
+                      {k: str(e) for k, e in UNITS[u].items()})
+    index: dict[str, int] = {}
+    inputs, parameters, outputs = [], [], []
+    for i, sv in enumerate(root.find("ModelVariables").findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        index[name] = i
+        real = sv.find("Real")
+        if real is not None:
+            if name in slave.units:
+                real.set("unit", slave.units[name])
+            if real.get("start") is not None:
+                real.set("start", repr(float(slave.v[int(sv.get("valueReference"))])))
+        causality = sv.get("causality")
+        {"input": inputs, "parameter": parameters, "output": outputs}.get(causality, []).append(sv)
+    structure = ET.Element("ModelStructure")
+    outs = ET.SubElement(structure, "Outputs")
+    initial = ET.Element("InitialUnknowns")
+    for sv in outputs:
+        name = sv.get("name")
+        deps = sorted(index[d] for d in slave.depends_on.get(name, []))
+        ET.SubElement(outs, "Unknown", index=str(index[name]),
+                      dependencies=" ".join(map(str, deps)))
+        if sv.get("initial") in ("calculated", "approx"):
+            init_deps = sorted(set(deps) | {index[p.get("name")] for p in parameters})
+            ET.SubElement(initial, "Unknown", index=str(index[name]),
+                          dependencies=" ".join(map(str, init_deps)))
+    if len(initial):
+        structure.append(initial)
+    root.append(unit_defs)
+    root.append(ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+    root.append(structure)
+    children = sorted(root, key=lambda e: SCHEMA_ORDER.index(e.tag))
+    root[:] = children
+    return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(encoding="UTF-8")
+
+
+def compile_shim(dest: Path) -> None:
+    """Compile the status shim to ``dest`` (gcc, FMI 2.0 headers from fmpy)."""
+    headers = Path(fmpy.__file__).parent / "c-code"
+    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", "-o", str(dest),
+           str(HERE / "shim" / "status_shim.c"), "-ldl"]
+    try:
+        subprocess.run(cmd, check=True, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise SystemExit("fmus.build: gcc not found; it compiles the FMUs' status shim "
+                         "(install gcc, e.g. apt-get install gcc)") from None
+    except subprocess.CalledProcessError as exc:
+        raise SystemExit(f"fmus.build: compiling the status shim failed:\n{exc.stderr}") from None
+
+
+def rewrite_fmu(fmu: Path, slave, shim: Path | None) -> None:
+    """Replace the model description (and, with ``shim``, the Linux binary) in ``fmu``."""
+    ident = slave.modelName
+    linux = f"binaries/linux64/{ident}.so"
+    tmp = fmu.with_suffix(".tmp")
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = complete_model_description(data, slave)
+            elif item.filename == linux and shim is not None:
+                dst.writestr(f"binaries/linux64/{ident}.pythonfmu.so", data)
+                data = shim.read_bytes()
+            dst.writestr(item.filename, data)
+    tmp.replace(fmu)
+
+
+def stage_support(tmp: Path) -> list[Path]:
+    """The project files every FMU bundles: ``plant/``, ``controller/``, the
+    slave support of this package and ``requirements.txt``."""
+    support = tmp / "fmus"
+    support.mkdir()
+    for name in ("__init__.py", "_runtime.py", "slave.py"):
+        shutil.copy2(HERE / name, support / name)
+    req = tmp / "requirements.txt"
+    req.write_text(REQUIREMENTS)
+    return [ROOT / "plant", ROOT / "controller", support, req]
+
+
+def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS)) -> list[Path]:
+    """Build the FMUs ``names`` into ``out``; returns their paths."""
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    built = []
+    with tempfile.TemporaryDirectory(prefix="auv2sm_build_") as tmpdir:
+        tmp = Path(tmpdir)
+        project = stage_support(tmp)
+        shim = None
+        if sys.platform.startswith("linux"):
+            shim = tmp / "shim.so"
+            compile_shim(shim)
+        for name in names:
+            module = FMUS[name]
+            fmu = FmuBuilder.build_FMU(
+                HERE / f"{module}.py", dest=out, project_files=project,
+                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+            rewrite_fmu(Path(fmu), slave_instance(module), shim)
+            built.append(Path(fmu))
+    return built
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m fmus.build",
+        description="Build the AUVPlant, Actuator, SMController, Trajectory and Disturbance "
+                    "FMUs (FMI 2.0 co-simulation, pythonfmu) and check each with "
+                    "fmpy.validation.validate_fmu.")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output folder (default: {DEFAULT_OUT.relative_to(ROOT)})")
+    parser.add_argument("--only", nargs="+", choices=list(FMUS), default=list(FMUS),
+                        metavar="NAME", help=f"build only these ({', '.join(FMUS)})")
+    args = parser.parse_args(argv)
+    from fmpy.validation import validate_fmu
+
+    failed = 0
+    for fmu in build(args.out, args.only):
+        problems = validate_fmu(str(fmu))
+        failed += bool(problems)
+        print(f"{fmu}: {'valid' if not problems else 'INVALID'}")
+        for p in problems:
+            print(f"  {p}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

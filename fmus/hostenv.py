@@ -1,0 +1,67 @@
+"""The environment a non-Python FMI host needs for these FMUs:
+``python -m fmus.hostenv [--shell]``.
+
+A pythonfmu binary calls the Python C API but does not link libpython
+(DESIGN.md section 5): in a C host (fmusim, OMSimulator, Simulink, Dymola...)
+``dlopen`` fails with ``undefined symbol: _Py_NoneStruct`` unless
+
+- ``LD_PRELOAD`` names this interpreter's shared libpython,
+- ``PYTHONHOME`` names its prefix (the standard library), and
+- ``PYTHONPATH`` names the site-packages holding numpy (and numba).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import sysconfig
+from pathlib import Path
+from typing import Sequence
+
+
+def libpython() -> Path:
+    """The shared libpython of this interpreter (raises if it was built static)."""
+    libdir = Path(sysconfig.get_config_var("LIBDIR") or "")
+    ldlib = sysconfig.get_config_var("INSTSONAME") or sysconfig.get_config_var("LDLIBRARY")
+    for candidate in (libdir / ldlib, libdir / str(sysconfig.get_config_var("LDLIBRARY"))):
+        if candidate.suffix != ".a" and candidate.exists():
+            return candidate
+    raise RuntimeError(
+        f"this Python ({sys.executable}) has no shared libpython in {libdir}; a non-Python "
+        f"host needs one: use an interpreter built with --enable-shared")
+
+
+def site_packages() -> list[str]:
+    """Where numpy, numba and the editable install of this project are found."""
+    import numpy
+
+    paths = [str(Path(numpy.__file__).resolve().parent.parent)]
+    for p in sys.path:  # editable installs and .pth-added folders
+        if p and Path(p).is_dir() and p not in paths and "site-packages" in p:
+            paths.append(p)
+    return paths
+
+
+def host_environment() -> dict[str, str]:
+    """``LD_PRELOAD``, ``PYTHONHOME``, ``PYTHONPATH`` for this installation."""
+    return {
+        "LD_PRELOAD": str(libpython()),
+        "PYTHONHOME": sys.base_prefix,
+        "PYTHONPATH": os.pathsep.join(site_packages()),
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m fmus.hostenv",
+        description="Print the environment a non-Python FMI host needs to load these FMUs.")
+    parser.add_argument("--shell", action="store_true",
+                        help="print 'export NAME=value' lines (eval \"$(python -m fmus.hostenv --shell)\")")
+    args = parser.parse_args(argv)
+    for k, v in host_environment().items():
+        print(f"export {k}={v!r}" if args.shell else f"{k}={v}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
