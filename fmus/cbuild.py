@@ -1,0 +1,191 @@
+"""Build the plain-C actuator FMUs: ``python -m fmus.cbuild [--out DIR]``.
+
+Two FMUs of the actuator of DESIGN.md eq. (18), ``tau_dot = H tau + cmd``,
+written in C with no Python inside, so that the co-simulation master can be
+shown to run a component that pythonfmu did not build:
+
+``CActuator.fmu``
+    FMI 2.0, Co-Simulation (exact step for ``cmd`` held) and Model Exchange
+    (states ``tau[1..6]``), from ``fmus/c/actuator_fmi2.c``.
+``CActuator3.fmu``
+    FMI 3.0 Co-Simulation, from ``fmus/c/actuator_fmi3.c``.
+
+Both share the model code in ``fmus/c/actuator_model.h`` and the variable
+names and value references (``tau[i]`` 1..6, ``cmd[i]`` 13..18, ``H[i]``
+19..24).  The sources go into each FMU under ``sources/``.  Compiling needs
+``gcc`` and the FMI headers that ship with fmpy (``fmpy/c-code``); the
+result is a Linux shared object.
+"""
+from __future__ import annotations
+
+import argparse
+import platform
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Sequence
+from xml.etree import ElementTree as ET
+
+import fmpy
+
+HERE = Path(__file__).resolve().parent
+C_DIR = HERE / "c"
+DEFAULT_OUT = HERE.parent / "build" / "fmus"
+FMI_HEADERS = Path(fmpy.__file__).resolve().parent / "c-code"
+CFLAGS = ["-shared", "-fPIC", "-O2", "-Wall", "-Wextra", "-fvisibility=hidden"]
+#: zip entries get a fixed date so that two builds of the same sources are identical
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+class CBuildError(RuntimeError):
+    """A C FMU could not be built; the message says which step and why."""
+
+
+@dataclass(frozen=True)
+class CFmu:
+    """One C FMU: where its files are and how its binary is named."""
+
+    model_identifier: str
+    fmi_major: int  # 2 or 3
+    source: str  # the C file in fmus/c/ that is compiled
+    description_dir: str  # fmus/c/<dir>/ holds modelDescription.xml (and buildDescription.xml)
+    token_macro: str  # the #define in the source that must equal ...
+    token_attribute: str  # ... this attribute of the modelDescription
+
+    @property
+    def description(self) -> Path:
+        return C_DIR / self.description_dir / "modelDescription.xml"
+
+
+C_FMUS = (
+    CFmu("CActuator", 2, "actuator_fmi2.c", "fmi2", "MODEL_GUID", "guid"),
+    CFmu("CActuator3", 3, "actuator_fmi3.c", "fmi3", "INSTANTIATION_TOKEN",
+         "instantiationToken"),
+)
+SHARED_SOURCES = ("actuator_model.h",)
+
+#: ``platform.machine()`` -> FMI 3.0 architecture name (FMI 3.0 spec, 2.5.1.1)
+FMI3_ARCHITECTURES = {
+    "x86_64": "x86_64", "amd64": "x86_64",
+    "i386": "x86", "i486": "x86", "i586": "x86", "i686": "x86",
+    "aarch64": "aarch64", "arm64": "aarch64",
+}
+
+
+def binaries_dir(fmi_major: int, machine: str | None = None) -> str:
+    """Folder under ``binaries/`` for a Linux shared object of this machine.
+
+    FMI 2.0 names only the word size (``linux64``, ``linux32``); FMI 3.0 names
+    the architecture (``x86_64-linux``, ``aarch64-linux``, ``x86-linux``).
+    """
+    if not sys.platform.startswith("linux"):
+        raise CBuildError(f"fmus.cbuild builds Linux shared objects with gcc; this is "
+                          f"{sys.platform!r}. Build on Linux, or compile fmus/c/*.c with "
+                          f"the platform's compiler")
+    machine = (machine or platform.machine()).lower()
+    arch = FMI3_ARCHITECTURES.get(machine)
+    if arch is None:
+        raise CBuildError(f"fmus.cbuild: no FMI platform name for machine {machine!r} "
+                          f"(known: {', '.join(sorted(FMI3_ARCHITECTURES))}); add it to "
+                          f"fmus.cbuild.FMI3_ARCHITECTURES")
+    if fmi_major == 2:
+        return "linux32" if arch == "x86" else "linux64"
+    return f"{arch}-linux"
+
+
+def check_token(fmu: CFmu) -> None:
+    """The GUID / instantiation token of the source must match the model
+    description, or every instantiation of the built FMU fails."""
+    declared = ET.parse(fmu.description).getroot().get(fmu.token_attribute)
+    source = (C_DIR / fmu.source).read_text()
+    match = re.search(rf'#define\s+{fmu.token_macro}\s+"([^"]*)"', source)
+    if match is None:
+        raise CBuildError(f"{fmu.source}: no '#define {fmu.token_macro} \"...\"' found")
+    if match.group(1) != declared:
+        raise CBuildError(f"{fmu.source}: {fmu.token_macro} is {match.group(1)} but "
+                          f"{fmu.description.relative_to(HERE.parent)} has "
+                          f"{fmu.token_attribute}=\"{declared}\"; make them equal")
+
+
+def compile_shared(source: Path, dest: Path, extra_flags: Sequence[str] = ()) -> str:
+    """Compile ``source`` to the shared object ``dest``; return gcc's warnings
+    (empty when there are none)."""
+    cmd = ["gcc", *CFLAGS, *extra_flags, f"-I{FMI_HEADERS}", f"-I{C_DIR}",
+           "-o", str(dest), str(source), "-lm"]
+    try:
+        done = subprocess.run(cmd, capture_output=True, text=True)
+    except FileNotFoundError:
+        raise CBuildError("fmus.cbuild: gcc not found; it compiles the C FMUs "
+                          "(install it, e.g. apt-get install gcc)") from None
+    if done.returncode != 0:
+        raise CBuildError(f"fmus.cbuild: compiling {source.name} failed "
+                          f"(exit {done.returncode}):\n  {' '.join(cmd)}\n{done.stderr}")
+    return done.stderr
+
+
+def _add(zf: zipfile.ZipFile, arcname: str, data: bytes) -> None:
+    info = zipfile.ZipInfo(arcname, date_time=ZIP_DATE)
+    info.compress_type = zipfile.ZIP_DEFLATED
+    info.external_attr = 0o644 << 16
+    zf.writestr(info, data)
+
+
+def build_c_fmu(fmu: CFmu, out_dir: Path) -> Path:
+    """Compile and package one C FMU into ``out_dir/<modelIdentifier>.fmu``."""
+    check_token(fmu)
+    binary = f"binaries/{binaries_dir(fmu.fmi_major)}/{fmu.model_identifier}.so"
+    with tempfile.TemporaryDirectory(prefix=f"{fmu.model_identifier}-") as tmp:
+        so = Path(tmp) / f"{fmu.model_identifier}.so"
+        warnings = compile_shared(C_DIR / fmu.source, so)
+        if warnings:
+            print(f"fmus.cbuild: gcc warnings for {fmu.source}:\n{warnings}", file=sys.stderr)
+        target = out_dir / f"{fmu.model_identifier}.fmu"
+        partial = target.with_suffix(".fmu.part")
+        with zipfile.ZipFile(partial, "w") as zf:
+            _add(zf, "modelDescription.xml", fmu.description.read_bytes())
+            _add(zf, binary, so.read_bytes())
+            for name in (fmu.source, *SHARED_SOURCES):
+                _add(zf, f"sources/{name}", (C_DIR / name).read_bytes())
+            build_description = fmu.description.with_name("buildDescription.xml")
+            if build_description.exists():
+                _add(zf, "sources/buildDescription.xml", build_description.read_bytes())
+        partial.replace(target)  # never leave a half-written .fmu under the final name
+    return target
+
+
+def build_c_fmus(out_dir: Path | str = DEFAULT_OUT) -> dict[str, Path]:
+    """Build every C FMU into ``out_dir``; model identifier -> ``.fmu`` path."""
+    if shutil.which("gcc") is None:
+        raise CBuildError("fmus.cbuild: gcc not found; it compiles the C FMUs "
+                          "(install it, e.g. apt-get install gcc)")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return {fmu.model_identifier: build_c_fmu(fmu, out) for fmu in C_FMUS}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m fmus.cbuild",
+        description="Build the plain-C actuator FMUs (DESIGN.md eq. 18): CActuator.fmu "
+                    "(FMI 2.0 Co-Simulation + Model Exchange) and CActuator3.fmu "
+                    "(FMI 3.0 Co-Simulation), with gcc and fmpy's FMI headers.")
+    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                        help=f"output folder (default: {DEFAULT_OUT})")
+    args = parser.parse_args(argv)
+    try:
+        built = build_c_fmus(args.out)
+    except CBuildError as exc:
+        print(exc, file=sys.stderr)
+        return 1
+    for path in built.values():
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

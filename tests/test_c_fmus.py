@@ -1,0 +1,209 @@
+"""The plain-C actuator FMUs (fmus/cbuild.py): FMI 2.0 CS + ME and FMI 3.0 CS
+of eq. (18), tau_dot = H tau + cmd, loaded through fmpy as any third-party
+FMU would be."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import fmpy
+import numpy as np
+import pytest
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi3 import FMU3Slave
+from fmpy.validation import validate_fmu
+
+from fmus.cbuild import C_DIR, CBuildError, build_c_fmus, compile_shared
+
+CS_FMUS = ["CActuator", "CActuator3"]
+#: per axis: pole H (1/s), held command cmd (N/s, N.m/s), start value tau(0) (N, N.m)
+H = np.array([-2.0, -0.5, -3.0, -1.0, -7.5, -0.25])
+CMD = np.array([3.0, -1.0, 0.5, 2.0, -4.0, 0.125])
+TAU0 = np.array([0.0, 1.5, -2.0, 0.25, 10.0, -3.0])
+
+
+def tau_exact(t: np.ndarray) -> np.ndarray:
+    """tau(t) = e^{H t} tau0 + (e^{H t} - 1)/H cmd, one column per axis."""
+    Ht = np.outer(t, H)
+    return np.exp(Ht) * TAU0 + np.expm1(Ht) / H * CMD
+
+
+def start_values() -> dict[str, float]:
+    values = {}
+    for i in range(6):
+        values[f"H[{i + 1}]"] = H[i]
+        values[f"cmd[{i + 1}]"] = CMD[i]
+        values[f"tau[{i + 1}]"] = TAU0[i]
+    return values
+
+
+TAU = [f"tau[{i}]" for i in range(1, 7)]
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    return build_c_fmus(tmp_path_factory.mktemp("c_fmus"))
+
+
+class Logged:
+    """A logger for fmpy's simulate_fmu that keeps the FMU's messages (FMI 2.0
+    passes the instance name before the status, FMI 3.0 does not)."""
+
+    def __init__(self) -> None:
+        self.messages: list[str] = []
+
+    def __call__(self, *args) -> None:
+        self.messages.append(args[-1].decode())
+
+
+def open_slave(fmus: dict[str, Path], name: str, tmp_path: Path, values: dict[str, float]):
+    """An fmpy slave of the FMU, initialized with ``values``, at t = 0."""
+    md = fmpy.read_model_description(str(fmus[name]))
+    unzipdir = fmpy.extract(str(fmus[name]), str(tmp_path / name))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    if md.fmiVersion == "2.0":
+        slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                          modelIdentifier=md.coSimulation.modelIdentifier)
+        slave.instantiate()
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.setReal([vr[n] for n in values], list(values.values()))
+        set_real, get_real = slave.setReal, slave.getReal
+    else:
+        slave = FMU3Slave(guid=md.guid, unzipDirectory=unzipdir,
+                          modelIdentifier=md.coSimulation.modelIdentifier)
+        slave.instantiate()
+        slave.enterInitializationMode(startTime=0.0)
+        slave.setFloat64([vr[n] for n in values], list(values.values()))
+        set_real, get_real = slave.setFloat64, slave.getFloat64
+    slave.exitInitializationMode()
+    return slave, vr, set_real, get_real
+
+
+def test_c_sources_compile_without_warnings(tmp_path):
+    for source in ("actuator_fmi2.c", "actuator_fmi3.c"):
+        warnings = compile_shared(C_DIR / source, tmp_path / "x.so", ["-Werror", "-std=c99"])
+        assert warnings == "", f"{source}: {warnings}"
+
+
+def test_compile_error_names_command_and_gcc_message(tmp_path):
+    bad = tmp_path / "broken.c"
+    bad.write_text("int f(void) { return undeclared_name; }\n")
+    with pytest.raises(CBuildError, match=r"(?s)compiling broken\.c failed.*gcc .*undeclared_name"):
+        compile_shared(bad, tmp_path / "broken.so")
+
+
+@pytest.mark.parametrize("name", CS_FMUS)
+def test_fmu_passes_fmpy_validation(fmus, name):
+    assert validate_fmu(str(fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", CS_FMUS)
+def test_fmu_declares_port_contract_without_feedthrough(fmus, name):
+    md = fmpy.read_model_description(str(fmus[name]))
+    by_name = {v.name: v for v in md.modelVariables}
+    for i in range(1, 7):
+        tau, cmd, h = by_name[f"tau[{i}]"], by_name[f"cmd[{i}]"], by_name[f"H[{i}]"]
+        assert (tau.valueReference, cmd.valueReference, h.valueReference) == (i, 12 + i, 18 + i)
+        assert (tau.causality, cmd.causality, h.causality) == ("output", "input", "parameter")
+        assert (tau.unit, cmd.unit, h.unit) == (("N", "N/s", "1/s") if i <= 3
+                                                 else ("N.m", "N.m/s", "1/s"))
+        assert float(h.start) == -2.0
+    inputs = {v for v in md.modelVariables if v.causality == "input"}
+    assert len(md.outputs) == 6
+    for output in md.outputs:
+        assert output.dependencies is not None, f"{output.variable.name} declares no dependencies"
+        assert not set(output.dependencies) & inputs, f"{output.variable.name} depends on an input"
+
+
+@pytest.mark.parametrize("name", CS_FMUS)
+def test_cosimulation_step_is_exact_for_held_command(fmus, name):
+    result = fmpy.simulate_fmu(str(fmus[name]), stop_time=2.0, output_interval=0.01,
+                               start_values=start_values(), output=TAU)
+    tau = np.column_stack([result[n] for n in TAU])
+    assert len(result) == 201
+    np.testing.assert_allclose(tau, tau_exact(result["time"]), rtol=0, atol=1e-12)
+
+
+def model_exchange_error(fmu: Path, relative_tolerance: float) -> float:
+    """Largest error of the FMI 2.0 ME run (fmpy's CVode) against tau_exact,
+    relative to max(1, |tau|)."""
+    result = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode",
+                               relative_tolerance=relative_tolerance, stop_time=2.0,
+                               output_interval=0.01, start_values=start_values(), output=TAU)
+    tau = np.column_stack([result[n] for n in TAU])
+    exact = tau_exact(result["time"])
+    return float((np.abs(tau - exact) / np.maximum(1.0, np.abs(exact))).max())
+
+
+def test_model_exchange_matches_analytic_solution_within_solver_tolerance(fmus):
+    coarse = model_exchange_error(fmus["CActuator"], 1e-6)
+    fine = model_exchange_error(fmus["CActuator"], 1e-10)
+    # CVode controls the local error: over 2 s (15 time constants of the
+    # fastest pole) the global error grows to some tens of rtol ...
+    assert coarse < 1e-4
+    assert fine < 1e-7
+    # ... and follows the tolerance, which a wrong right-hand side would not
+    assert fine < coarse / 100
+
+
+@pytest.mark.parametrize("name", CS_FMUS)
+@pytest.mark.parametrize("bad_pole", [0.0, 0.5])
+def test_unstable_pole_is_rejected_at_initialization(fmus, name, bad_pole):
+    logged = Logged()
+    with pytest.raises(FMICallException) as raised:
+        fmpy.simulate_fmu(str(fmus[name]), stop_time=0.1, start_values={"H[3]": bad_pole},
+                          logger=logged)
+    version = "2" if name == "CActuator" else "3"
+    assert raised.value.function == f"fmi{version}ExitInitializationMode"
+    assert raised.value.status == 3  # fmi2Error / fmi3Error
+    assert any(f"H[3] = {bad_pole:g} 1/s is not a stable pole" in m and "negative" in m
+               for m in logged.messages), logged.messages
+
+
+@pytest.mark.parametrize("name", CS_FMUS)
+def test_nan_command_fails_the_step_naming_the_input(fmus, name):
+    signal = np.array([(0.0, 1.0), (0.05, np.nan)], dtype=[("time", float), ("cmd[4]", float)])
+    logged = Logged()
+    with pytest.raises(FMICallException) as raised:
+        fmpy.simulate_fmu(str(fmus[name]), stop_time=0.1, output_interval=0.01, input=signal,
+                          logger=logged)
+    assert raised.value.function.endswith("DoStep")
+    assert raised.value.status == 3
+    assert any("input cmd[4] = nan is not finite" in m for m in logged.messages), logged.messages
+
+
+@pytest.mark.parametrize("name", CS_FMUS)
+def test_fmu_state_restore_is_bit_identical(fmus, name, tmp_path):
+    slave, vr, set_real, get_real = open_slave(fmus, name, tmp_path, start_values())
+    taus = [vr[n] for n in TAU]
+    h, t = 0.01, 0.0
+    try:
+        for _ in range(10):
+            slave.doStep(t, h)
+            t += h
+        state, t_saved = slave.getFMUState(), t
+
+        def run(n: int) -> bytes:
+            nonlocal t
+            out = []
+            for k in range(n):
+                set_real([vr["cmd[2]"]], [np.sin(k)])  # an input that changes every step
+                slave.doStep(t, h)
+                t += h
+                out.append(get_real(taus))
+            return np.array(out).tobytes()
+
+        first = run(20)
+        slave.setFMUState(state)
+        t = t_saved
+        again = run(20)
+        assert again == first
+
+        slave.setFMUState(slave.deserializeFMUState(slave.serializeFMUState(state)))
+        t = t_saved
+        assert run(20) == first
+        slave.freeFMUState(state)
+    finally:
+        slave.terminate()
+        slave.freeInstance()
