@@ -72,7 +72,8 @@ def run_benchmark(t_end: float = 20.0, repeat: int = 3, plain_steps: int = 200) 
     }
 
 
-def main(t_end: float = 20.0, repeat: int = 3, json_path: str | Path | None = None) -> dict[str, Any]:
+def main(t_end: float = 20.0, repeat: int = 3, json_path: str | Path | None = None,
+         cosim: bool = True) -> dict[str, Any]:
     res = run_benchmark(t_end=t_end, repeat=repeat)
     print(f"{res['benchmark']}: {res['steps']} steps")
     print(f"  wall time          {res['wall_s']:.3f} s (best of {repeat}), "
@@ -84,6 +85,11 @@ def main(t_end: float = 20.0, repeat: int = 3, json_path: str | Path | None = No
     for name, r in res["integrators"].items():
         print(f"  {name:9s} {r['wall_s']:.3f} s  RTF {r['real_time_factor']:.1f}  "
               f"({r['accepted_steps']} steps)")
+    if cosim:
+        from .bench_cosim import main as cosim_main
+        from .scenario import ensure_project_fmus
+
+        res["cosim"] = cosim_main(ensure_project_fmus(), stop=t_end)
     if json_path is not None:
         Path(json_path).parent.mkdir(parents=True, exist_ok=True)
         Path(json_path).write_text(json.dumps(res, indent=2))

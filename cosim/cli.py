@@ -61,7 +61,79 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from .benchmark import main as bench
 
-    bench(t_end=args.t_end, repeat=args.repeat, json_path=args.json)
+    bench(t_end=args.t_end, repeat=args.repeat, json_path=args.json, cosim=not args.no_cosim)
+    return 0
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .execution import Execution, SimulationError
+    from .scenario import apply_overrides, load_scenario
+
+    sc = load_scenario(args.scenario)
+    sets = _parse_sets(args.set)
+    if args.step is not None:
+        sets["experiment.step"] = args.step
+    if args.stop is not None:
+        sets["experiment.stop"] = args.stop
+    if args.algorithm is not None:
+        sets["experiment.algorithm"] = args.algorithm
+    if args.progress:
+        sets["experiment.progress"] = True
+    sc = apply_overrides(sc, sets)
+    name = Path(args.scenario).stem
+    out = Path(args.out or f"results/{name}")
+    st = sc.settings
+    ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
+                   metadata={"scenario": str(args.scenario), "set": sets})
+    print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
+          f"{st.algorithm}")
+    failed = None
+    try:
+        res = ex.run()
+    except SimulationError as exc:
+        failed, res = str(exc), exc.result
+    steps = res.stats.get("steps", 0)
+    rtf = steps * st.step / res.wall_time if res.wall_time > 0 else float("nan")
+    print(f"  {steps} steps in {res.wall_time:.2f} s (real-time factor {rtf:.2f})")
+    print(f"  results: {res.paths.get('npz')}, {res.paths.get('csv')}")
+    if not args.no_plots and len(res.t) > 1:
+        from .plots import PaperSignals, plot_result
+
+        signals = PaperSignals.from_result(res, sc.plot)
+        if signals.missing:
+            print(f"  no paper panels: not recorded: {', '.join(signals.missing)}")
+        else:
+            pngs = plot_result(signals, out, title=name)
+            print(f"  plots: {', '.join(str(p) for p in pngs)}")
+    if failed:
+        print(f"error: {failed}", file=sys.stderr)
+        print(f"  the results up to the failure are in {out}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def plant_parameters_toml(seed: int, buoyancy: str = "joint") -> str:
+    """The TEST-4 plant parameters of ``seed`` as a scenario table."""
+    from plant.parameters import VehicleParameters
+
+    v, _ = VehicleParameters().perturbed(seed, buoyancy=buoyancy)
+
+    def fmt(a: Any) -> str:
+        if hasattr(a, "ndim") and a.ndim == 2:
+            return "[" + ", ".join(fmt(row) for row in a) + "]"
+        if hasattr(a, "ndim"):
+            return "[" + ", ".join(repr(float(x)) for x in a) + "]"
+        return repr(float(a))
+
+    lines = [f"# TEST 4 plant, seed {seed}: every parameter times a factor in [0.7, 1.3]",
+             f"# (auv-cosim perturb --seed {seed})", "[components.plant.parameters]"]
+    for name in ("M", "DL", "DQ", "rG", "rB", "W", "B"):
+        lines.append(f"{name} = {fmt(getattr(v, name))}")
+    return "\n".join(lines) + "\n"
+
+
+def _cmd_perturb(args: argparse.Namespace) -> int:
+    print(plant_parameters_toml(args.seed, args.buoyancy), end="")
     return 0
 
 
@@ -78,8 +150,9 @@ def _cmd_list(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-cosim",
-        description="Second-order sliding-mode AUV tracking (Bartolini & Pisano): "
-        "monolithic reference, benchmarks.",
+        description="Second-order sliding-mode AUV tracking (Bartolini & Pisano) as FMI "
+        "co-simulation components: run scenarios of FMUs, the monolithic reference, "
+        "benchmarks, and build the FMUs.",
     )
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -95,23 +168,79 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--no-plots", action="store_true", help="skip the PNG panels")
     r.set_defaults(func=_cmd_reference)
 
-    b = sub.add_parser("benchmark", help="time the monolithic reference (prints, writes JSON)")
+    b = sub.add_parser("benchmark", help="time the monolithic reference and the co-simulation "
+                       "master against a hand-written loop (prints, writes JSON)")
     b.add_argument("--t-end", type=float, default=20.0, help="simulated time (s), default 20")
     b.add_argument("--repeat", type=int, default=3, help="timed repetitions (best is kept)")
-    b.add_argument("--json", default="results/benchmark-reference.json",
-                   help="JSON output file")
+    b.add_argument("--json", default="results/benchmark.json", help="JSON output file")
+    b.add_argument("--no-cosim", action="store_true",
+                   help="only the monolithic reference (skip the co-simulation part)")
     b.set_defaults(func=_cmd_benchmark)
 
     ls = sub.add_parser("list", help="list the TESTs")
     ls.set_defaults(func=_cmd_list)
+
+    run = sub.add_parser("run", help="co-simulate a scenario file (TOML)",
+                         description="Co-simulate the system of FMUs a scenario file describes; "
+                         "write result.npz, result.csv (written as it runs) and the paper's "
+                         "plots.  Scenarios of the paper's TESTs are in scenarios/.")
+    run.add_argument("scenario", help="scenario file, e.g. scenarios/TEST3.toml")
+    run.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE",
+                     help="set a component parameter (controller.a=1500, plant.solver=\"rk4\") "
+                     "or an experiment setting (experiment.stop=5)")
+    run.add_argument("--step", type=float, help="macro step (s)")
+    run.add_argument("--stop", type=float, help="stop time (s)")
+    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"])
+    run.add_argument("--out", help="output folder (default results/<scenario>)")
+    run.add_argument("--no-plots", action="store_true")
+    run.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    run.set_defaults(func=_cmd_run)
+
+    pt = sub.add_parser("perturb", help="print the TEST-4 plant parameters of a seed (TOML)",
+                        description="Print the perturbed plant parameters of TEST 4 for a "
+                        "seed as a scenario table, to append to a scenario that extends "
+                        "TEST3.toml (see scenarios/TEST4.toml).")
+    pt.add_argument("--seed", type=int, default=0)
+    pt.add_argument("--buoyancy", choices=["joint", "independent"], default="joint")
+    pt.set_defaults(func=_cmd_perturb)
+
+    for name, help_ in _DELEGATED.items():
+        sub.add_parser(name, help=help_, add_help=False)
     return p
 
 
+#: subcommands that hand their arguments to a module's own main()
+_DELEGATED = {
+    "build-fmus": "build the five FMUs into build/fmus (see build-fmus --help)",
+    "fmu-benchmark": "call cost of each FMU through fmpy (see fmu-benchmark --help)",
+    "hostenv": "environment a non-Python FMI host needs (LD_PRELOAD, PYTHONHOME, PYTHONPATH)",
+}
+
+
+def _delegate(name: str, rest: Sequence[str]) -> int:
+    if name == "build-fmus":
+        from fmus.build import main as m
+    elif name == "fmu-benchmark":
+        from fmus.benchmark import main as m
+    else:
+        from fmus.hostenv import main as m
+    return int(m(list(rest)) or 0)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in _DELEGATED:
+        return _delegate(argv[0], argv[1:])
     args = build_parser().parse_args(argv)
+    from .component import ComponentError
+    from .graph import AlgebraicLoopError
+    from .scenario import ScenarioError
+    from .system import SystemStructureError
+
     try:
         return args.func(args)
-    except ParameterError as exc:
+    except (ParameterError, ScenarioError, SystemStructureError, AlgebraicLoopError,
+            ComponentError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

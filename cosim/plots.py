@@ -17,6 +17,33 @@ import numpy as np  # noqa: E402
 
 from plant.quaternion import euler_from_quat  # noqa: E402
 
+class PaperSignals:
+    """The signals the paper's panels need, taken from a co-simulation result
+    by name (defaults: this project's port names; a scenario's ``[plot]``
+    table maps other names)."""
+
+    DEFAULTS = {
+        "r": "plant.r", "quat": "plant.quat", "nu": "plant.nu", "tau": "actuator.tau",
+        "e_r": "controller.e_r", "eta_tilde": "controller.eta_tilde",
+        "r_d": "trajectory.r_d", "q_d": "trajectory.q_d",
+    }
+
+    def __init__(self) -> None:
+        self.missing: list[str] = []
+
+    @classmethod
+    def from_result(cls, res: Any, mapping: dict[str, str] | None = None) -> "PaperSignals":
+        self = cls()
+        names = {**cls.DEFAULTS, **(mapping or {})}
+        self.t = res.t
+        for attr, sig in names.items():
+            try:
+                setattr(self, attr, res[sig])
+            except KeyError:
+                self.missing.append(sig)
+        return self
+
+
 _ANGLES = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")
 
 

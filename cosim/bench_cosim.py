@@ -1,0 +1,156 @@
+"""Speed of the co-simulation master against a minimal hand-written loop.
+
+Both step the same five FMUs (TEST 3, Jacobi, the paper's macro step) through
+the same raw FMI calls with preallocated ctypes arrays; the hand loop has no
+recording, no checks and no generality.  A third run of the master with a
+timer around every FMU call gives the share of wall time spent inside FMUs.
+"""
+from __future__ import annotations
+
+import ctypes
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .component import Component, load_component
+from .execution import Execution
+from .monolithic import simulate
+from .scenario import apply_overrides, load_scenario
+
+SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "TEST3.toml"
+
+
+def _buffers(comp: Component, names: list[str]) -> tuple[Any, Any, np.ndarray, int]:
+    vr = (ctypes.c_uint32 * len(names))(*[comp.variables[n].vr for n in names])
+    vals = (ctypes.c_double * len(names))()
+    return vr, vals, np.ctypeslib.as_array(vals), len(names)
+
+
+def hand_loop(fmu_dir: Path, stop: float, h: float = 2e-4) -> float:
+    """The loop a user would write by hand; returns its wall time (s)."""
+    names = {"trajectory": "Trajectory", "disturbance": "Disturbance",
+             "controller": "SMController", "actuator": "Actuator", "plant": "AUVPlant"}
+    c = {k: load_component(k, fmu_dir / f"{v}.fmu") for k, v in names.items()}
+    ports = {
+        "trajectory": ([], [f"{n}[{i}]" for n, m in (("r_d", 3), ("r_d_dot", 3), ("q_d", 4),
+                                                     ("omega_d", 3)) for i in range(1, m + 1)]),
+        "disturbance": ([], [f"delta[{i}]" for i in range(1, 7)]),
+        "controller": ([f"{n}[{i}]" for n, m in (("r", 3), ("quat", 4), ("nu", 6), ("r_d", 3),
+                                                 ("r_d_dot", 3), ("q_d", 4), ("omega_d", 3))
+                        for i in range(1, m + 1)], [f"cmd[{i}]" for i in range(1, 7)]),
+        "actuator": ([f"cmd[{i}]" for i in range(1, 7)], [f"tau[{i}]" for i in range(1, 7)]),
+        "plant": ([f"tau[{i}]" for i in range(1, 7)] + [f"delta[{i}]" for i in range(1, 7)],
+                  [f"{n}[{i}]" for n, m in (("r", 3), ("quat", 4), ("nu", 6))
+                   for i in range(1, m + 1)]),
+    }
+    for k, comp in c.items():
+        comp.instantiate(logging=False)
+        comp.setup(0.0, stop)
+    c["trajectory"].set_value("profile", "A")
+    for comp in c.values():
+        comp.enter_initialization()
+    for comp in c.values():
+        comp.exit_initialization()
+    f = {k: comp.fmu._functions for k, comp in c.items()}
+    inst = {k: comp.fmu.component for k, comp in c.items()}
+    set_, get, step = {}, {}, {}
+    for k in c:
+        set_[k], get[k], step[k] = (f[k]["fmi2SetReal"], f[k]["fmi2GetReal"], f[k]["fmi2DoStep"])
+    bi = {k: _buffers(c[k], ports[k][0]) for k in c if ports[k][0]}
+    bo = {k: _buffers(c[k], ports[k][1]) for k in c}
+    traj, dist, ctrl, act, plant = (bo["trajectory"], bo["disturbance"], bo["controller"],
+                                    bo["actuator"], bo["plant"])
+    ci, ai, pi = bi["controller"], bi["actuator"], bi["plant"]
+    T, D, K, A, P = (inst[k] for k in ("trajectory", "disturbance", "controller", "actuator", "plant"))
+    n = int(round(stop / h))
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * h
+        for key, (vr, vals, _, m) in (("trajectory", traj), ("disturbance", dist),
+                                      ("plant", plant), ("actuator", act)):
+            get[key](inst[key], vr, m, vals)
+        ci[2][0:13] = plant[2]
+        ci[2][13:26] = traj[2]
+        set_["controller"](K, ci[0], ci[3], ci[1])
+        get["controller"](K, ctrl[0], ctrl[3], ctrl[1])
+        ai[2][:] = ctrl[2]
+        set_["actuator"](A, ai[0], ai[3], ai[1])
+        pi[2][0:6] = act[2]
+        pi[2][6:12] = dist[2]
+        set_["plant"](P, pi[0], pi[3], pi[1])
+        step["trajectory"](T, t, h, 1)
+        step["disturbance"](D, t, h, 1)
+        step["controller"](K, t, h, 1)
+        step["actuator"](A, t, h, 1)
+        step["plant"](P, t, h, 1)
+    wall = time.perf_counter() - t0
+    for comp in c.values():
+        comp.terminate()
+        comp.free()
+    return wall
+
+
+def _execution(fmu_dir: Path, stop: float) -> Execution:
+    sc = apply_overrides(load_scenario(SCENARIO, fmu_dir=fmu_dir), {"experiment.stop": stop})
+    return Execution(sc.components, sc.connections, sc.settings, sc.events)
+
+
+def _timed_master(fmu_dir: Path, stop: float) -> tuple[float, float, int]:
+    """Master run with a timer around every FMU call: (wall, inside FMUs, calls)."""
+    ex = _execution(fmu_dir, stop)
+    inside = [0.0, 0]
+    for comp in ex.comps.values():
+        for name in ("read", "write", "step"):
+            fn = getattr(comp, name)
+
+            def timed(*a, _fn=fn):
+                t = time.perf_counter()
+                try:
+                    return _fn(*a)
+                finally:
+                    inside[0] += time.perf_counter() - t
+                    inside[1] += 1
+            setattr(comp, name, timed)
+    res = ex.run()
+    return res.wall_time, inside[0], inside[1]
+
+
+def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
+    # warm the compiled kernels and the FMU caches first
+    _execution(fmu_dir, 0.01).run()
+    hand_loop(fmu_dir, 0.01)
+    master = _execution(fmu_dir, stop).run()
+    hand = hand_loop(fmu_dir, stop)
+    timed_wall, inside, calls = _timed_master(fmu_dir, stop)
+    mono = simulate("TEST3", t_end=stop)
+    steps = master.stats["steps"]
+    return {
+        "benchmark": "co-simulation TEST3, 5 FMUs, Jacobi, macro step 0.2 ms",
+        "t_end_s": stop,
+        "steps": steps,
+        "master_wall_s": master.wall_time,
+        "master_real_time_factor": stop / master.wall_time,
+        "master_us_per_step": master.wall_time / steps * 1e6,
+        "hand_loop_wall_s": hand,
+        "master_over_hand_loop": master.wall_time / hand,
+        "fmu_call_share": inside / timed_wall,
+        "fmu_calls_per_step": calls / steps,
+        "monolithic_wall_s": mono.wall_time,
+        "cosim_over_monolithic": master.wall_time / mono.wall_time,
+    }
+
+
+def main(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
+    r = run_cosim_benchmark(fmu_dir, stop)
+    print(f"{r['benchmark']}: {r['steps']} steps")
+    print(f"  master       {r['master_wall_s']:.2f} s, real-time factor "
+          f"{r['master_real_time_factor']:.2f} ({r['master_us_per_step']:.1f} us/step)")
+    print(f"  hand loop    {r['hand_loop_wall_s']:.2f} s; master / hand loop = "
+          f"{r['master_over_hand_loop']:.3f}")
+    print(f"  inside FMUs  {100 * r['fmu_call_share']:.0f} % of the master's wall time "
+          f"({r['fmu_calls_per_step']:.0f} calls a step)")
+    print(f"  monolithic   {r['monolithic_wall_s']:.2f} s (co-simulation is "
+          f"{r['cosim_over_monolithic']:.1f}x slower)")
+    return r

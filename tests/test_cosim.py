@@ -1,0 +1,226 @@
+"""The co-simulation master: scenarios, algorithms, events, faults, swaps."""
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.cli import main as cli
+from cosim.component import ComponentError
+from cosim.execution import Execution, SimulationError
+from cosim.graph import AlgebraicLoopError
+from cosim.monolithic import simulate
+from cosim.scenario import ScenarioError, apply_overrides, load_scenario
+from cosim.system import SystemStructureError
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def scenario(fmu_dir, extra="", base="TEST3.toml", **sets):
+    text = f'extends = "{SCENARIOS / base}"\n' + extra
+    sc = load_scenario(text=text, fmu_dir=fmu_dir)
+    return apply_overrides(sc, {f"experiment.{k}": v for k, v in sets.items()})
+
+
+def run(fmu_dir, extra="", base="TEST3.toml", out_dir=None, **sets):
+    sc = scenario(fmu_dir, extra, base, **sets)
+    return Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir).run()
+
+
+def steady(res, t_from=10.0):
+    w = res.t >= t_from - 1e-9
+    pos = np.max(np.linalg.norm(res["controller.e_r"][w], axis=1))
+    eta = np.max(1 - np.abs(res["controller.eta_tilde"][w]))
+    return pos, eta
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_test3_through_the_fmus_matches_the_monolithic_reference(fmu_dir, algorithm):
+    """Short horizon: the differences are the coupling error of holding tau
+    and delta over a macro step (measured 9.5e-6 m in r, 5.7e-5 in quat for
+    Jacobi over 0.3 s), bounded at about twice that."""
+    res = run(fmu_dir, stop=0.3, output_interval=2e-4, algorithm=algorithm)
+    ref = simulate("TEST3", t_end=0.3)
+    assert np.array_equal(res.t, ref.t)
+    assert np.max(np.abs(res["plant.r"] - ref.r)) < 2e-5
+    assert np.max(np.abs(res["plant.quat"] - ref.quat)) < 1.2e-4
+    assert np.max(np.abs(res["plant.nu"] - ref.nu)) < 2e-3
+    # the first samples coincide: the loop is wired the right way round
+    assert np.max(np.abs(res["controller.cmd"][:3] - ref.cmd[:3])) == 0.0
+
+
+def test_test1_and_test2_through_the_fmus_turn_the_long_and_the_short_way(fmu_dir):
+    from plant.quaternion import euler_from_quat
+
+    for base, final_yaw, sign in (("TEST1.toml", 270.0, 1.0), ("TEST2.toml", -90.0, -1.0)):
+        res = run(fmu_dir, base=base, stop=10.0)
+        yaw = np.rad2deg(np.unwrap(euler_from_quat(res["plant.quat"])[:, 2]))
+        assert yaw[-1] == pytest.approx(final_yaw, abs=0.1)
+        assert (yaw.min() > -1.0) if sign > 0 else (yaw.max() < 1.0)
+        eta = res["controller.eta_tilde"][-1]
+        assert sign * eta > 0 and 2 * math.acos(min(1.0, abs(eta))) < 1e-3
+
+
+@pytest.mark.parametrize("base", ["TEST3.toml", "TEST4.toml"])
+def test_test3_and_test4_through_the_fmus_keep_the_steady_state_bounds(fmu_dir, base):
+    res = run(fmu_dir, base=base, stop=12.0)
+    pos, eta = steady(res)
+    assert pos < 5e-4 and eta < 1e-3
+
+
+@pytest.mark.parametrize("fmu, interface", [
+    ("CActuator.fmu", "co-simulation"),
+    ("CActuator.fmu", "model-exchange"),
+    ("CActuator3.fmu", "co-simulation"),
+])
+def test_third_party_actuator_fmus_swap_in(fmu_dir, fmu, interface):
+    """The C actuators integrate exactly (co-simulation) or with the master's
+    dopri5 (model exchange); the pythonfmu one with dopri5.  Over 0.3 s no
+    switching instant of the 2-SM law moves, so the runs differ only by
+    rounding and ODE5's truncation (|H h|^6 / 720 relative): bounds of
+    1e-9 N on tau and 1e-12 on the vehicle state would catch a wrong port,
+    unit or sign at once."""
+    extra = (f'[components.actuator]\nfmu = "{fmu_dir / fmu}"\ninterface = "{interface}"\n'
+             'integrator = "dopri5"\n')
+    base = run(fmu_dir, stop=0.3, output_interval=2e-4)
+    res = run(fmu_dir, extra, stop=0.3, output_interval=2e-4)
+    assert np.max(np.abs(res["actuator.tau"] - base["actuator.tau"])) < 1e-9
+    assert np.max(np.abs(res["plant.r"] - base["plant.r"])) < 1e-12
+    assert np.max(np.abs(res["plant.nu"] - base["plant.nu"])) < 1e-12
+    assert np.max(np.abs(base["actuator.tau"][-1])) > 10.0  # the actuator did work
+
+
+def test_timed_event_adds_a_thruster_bias_from_its_time_on(fmu_dir):
+    base = run(fmu_dir, stop=0.2, output_interval=2e-4)
+    extra = '[[events]]\ntime = 0.1\nadd = { "plant.tau[1]" = 50.0 }\n'
+    res = run(fmu_dir, extra, stop=0.2, output_interval=2e-4)
+    before, after = res.t <= 0.1 + 1e-9, res.t > 0.1 + 1e-9
+    assert np.array_equal(res["plant.nu"][before], base["plant.nu"][before])
+    assert np.max(np.abs(res["plant.nu"][after, 0] - base["plant.nu"][after, 0])) > 1e-3
+
+
+def test_multirate_component_holds_its_outputs_between_its_steps(fmu_dir):
+    extra = "[components.trajectory]\nrate = 5\n"
+    res = run(fmu_dir, extra, stop=0.1, output_interval=2e-4)
+    q_d = res["trajectory.r_d"][:, 0]
+    blocks = q_d[1:].reshape(-1, 5)
+    assert np.all(blocks == blocks[:, :1])  # held for 5 macro steps
+    assert len(np.unique(blocks[:, 0])) > 1  # and updated
+
+
+def test_recorded_points_follow_the_output_interval(fmu_dir, tmp_path):
+    res = run(fmu_dir, stop=0.2, output_interval=1e-3, out_dir=tmp_path)
+    assert res.data.shape[0] == 201
+    npz = np.load(tmp_path / "result.npz")
+    assert list(npz["names"][:3]) == ["time", "plant.r[1]", "plant.r[2]"]
+    assert npz["units"][1] == "m"
+    csv = np.loadtxt(tmp_path / "result.csv", delimiter=",", skiprows=1)
+    assert np.allclose(csv, res.data, rtol=1e-11, atol=1e-300)
+
+
+# -- bad input and faults -------------------------------------------------------
+
+
+def test_scenario_syntax_error_names_the_line(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text('[experiment]\nstop = 1.0\nstep = = 2\n')
+    with pytest.raises(ScenarioError, match=r"bad.toml: TOML syntax error.*line 3"):
+        load_scenario(p)
+
+
+@pytest.mark.parametrize("connection, message", [
+    ("plant.r -> nobody.r", r"no component 'nobody' \(components: trajectory"),
+    ("plant.x -> controller.r", r"AUVPlant\) has no variable 'x' \(outputs: r\[1\]..r\[3\], quat"),
+    ("plant.nu -> actuator.tau", r"actuator.tau\[1\] is output, not an input: an output cannot be driven"),
+    ("plant.r -> controller.nu", r"size mismatch, plant.r has 3 elements and controller.nu has 6"),
+    ("plant.nu[1] -> controller.r[1]", r"unit mismatch, plant.nu\[1\] is in m/s and controller.r\[1\] in m"),
+    ("disturbance.delta -> plant.tau", r"plant.tau\[1\] is already driven by actuator.tau\[1\]"),
+])
+def test_bad_connection_is_refused_at_load_time(fmu_dir, connection, message):
+    sc = scenario(fmu_dir)
+    with pytest.raises(SystemStructureError, match=message):
+        Execution(sc.components, sc.connections + [connection], sc.settings)
+
+
+def test_unknown_setting_and_component_key_name_the_line(fmu_dir, tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(f'extends = "{SCENARIOS / "TEST3.toml"}"\n[experiment]\nsteps = 3\n')
+    with pytest.raises(ScenarioError, match=r"s.toml:3: experiment.steps is unknown"):
+        load_scenario(p, fmu_dir=fmu_dir)
+    p.write_text('[components.plant]\nfmu = "AUVPlant"\nsolver = "rk4"\n')
+    with pytest.raises(ScenarioError, match=r"s.toml:1: components.plant.solver is unknown"):
+        load_scenario(p, fmu_dir=fmu_dir)
+    with pytest.raises(ScenarioError, match=r"FMU file .*missing.fmu does not exist"):
+        load_scenario(text='[components.p]\nfmu = "missing.fmu"\n')
+
+
+def test_algebraic_loop_is_reported_by_its_variables(fmu_dir):
+    extra = (f'[components.controller2]\nfmu = "SMController"\n')
+    sc = scenario(fmu_dir, extra)
+    conns = [c for c in sc.connections if not c.startswith("plant.r ")]
+    conns += ["controller.e_r[1] -> controller2.r[1]", "controller2.e_r[1] -> controller.r[1]",
+              "plant.r[2] -> controller.r[2]", "plant.r[3] -> controller.r[3]"]
+    with pytest.raises(AlgebraicLoopError,
+                       match=r"algebraic loop: .*controller.e_r\[1\] -> .*controller2.e_r\[1\]"):
+        Execution(sc.components, conns, sc.settings)
+
+
+def test_corrupt_fmu_is_a_plain_error(tmp_path, fmu_dir):
+    bad = tmp_path / "Broken.fmu"
+    bad.write_bytes(b"this is not a zip archive")
+    sc = scenario(fmu_dir, f'[components.actuator]\nfmu = "{bad}"\n')
+    with pytest.raises(ComponentError, match=r"component actuator: .*Broken.fmu is not a readable FMU"):
+        Execution(sc.components, sc.connections, sc.settings)
+
+
+def test_parameter_the_fmu_rejects_fails_initialization_with_its_log(fmu_dir, tmp_path):
+    with pytest.raises(SimulationError) as err:
+        run(fmu_dir, "[components.controller.parameters]\na = 900.0\n", stop=0.1,
+            out_dir=tmp_path)
+    msg = str(err.value)
+    assert "initialization failed: component controller" in msg
+    assert "a = 900" in msg and "b = 1000" in msg  # the FMU's own message, from its log
+    assert (tmp_path / "result.csv").exists()
+
+
+def test_fmu_error_during_the_run_stops_with_component_time_and_log(fmu_dir, tmp_path):
+    extra = '[[events]]\ntime = 0.01\nset = { "actuator.cmd[4]" = nan }\n'
+    with pytest.raises(SimulationError) as err:
+        run(fmu_dir, extra, stop=0.1, output_interval=2e-4, out_dir=tmp_path)
+    msg = str(err.value)
+    assert "component actuator: fmi2DoStep returned error at t = 0.01 s" in msg
+    assert "cmd[4]" in msg
+    res = err.value.result
+    assert res.t[-1] == pytest.approx(0.01) and len(res.t) == 51
+    assert np.load(tmp_path / "result.npz")["data"].shape[0] == 51
+    assert len((tmp_path / "result.csv").read_text().splitlines()) == 52
+
+
+def test_non_finite_exchanged_signal_stops_naming_signal_and_time(fmu_dir, tmp_path):
+    """A ramp r_d = r t with r = 1.79e308 m/s: the controller's reference
+    velocity r_d_dot + lambda (r_d - r) = r (1 + 2 t) overflows once
+    1 + 2 t > 1.7977 / 1.79, first at t = 0.0022 s, and sigma = nu - nu_r
+    becomes -inf.  The master stops there, naming it, with the rows so far."""
+    extra = '[components.trajectory.parameters]\nprofile = "B"\nr = [1.79e308, 0.0, 0.0]\n'
+    with pytest.raises(SimulationError,
+                       match=r"signal controller.sigma\[1\] is -inf at t = 0.0022 s"):
+        run(fmu_dir, extra, stop=0.1, output_interval=2e-4, out_dir=tmp_path)
+    data = np.load(tmp_path / "result.npz")["data"]
+    assert data.shape[0] == 11 and np.all(np.isfinite(data))
+    assert data[-1, 0] == pytest.approx(0.002)
+
+
+def test_cli_run_writes_results_and_plots_and_fails_plainly(fmu_dir, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
+    out = tmp_path / "ok"
+    assert cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.5", "--out", str(out)]) == 0
+    for name in ("attitude", "velocities", "quaternion", "position_error", "forces"):
+        assert (out / f"{name}.png").stat().st_size > 10_000
+    bad = tmp_path / "bad"
+    rc = cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.1", "--set", "controller.b=1300",
+              "--out", str(bad)])
+    assert rc == 1
+    assert "component controller" in capsys.readouterr().err
+    assert (bad / "result.npz").exists()
+    assert cli(["run", str(SCENARIOS / "TEST3.toml"), "--set", "nobody.x=1"]) == 2
+    assert "no component 'nobody'" in capsys.readouterr().err
