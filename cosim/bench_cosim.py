@@ -101,20 +101,23 @@ def _timed_master(fmu_dir: Path, stop: float) -> tuple[float, float, int]:
     """Master run with a timer around every FMU call: (wall, inside FMUs, calls)."""
     ex = _execution(fmu_dir, stop)
     inside = [0.0, 0]
-    for comp in ex.comps.values():
-        for name in ("read", "write", "step"):
-            fn = getattr(comp, name)
 
-            def timed(*a, _fn=fn):
-                t = time.perf_counter()
-                try:
-                    return _fn(*a)
-                finally:
-                    inside[0] += time.perf_counter() - t
-                    inside[1] += 1
-            setattr(comp, name, timed)
+    def timed(fn):
+        def call(*a):
+            t = time.perf_counter()
+            try:
+                return fn(*a)
+            finally:
+                inside[0] += time.perf_counter() - t
+                inside[1] += 1
+        return call
+
+    for comp in ex.comps.values():
+        for name in ("raw_reader", "raw_writer", "raw_stepper"):
+            make = getattr(comp, name)
+            setattr(comp, name, lambda *a, _make=make: timed(_make(*a)))
     res = ex.run()
-    return res.wall_time, inside[0], inside[1]
+    return res.stats["loop_s"], inside[0], inside[1]
 
 
 def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
@@ -133,8 +136,10 @@ def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
         "master_wall_s": master.wall_time,
         "master_real_time_factor": stop / master.wall_time,
         "master_us_per_step": master.wall_time / steps * 1e6,
+        "master_loop_s": master.stats["loop_s"],
+        "master_initialization_s": master.stats["initialization_s"],
         "hand_loop_wall_s": hand,
-        "master_over_hand_loop": master.wall_time / hand,
+        "master_over_hand_loop": master.stats["loop_s"] / hand,
         "fmu_call_share": inside / timed_wall,
         "fmu_calls_per_step": calls / steps,
         "monolithic_wall_s": mono.wall_time,
@@ -147,7 +152,9 @@ def main(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
     print(f"{r['benchmark']}: {r['steps']} steps")
     print(f"  master       {r['master_wall_s']:.2f} s, real-time factor "
           f"{r['master_real_time_factor']:.2f} ({r['master_us_per_step']:.1f} us/step)")
-    print(f"  hand loop    {r['hand_loop_wall_s']:.2f} s; master / hand loop = "
+    print(f"  stepping     {r['master_loop_s']:.2f} s (initialization "
+          f"{r['master_initialization_s']:.2f} s)")
+    print(f"  hand loop    {r['hand_loop_wall_s']:.2f} s; master / hand loop (stepping) = "
           f"{r['master_over_hand_loop']:.3f}")
     print(f"  inside FMUs  {100 * r['fmu_call_share']:.0f} % of the master's wall time "
           f"({r['fmu_calls_per_step']:.0f} calls a step)")

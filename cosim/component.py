@@ -10,6 +10,7 @@ a step allocates nothing and calls the FMU's C functions directly.
 from __future__ import annotations
 
 import ctypes
+import functools
 import math
 import shutil
 import tempfile
@@ -201,6 +202,36 @@ class Component:
             return self._get_boolean([v.vr])[0]
         return self._get_string([v.vr])[0]
 
+    # -- raw calls for the master's loop ------------------------------------------
+
+    def call_name(self, what: str) -> str:
+        """``fmi2DoStep`` / ``fmi3DoStep`` ... for messages (``SetReal`` is
+        ``SetFloat64`` in FMI 3)."""
+        if self.fmi_version.startswith("3"):
+            return "fmi3" + what.replace("Real", "Float64")
+        return "fmi2" + what
+
+    def raw_reader(self, buf: RealBuffer) -> Callable[[], int]:
+        """A call without arguments that reads ``buf`` and returns the FMI status."""
+        def read() -> int:
+            self.read(buf)
+            return 0
+        return read
+
+    def raw_writer(self, buf: RealBuffer) -> Callable[[], int]:
+        """A call without arguments that writes ``buf`` and returns the FMI status."""
+        def write() -> int:
+            self.write(buf)
+            return 0
+        return write
+
+    def raw_stepper(self) -> Callable[[float, float], int]:
+        """``step(t, h)`` returning the FMI status (errors may also raise)."""
+        def step(t: float, h: float) -> int:
+            self.step(t, h)
+            return 0
+        return step
+
     # -- to implement ------------------------------------------------------------
 
     def instantiate(self, logging: bool = True) -> None: ...
@@ -317,6 +348,12 @@ class _FMI2Mixin:
         self._f_set = f["fmi2SetReal"]
         self._f_get = f["fmi2GetReal"]
 
+    def raw_reader(self, buf: RealBuffer) -> Callable[[], int]:
+        return functools.partial(self._f_get, self._c, buf.c_vr, buf.n, buf.c_values)
+
+    def raw_writer(self, buf: RealBuffer) -> Callable[[], int]:
+        return functools.partial(self._f_set, self._c, buf.c_vr, buf.n, buf.c_values)
+
     def read(self, buf: RealBuffer) -> None:
         st = self._f_get(self._c, buf.c_vr, buf.n, buf.c_values)
         if st > 1:
@@ -390,6 +427,14 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
 
     def exit_initialization(self) -> None:
         self._call("exit", self.fmu.exitInitializationMode, self.time)
+
+    def raw_stepper(self) -> Callable[[float, float], int]:
+        f, c = self._f_step, self._c
+
+        def step(t: float, h: float) -> int:
+            self.time = t
+            return f(c, t, h, 1)
+        return step
 
     def step(self, t: float, h: float) -> None:
         st = self._f_step(self._c, t, h, 1)
@@ -503,6 +548,12 @@ class _FMI3Mixin:
         self._c = self.fmu.component
         self._f_set = f["fmi3SetFloat64"]
         self._f_get = f["fmi3GetFloat64"]
+
+    def raw_reader(self, buf: RealBuffer) -> Callable[[], int]:
+        return functools.partial(self._f_get, self._c, buf.c_vr, buf.n, buf.c_values, buf.n)
+
+    def raw_writer(self, buf: RealBuffer) -> Callable[[], int]:
+        return functools.partial(self._f_set, self._c, buf.c_vr, buf.n, buf.c_values, buf.n)
 
     def read(self, buf: RealBuffer) -> None:
         st = self._f_get(self._c, buf.c_vr, buf.n, buf.c_values, buf.n)

@@ -160,6 +160,30 @@ class _Runtime:
             for i, v in self.override_add.items():
                 vals[i] += v
 
+    def plan(self) -> tuple[Any, Any, Any, Any]:
+        """``(gather, write, step, read)`` as the loop calls them: ``gather``
+        copies the connected outputs into the input buffer (None when there
+        is nothing to copy; the generic one while overrides are active),
+        the others are raw FMI calls returning the status."""
+        links = [(src.outbuf.values, si, dst) for (src, si, dst) in self.links]
+        vals = self.inbuf.values
+        if self.override_set or self.override_add:
+            gather = self.gather
+        elif not links:
+            gather = None
+        elif len(links) == 1:
+            (sv, si, di), = links
+
+            def gather() -> None:
+                vals[di] = sv[si]
+        else:
+            def gather() -> None:
+                for sv, si, di in links:
+                    vals[di] = sv[si]
+        write = self.comp.raw_writer(self.inbuf) if self.inbuf.n else None
+        read = self.comp.raw_reader(self.outbuf) if self.outbuf.n else None
+        return gather, write, self.comp.raw_stepper(), read
+
 
 def _index(idx: list[int]) -> Any:
     """A slice when the indices are contiguous (faster than fancy indexing)."""
@@ -309,6 +333,15 @@ class Execution:
             self.gs_order = list(rts.values())
         units = [rts[c].comp.variables[v].unit for c, v in self.record]
         self.recorder = Recorder([f"{c}.{v}" for c, v in self.record], units, self.out_dir)
+        out_offset = {}
+        offset = 0
+        for r in rts.values():
+            out_offset[r.name] = offset
+            offset += len(r.out_names)
+        self._rec_idx = None
+        if all(v in rts[c].out_names for c, v in self.record):
+            self._rec_idx = np.array([out_offset[c] + rts[c].out_names.index(v)
+                                      for c, v in self.record], dtype=np.intp)
         row_src = []
         for col, (c, v) in enumerate(self.record, start=1):
             r = rts[c]
@@ -346,8 +379,11 @@ class Execution:
     def _record(self, t: float) -> None:
         row = self.recorder.row
         row[0] = t
-        for col, vals, i in self._row_src:
-            row[col] = vals[i]
+        if self._rec_idx is not None:
+            row[1:] = self._outputs[self._rec_idx]
+        else:
+            for col, vals, i in self._row_src:
+                row[col] = vals[i]
         self.recorder.commit()
 
     def _check_finite(self, t: float) -> None:
@@ -409,6 +445,7 @@ class Execution:
         every = st.record_every
         failure: str | None = None
         k = 0
+        loop0 = None
         self._next_event = 0
         wall0 = time.perf_counter()
         # a non-finite signal is reported by name (_check_finite), not warned about
@@ -423,12 +460,15 @@ class Execution:
                 self._exchange_all()
             self._check_finite(t0)
             self._record(t0)
+            loop0 = time.perf_counter()
             rts = list(self.rt.values())
             multirate = any(r.rate > 1 for r in rts)
             gs = st.algorithm == "gauss-seidel"
             nonft = [r for r in rts if not r.ft]
             progress = _Progress(n) if st.progress else None
-            for k in range(n):
+            if not multirate and not gs and not self.loops:
+                k = self._jacobi_loop(t0, h, n, every, progress)
+            for k in range(k, n):
                 t = t0 + k * h
                 if self.events and self._next_event < len(self.events):
                     if self._apply_events(t):
@@ -465,7 +505,9 @@ class Execution:
             failure = f"interrupted at t = {t0 + k * h:.9g} s"
         finally:
             np.seterr(**saved_err)
-            wall = time.perf_counter() - wall0
+            end = time.perf_counter()
+            wall = end - wall0
+            loop = end - loop0 if loop0 is not None else 0.0
             for r in self.rt.values():
                 r.comp.terminate()
             data = self.recorder.close(metadata={**self.metadata, "failure": failure,
@@ -473,7 +515,8 @@ class Execution:
             self.close()
         res = CosimResult(
             names=self.recorder.names, units=self.recorder.units, data=data, wall_time=wall,
-            stats={"steps": k, "algorithm": st.algorithm, "step": h,
+            stats={"steps": k, "algorithm": st.algorithm, "step": h, "loop_s": loop,
+                   "initialization_s": wall - loop,
                    "feedthrough_order": [r.name for r in self.ft_order]},
             failure=failure, metadata=self.metadata,
             paths={"csv": self.recorder.csv_path, "npz": self.recorder.npz_path}
@@ -482,6 +525,58 @@ class Execution:
         if failure is not None:
             raise SimulationError(failure, res)
         return res
+
+    def _jacobi_loop(self, t0: float, h: float, n: int, every: int, progress: Any) -> int:
+        """Jacobi with every component at the macro rate: the loop with raw
+        FMI calls and nothing looked up per step.  Returns the number of
+        steps done (it hands over early, at an event, to the generic loop)."""
+        nonft = [(r, *r.plan()) for r in self.rt.values() if not r.ft]
+        writes = [(g, w, r) for r, g, w, _, _ in nonft]
+        reads = [(rd, r) for r, _, _, _, rd in nonft if rd is not None]
+        steps = [(r.plan()[2], r) for r in self.rt.values()]
+        ft = [(r, *r.plan()) for r in self.ft_order]
+        outputs = self._outputs
+        isfinite = math.isfinite
+        next_event = (self.events[self._next_event].time
+                      if self._next_event < len(self.events) else math.inf)
+        for k in range(n):
+            t = t0 + k * h
+            if t >= next_event - 1e-9 * h:
+                return k
+            for g, w, r in writes:
+                if g is not None:
+                    g()
+                if w is not None:
+                    st = w()
+                    if st > 1:
+                        raise r.comp.fail(r.comp.call_name("SetReal"), st, t)
+            for s, r in steps:
+                st = s(t, h)
+                if st > 1:
+                    raise r.comp.fail(r.comp.call_name("DoStep"), st, t)
+            t1 = t0 + (k + 1) * h
+            for rd, r in reads:
+                st = rd()
+                if st > 1:
+                    raise r.comp.fail(r.comp.call_name("GetReal"), st, t1)
+            for r, g, w, _, rd in ft:
+                if g is not None:
+                    g()
+                if w is not None:
+                    st = w()
+                    if st > 1:
+                        raise r.comp.fail(r.comp.call_name("SetReal"), st, t1)
+                if rd is not None:
+                    st = rd()
+                    if st > 1:
+                        raise r.comp.fail(r.comp.call_name("GetReal"), st, t1)
+            if not isfinite(outputs.sum()):
+                self._check_finite(t1)
+            if (k + 1) % every == 0 or k + 1 == n:
+                self._record(t1)
+            if progress is not None:
+                progress.update(k + 1)
+        return n
 
     def _gauss_seidel_step(self, due: Sequence[_Runtime], t: float, h: float) -> None:
         """Components step in order, each on the freshest outputs.  A
