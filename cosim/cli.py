@@ -137,6 +137,18 @@ def _cmd_perturb(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from .plots import load_run, plot_comparison
+
+    runs = [load_run(p) for p in args.runs]
+    labels = args.labels or [str(p) for p in args.runs]
+    if len(labels) != len(runs):
+        raise ParameterError(f"--labels: {len(labels)} labels for {len(runs)} runs")
+    path = plot_comparison(runs, labels, args.out)
+    print(f"overlay of {len(runs)} runs: {path}")
+    return 0
+
+
 def _cmd_list(args: argparse.Namespace) -> int:
     from .experiments import TESTS
 
@@ -196,6 +208,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--progress", action="store_true", help="progress bar on stderr")
     run.set_defaults(func=_cmd_run)
 
+    cmp_ = sub.add_parser("compare", help="overlay the errors and forces of saved runs (PNG)",
+                          description="Overlay position error, attitude error angle and force "
+                          "of two or more runs (result.npz files or their folders, from run "
+                          "or reference).")
+    cmp_.add_argument("runs", nargs="+", help="result.npz files or result folders")
+    cmp_.add_argument("--labels", nargs="+", help="legend labels, one per run")
+    cmp_.add_argument("--out", default="results/comparison.png", help="PNG file")
+    cmp_.set_defaults(func=_cmd_compare)
+
     pt = sub.add_parser("perturb", help="print the TEST-4 plant parameters of a seed (TOML)",
                         description="Print the perturbed plant parameters of TEST 4 for a "
                         "seed as a scenario table, to append to a scenario that extends "
@@ -240,7 +261,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except (ParameterError, ScenarioError, SystemStructureError, AlgebraicLoopError,
-            ComponentError) as exc:
+            ComponentError, FileNotFoundError, KeyError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

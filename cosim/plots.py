@@ -44,6 +44,29 @@ class PaperSignals:
         return self
 
 
+def load_run(path: str | Path) -> Any:
+    """The paper signals of a saved run: a co-simulation's or the monolithic
+    reference's ``result.npz`` (or the folder holding it)."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / "result.npz"
+    if not p.exists():
+        raise FileNotFoundError(f"{p}: no such result (give a result.npz or its folder)")
+    d = np.load(p)
+    if "names" in d:
+        from .execution import CosimResult
+
+        res = CosimResult(names=list(d["names"]), units=list(d["units"]), data=d["data"])
+        sig = PaperSignals.from_result(res)
+        if sig.missing:
+            raise KeyError(f"{p}: not recorded: {', '.join(sig.missing)}")
+        return sig
+    sig = PaperSignals()
+    for k in ("t", "r", "quat", "nu", "tau", "e_r", "eta_tilde", "r_d", "q_d"):
+        setattr(sig, k, d[k])
+    return sig
+
+
 _ANGLES = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")
 
 

@@ -216,6 +216,12 @@ def test_cli_run_writes_results_and_plots_and_fails_plainly(fmu_dir, tmp_path, m
     assert cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.5", "--out", str(out)]) == 0
     for name in ("attitude", "velocities", "quaternion", "position_error", "forces"):
         assert (out / f"{name}.png").stat().st_size > 10_000
+    ref = tmp_path / "ref"
+    assert cli(["reference", "TEST3", "--set", "t_end=0.5", "--out", str(ref), "--no-plots"]) == 0
+    png = tmp_path / "cmp.png"
+    assert cli(["compare", str(out), str(ref), "--labels", "cosim", "monolithic",
+                "--out", str(png)]) == 0
+    assert png.stat().st_size > 10_000
     bad = tmp_path / "bad"
     rc = cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.1", "--set", "controller.b=1300",
               "--out", str(bad)])
