@@ -432,9 +432,8 @@ def test_c_host_without_python_runs_the_plant_like_fmpy(fmus, c_host):
 
 
 @needs_gcc
-@pytest.mark.xfail(strict=True, reason="known: after the last FMI call, at exit(), the host "
-                   "aborts in scipy's libgfortran finalizer ('free(): corrupted unsorted "
-                   "chunks') once pythonfmu has finalized an interpreter that ran numba code; "
-                   "with NUMBA_DISABLE_JIT=1 it exits cleanly")
 def test_c_host_exits_cleanly(c_host):
+    """With SciPy installed, numba's version check used to load SciPy's
+    libgfortran, whose finalizer aborted the host at exit; the FMU keeps
+    SciPy out of a foreign host's interpreter."""
     assert c_host.returncode == 0, c_host.stderr
