@@ -173,34 +173,33 @@ class Component:
 
     # -- scalar access (set-up) ------------------------------------------------
 
+    #: fmpy's setter and getter for each variable type, per FMI version
+    ACCESSORS: dict[str, tuple[str, str]] = {}
+
+    def _call(self, what: str, fn: Callable[[], Any], t: float | None = None) -> Any:
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return fn()
+        except FMICallException as exc:
+            raise self.fail(exc.function, exc.status, t) from None
+
     def set_value(self, name: str, value: Any) -> None:
         v = self.variable(name)
+        convert = {"Real": float, "Integer": int, "Boolean": bool}.get(v.type, str)
         try:
-            if v.type == "Real":
-                self._set_real([v.vr], [float(value)])
-            elif v.type == "Integer":
-                self._set_integer([v.vr], [int(value)])
-            elif v.type == "Boolean":
-                self._set_boolean([v.vr], [bool(value)])
-            else:
-                self._set_string([v.vr], [str(value)])
-        except ComponentError:
-            raise
-        except Exception as exc:
+            x = convert(value)
+        except (TypeError, ValueError):
             raise ComponentError(
-                f"component {self.name}: setting {name} = {value!r} failed ({exc})\n  FMU log:\n    "
-                + "\n    ".join(list(self.log)[-10:])
-            ) from None
+                f"component {self.name}: {name} is {v.type}, got {value!r}") from None
+        setter = getattr(self.fmu, self.ACCESSORS[v.type][0])
+        self._call("set", lambda: setter([v.vr], [x]), self.time)
 
     def get_value(self, name: str) -> Any:
         v = self.variable(name)
-        if v.type == "Real":
-            return self._get_real([v.vr])[0]
-        if v.type == "Integer":
-            return self._get_integer([v.vr])[0]
-        if v.type == "Boolean":
-            return self._get_boolean([v.vr])[0]
-        return self._get_string([v.vr])[0]
+        getter = getattr(self.fmu, self.ACCESSORS[v.type][1])
+        x = self._call("get", lambda: getter([v.vr]), self.time)[0]
+        return x.decode() if isinstance(x, bytes) else x
 
     # -- raw calls for the master's loop ------------------------------------------
 
@@ -241,14 +240,6 @@ class Component:
     def read(self, buf: RealBuffer) -> None: ...
     def write(self, buf: RealBuffer) -> None: ...
     def step(self, t: float, h: float) -> None: ...
-    def _set_real(self, vrs, values): ...
-    def _get_real(self, vrs): ...
-    def _set_integer(self, vrs, values): ...
-    def _get_integer(self, vrs): ...
-    def _set_boolean(self, vrs, values): ...
-    def _get_boolean(self, vrs): ...
-    def _set_string(self, vrs, values): ...
-    def _get_string(self, vrs): ...
 
     def terminate(self) -> None:
         if self.fmu is not None:
@@ -329,6 +320,9 @@ _next_env = iter(range(1, 1 << 62))
 
 
 class _FMI2Mixin:
+    ACCESSORS = {"Real": ("setReal", "getReal"), "Integer": ("setInteger", "getInteger"),
+                 "Boolean": ("setBoolean", "getBoolean"), "String": ("setString", "getString")}
+
     def _callbacks(self) -> Any:
         """A copy of the shared callbacks whose environment names this component."""
         from fmpy.fmi2 import fmi2CallbackFunctions
@@ -364,46 +358,12 @@ class _FMI2Mixin:
         if st > 1:
             raise self.fail("fmi2SetReal", st, self.time)
 
-    def _call(self, what: str, fn: Callable[[], Any], t: float | None = None) -> Any:
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return fn()
-        except FMICallException as exc:
-            raise self.fail(exc.function, exc.status, t) from None
-
     def setup(self, t0: float, t_end: float) -> None:
         self.time = t0
         self._call("setup", lambda: self.fmu.setupExperiment(startTime=t0, stopTime=t_end), t0)
 
     def enter_initialization(self) -> None:
         self._call("enter", self.fmu.enterInitializationMode, self.time)
-
-    def _set_real(self, vrs, values):
-        self._call("set", lambda: self.fmu.setReal(list(vrs), list(values)), self.time)
-
-    def _get_real(self, vrs):
-        return self._call("get", lambda: self.fmu.getReal(list(vrs)), self.time)
-
-    def _set_integer(self, vrs, values):
-        self._call("set", lambda: self.fmu.setInteger(list(vrs), list(values)), self.time)
-
-    def _get_integer(self, vrs):
-        return self._call("get", lambda: self.fmu.getInteger(list(vrs)), self.time)
-
-    def _set_boolean(self, vrs, values):
-        self._call("set", lambda: self.fmu.setBoolean(list(vrs), list(values)), self.time)
-
-    def _get_boolean(self, vrs):
-        return self._call("get", lambda: self.fmu.getBoolean(list(vrs)), self.time)
-
-    def _set_string(self, vrs, values):
-        self._call("set", lambda: self.fmu.setString(list(vrs), list(values)),
-                   self.time)
-
-    def _get_string(self, vrs):
-        return self._call("get", lambda: [s.decode() if isinstance(s, bytes) else s for s in self.fmu.getString(list(vrs))],
-                          self.time)
 
 
 class FMI2CoSimulation(_FMI2Mixin, Component):
@@ -480,13 +440,15 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
         self._f_time = f["fmi2SetTime"]
         self._f_setx = f["fmi2SetContinuousStates"]
         self._f_der = f["fmi2GetDerivatives"]
+        self._allocate_states()
+
+    def _allocate_states(self) -> None:
         self._x = (ctypes.c_double * max(self.nx, 1))()
         self._dx = (ctypes.c_double * max(self.nx, 1))()
         self.x = np.ctypeslib.as_array(self._x)[:self.nx]
         self._dxv = np.ctypeslib.as_array(self._dx)[:self.nx]
         self._K = np.zeros((self.tab.n_stages, self.nx))
-        self._y_new = (ctypes.c_double * max(self.nx, 1))()
-        self._y_new_v = np.ctypeslib.as_array(self._y_new)[:self.nx]
+        self._y_new_v = np.zeros(self.nx)
 
     def exit_initialization(self) -> None:
         self._call("exit", self.fmu.exitInitializationMode, self.time)
@@ -538,6 +500,9 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
 
 
 class _FMI3Mixin:
+    ACCESSORS = {"Real": ("setFloat64", "getFloat64"), "Integer": ("setInt32", "getInt32"),
+                 "Boolean": ("setBoolean", "getBoolean"), "String": ("setString", "getString")}
+
     def _logger(self) -> Callable:
         def log(env, status, category, message):
             self._log_message(status, category, message)
@@ -565,14 +530,6 @@ class _FMI3Mixin:
         if st > 1:
             raise self.fail("fmi3SetFloat64", st, self.time)
 
-    def _call(self, what: str, fn: Callable[[], Any], t: float | None = None) -> Any:
-        from fmpy.fmi1 import FMICallException
-
-        try:
-            return fn()
-        except FMICallException as exc:
-            raise self.fail(exc.function, exc.status, t) from None
-
     def setup(self, t0: float, t_end: float) -> None:
         self.time = t0
         self._t_end = t_end
@@ -580,32 +537,6 @@ class _FMI3Mixin:
     def enter_initialization(self) -> None:
         self._call("enter", lambda: self.fmu.enterInitializationMode(
             startTime=self.time, stopTime=self._t_end), self.time)
-
-    def _set_real(self, vrs, values):
-        self._call("set", lambda: self.fmu.setFloat64(list(vrs), list(values)), self.time)
-
-    def _get_real(self, vrs):
-        return self._call("get", lambda: self.fmu.getFloat64(list(vrs)), self.time)
-
-    def _set_integer(self, vrs, values):
-        self._call("set", lambda: self.fmu.setInt32(list(vrs), list(values)), self.time)
-
-    def _get_integer(self, vrs):
-        return self._call("get", lambda: self.fmu.getInt32(list(vrs)), self.time)
-
-    def _set_boolean(self, vrs, values):
-        self._call("set", lambda: self.fmu.setBoolean(list(vrs), list(values)), self.time)
-
-    def _get_boolean(self, vrs):
-        return self._call("get", lambda: self.fmu.getBoolean(list(vrs)), self.time)
-
-    def _set_string(self, vrs, values):
-        self._call("set", lambda: self.fmu.setString(list(vrs), list(values)),
-                   self.time)
-
-    def _get_string(self, vrs):
-        return self._call("get", lambda: [s.decode() if isinstance(s, bytes) else s for s in self.fmu.getString(list(vrs))],
-                          self.time)
 
 
 class FMI3CoSimulation(_FMI3Mixin, Component):
@@ -663,13 +594,7 @@ class FMI3ModelExchange(_FMI3Mixin, FMI2ModelExchange):
         self._f_time = f["fmi3SetTime"]
         self._f_setx = f["fmi3SetContinuousStates"]
         self._f_der = f["fmi3GetContinuousStateDerivatives"]
-        self._x = (ctypes.c_double * max(self.nx, 1))()
-        self._dx = (ctypes.c_double * max(self.nx, 1))()
-        self.x = np.ctypeslib.as_array(self._x)[:self.nx]
-        self._dxv = np.ctypeslib.as_array(self._dx)[:self.nx]
-        self._K = np.zeros((self.tab.n_stages, self.nx))
-        self._y_new = (ctypes.c_double * max(self.nx, 1))()
-        self._y_new_v = np.ctypeslib.as_array(self._y_new)[:self.nx]
+        self._allocate_states()
 
     def _settle_discrete_states(self) -> None:
         while True:
