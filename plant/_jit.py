@@ -1,14 +1,18 @@
 """Optional compilation with numba.
 
 Every numerical kernel of the project is written in the subset of Python and
-NumPy that numba compiles.  ``njit`` compiles it (with an on-disk cache, so a
-second process does not pay the compile time again) when numba is importable
+NumPy that numba compiles.  ``njit`` compiles it (with an on-disk cache keyed
+on the kernels' sources, so a second process does not pay the compile time
+again and an edited source is never served stale) when numba is importable
 and leaves the plain Python function otherwise; ``NUMBA_DISABLE_JIT=1`` gives
 the plain functions even where numba is installed.  The plain function is
 always reachable as ``py_func(f)``.
 """
 from __future__ import annotations
 
+import hashlib
+import os
+from pathlib import Path
 from typing import Any, Callable
 
 try:
@@ -17,6 +21,39 @@ except ImportError:  # numba is optional: the same functions run uncompiled
     _numba = None
 
 HAVE_NUMBA = _numba is not None and not getattr(_numba.config, "DISABLE_JIT", False)
+
+#: packages whose compiled functions call one another across files
+KERNEL_PACKAGES = ("plant", "controller")
+
+
+def kernel_cache_dir() -> str | None:
+    """Where the compiled kernels are cached: a folder named by a hash of the
+    sources of :data:`KERNEL_PACKAGES`.
+
+    numba checks only the file of the function it loads: a kernel inlining
+    ``plant.dynamics`` would load stale machine code after that file changed.
+    Keying the whole cache on the sources rules that out.  ``$AUV_NUMBA_CACHE``
+    (else ``$XDG_CACHE_HOME`` or ``~/.cache``) holds the folders; None (numba's
+    own default, beside the sources) if none can be written.
+    """
+    root = Path(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for pkg in KERNEL_PACKAGES:
+        for f in sorted((root / pkg).glob("*.py")):
+            h.update(f"{pkg}/{f.name}\n".encode())
+            h.update(f.read_bytes())
+    base = os.environ.get("AUV_NUMBA_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
+        "auv2sm-numba")
+    path = os.path.join(base, h.hexdigest()[:16])
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    return path if os.access(path, os.W_OK) else None
+
+
+_CACHE_DIR = kernel_cache_dir() if _numba is not None else None
 
 
 def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
@@ -35,7 +72,14 @@ def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
         kw: dict[str, Any] = {"cache": True}
         if inline:
             kw["inline"] = "always"
-        return _numba.njit(**kw)(f)
+        # the cache location is fixed when the function is decorated
+        saved = _numba.config.CACHE_DIR
+        if _CACHE_DIR is not None:
+            _numba.config.CACHE_DIR = _CACHE_DIR
+        try:
+            return _numba.njit(**kw)(f)
+        finally:
+            _numba.config.CACHE_DIR = saved
 
     return wrap(fn) if fn is not None else wrap
 

@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._jit import njit
-from .quaternion import Rquat, Uquat, cross, skew
+from .quaternion import qmul, rotation_entries, skew
 
 Vec = NDArray[np.float64]
 
@@ -64,33 +64,84 @@ def damping(DL: Vec, DQ: Vec, nu: Vec) -> Vec:
 def gvect(W: float, B: float, rG: Vec, rB: Vec, q: Vec) -> Vec:
     """Restoring forces and moments, eq. (17):
     ``g(q) = [-(W - B) c ; c x (W rG - B rB)]`` with ``c = R(q)^T e3``."""
-    R = Rquat(q)
-    c = R[2, :].copy()  # R^T e3 is the third row of R
-    m = W * rG - B * rB
     g = np.empty(6)
-    g[0:3] = -(W - B) * c
-    g[3:6] = cross(c, m)
+    g[0], g[1], g[2], g[3], g[4], g[5] = restoring_force(W, B, rG, rB, q)
     return g
+
+
+@njit
+def coriolis_force(M: Vec, nu: Vec):
+    """``C(nu) nu`` of eq. (13) without forming the matrix, as a tuple:
+    with ``[a; b] = M nu``, ``C(nu) nu = -[a x nu2 ; a x nu1 + b x nu2]``."""
+    a0 = a1 = a2 = b0 = b1 = b2 = 0.0
+    for j in range(6):
+        a0 += M[0, j] * nu[j]
+        a1 += M[1, j] * nu[j]
+        a2 += M[2, j] * nu[j]
+        b0 += M[3, j] * nu[j]
+        b1 += M[4, j] * nu[j]
+        b2 += M[5, j] * nu[j]
+    u, v, w, p, q, r = nu[0], nu[1], nu[2], nu[3], nu[4], nu[5]
+    return (a2 * q - a1 * r, a0 * r - a2 * p, a1 * p - a0 * q,
+            a2 * v - a1 * w + b2 * q - b1 * r,
+            a0 * w - a2 * u + b0 * r - b2 * p,
+            a1 * u - a0 * v + b1 * p - b0 * q)
+
+
+@njit
+def restoring_force(W: float, B: float, rG: Vec, rB: Vec, q: Vec):
+    """``g(q)`` of eq. (17) as a tuple: ``[-(W - B) c ; c x (W rG - B rB)]``,
+    ``c = R(q)^T e3`` (the third row of ``R``)."""
+    e = rotation_entries(q)
+    c0, c1, c2 = e[6], e[7], e[8]
+    m0 = W * rG[0] - B * rB[0]
+    m1 = W * rG[1] - B * rB[1]
+    m2 = W * rG[2] - B * rB[2]
+    wb = W - B
+    return (-wb * c0, -wb * c1, -wb * c2,
+            c1 * m2 - c2 * m1, c2 * m0 - c0 * m2, c0 * m1 - c1 * m0)
+
+
+@njit
+def body_acceleration_into(q: Vec, nu: Vec, force: Vec, p: Vec, out: Vec) -> None:
+    """``out = M^-1 (force - C(nu) nu - D(nu) nu - g(q))``, eq. (10)
+    (``force = tau + delta``), without allocating: the integrators' path."""
+    M = p[_M:_M + 36].reshape((6, 6))
+    cn = coriolis_force(M, nu)
+    g = restoring_force(p[_W], p[_B], p[_RG:_RG + 3], p[_RB:_RB + 3], q)
+    f0 = force[0] - cn[0] - (p[_DL] + p[_DQ] * abs(nu[0])) * nu[0] - g[0]
+    f1 = force[1] - cn[1] - (p[_DL + 1] + p[_DQ + 1] * abs(nu[1])) * nu[1] - g[1]
+    f2 = force[2] - cn[2] - (p[_DL + 2] + p[_DQ + 2] * abs(nu[2])) * nu[2] - g[2]
+    f3 = force[3] - cn[3] - (p[_DL + 3] + p[_DQ + 3] * abs(nu[3])) * nu[3] - g[3]
+    f4 = force[4] - cn[4] - (p[_DL + 4] + p[_DQ + 4] * abs(nu[4])) * nu[4] - g[4]
+    f5 = force[5] - cn[5] - (p[_DL + 5] + p[_DQ + 5] * abs(nu[5])) * nu[5] - g[5]
+    for i in range(6):
+        k = _MINV + 6 * i
+        out[i] = (p[k] * f0 + p[k + 1] * f1 + p[k + 2] * f2 + p[k + 3] * f3
+                  + p[k + 4] * f4 + p[k + 5] * f5)
 
 
 @njit
 def body_acceleration(q: Vec, nu: Vec, force: Vec, p: Vec) -> Vec:
     """``nu_dot = M^-1 (force - C(nu) nu - D(nu) nu - g(q))``, eq. (10);
     ``force = tau + delta``."""
-    M = p[_M:_M + 36].reshape((6, 6))
-    Minv = p[_MINV:_MINV + 36].reshape((6, 6))
-    C = m2c(M, nu)
-    rhs = force - matvec(C, nu) - damping(p[_DL:_DL + 6], p[_DQ:_DQ + 6], nu) * nu
-    rhs -= gvect(p[_W], p[_B], p[_RG:_RG + 3], p[_RB:_RB + 3], q)
-    return matvec(Minv, rhs)
+    out = np.empty(6)
+    body_acceleration_into(q, nu, force, p, out)
+    return out
 
 
 @njit
 def kinematics(q: Vec, nu: Vec, out: Vec) -> None:
-    """``r_dot = R(q) nu1`` and ``q_dot = 1/2 U(q) nu2``, eqs. (5)-(9), into
-    ``out[0:3]`` and ``out[3:7]``."""
-    out[0:3] = matvec(Rquat(q), nu[0:3])
-    out[3:7] = 0.5 * matvec(Uquat(q), nu[3:6])
+    """``r_dot = R(q) nu1`` and ``q_dot = 1/2 U(q) nu2 = 1/2 q (x) [0; nu2]``,
+    eqs. (5)-(9), into ``out[0:3]`` and ``out[3:7]``."""
+    e = rotation_entries(q)
+    u, v, w = nu[0], nu[1], nu[2]
+    out[0] = e[0] * u + e[1] * v + e[2] * w
+    out[1] = e[3] * u + e[4] * v + e[5] * w
+    out[2] = e[6] * u + e[7] * v + e[8] * w
+    d = qmul(q[0], q[1], q[2], q[3], 0.0, nu[3], nu[4], nu[5])
+    for i in range(4):
+        out[3 + i] = 0.5 * d[i]
 
 
 @njit
@@ -99,7 +150,10 @@ def plant_rhs(t: float, y: Vec, u: Vec, p: Vec, out: Vec) -> None:
     q = y[3:7]
     nu = y[7:13]
     kinematics(q, nu, out)
-    out[7:13] = body_acceleration(q, nu, u[0:6] + u[6:12], p)
+    force = np.empty(6)
+    for i in range(6):
+        force[i] = u[i] + u[6 + i]
+    body_acceleration_into(q, nu, force, p, out[7:13])
 
 
 @njit
@@ -110,9 +164,18 @@ def actuator_rhs(t: float, y: Vec, u: Vec, p: Vec, out: Vec) -> None:
 
 
 @njit
-def disturbance(t: float, d: Vec) -> Vec:
+def disturbance_at(t: float, d: Vec, i: int) -> float:
     """``delta_i(t) = A_i (1 - cos(omega_i t))`` with ``d = [A (6), omega (6)]``."""
-    return d[0:6] * (1.0 - np.cos(d[6:12] * t))
+    return d[i] * (1.0 - np.cos(d[6 + i] * t))
+
+
+@njit
+def disturbance(t: float, d: Vec) -> Vec:
+    """The disturbance vector ``delta(t)`` (6), see :func:`disturbance_at`."""
+    out = np.empty(6)
+    for i in range(6):
+        out[i] = disturbance_at(t, d, i)
+    return out
 
 
 @njit
@@ -124,7 +187,10 @@ def closed_rhs(t: float, y: Vec, u: Vec, p: Vec, out: Vec) -> None:
     nu = y[7:13]
     tau = y[13:19]
     kinematics(q, nu, out)
-    force = tau + disturbance(t, p[NV + 6:NV + 18])
-    out[7:13] = body_acceleration(q, nu, force, p[0:NV])
+    dist = p[NV + 6:NV + 18]
+    force = np.empty(6)
+    for i in range(6):
+        force[i] = tau[i] + disturbance_at(t, dist, i)
+    body_acceleration_into(q, nu, force, p[0:NV], out[7:13])
     for i in range(6):
         out[13 + i] = p[NV + i] * tau[i] + u[i]

@@ -38,16 +38,21 @@ def cross(a: Vec, b: Vec) -> Vec:
 
 
 @njit
+def qmul(a0, a1, a2, a3, b0, b1, b2, b3):
+    """Quaternion product (22) on components, as a tuple (no allocation):
+    ``a (x) b = [a0 b0 - a.b ; a0 b + b0 a + a x b]``."""
+    return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
+            a0 * b1 + b0 * a1 + a2 * b3 - a3 * b2,
+            a0 * b2 + b0 * a2 + a3 * b1 - a1 * b3,
+            a0 * b3 + b0 * a3 + a1 * b2 - a2 * b1)
+
+
+@njit
 def quat_product(q1: Vec, q2: Vec) -> Vec:
     """Quaternion product, eq. (22):
     ``q1 (x) q2 = [eta1 eta2 - eps1.eps2 ; eta1 eps2 + eta2 eps1 + eps1 x eps2]``."""
     out = np.empty(4)
-    e1, x1, y1, z1 = q1[0], q1[1], q1[2], q1[3]
-    e2, x2, y2, z2 = q2[0], q2[1], q2[2], q2[3]
-    out[0] = e1 * e2 - x1 * x2 - y1 * y2 - z1 * z2
-    out[1] = e1 * x2 + e2 * x1 + y1 * z2 - z1 * y2
-    out[2] = e1 * y2 + e2 * y1 + z1 * x2 - x1 * z2
-    out[3] = e1 * z2 + e2 * z1 + x1 * y2 - y1 * x2
+    out[0], out[1], out[2], out[3] = qmul(q1[0], q1[1], q1[2], q1[3], q2[0], q2[1], q2[2], q2[3])
     return out
 
 
@@ -63,20 +68,24 @@ def quat_conj(q: Vec) -> Vec:
 
 
 @njit
+def rotation_entries(q: Vec):
+    """The entries of ``R(q) = I + 2 eta S(eps) + 2 S(eps)^2``, eq. (6), row
+    by row, as a tuple (no allocation)."""
+    eta, e1, e2, e3 = q[0], q[1], q[2], q[3]
+    return (1.0 - 2.0 * (e2 * e2 + e3 * e3), 2.0 * (e1 * e2 - e3 * eta), 2.0 * (e1 * e3 + e2 * eta),
+            2.0 * (e1 * e2 + e3 * eta), 1.0 - 2.0 * (e1 * e1 + e3 * e3), 2.0 * (e2 * e3 - e1 * eta),
+            2.0 * (e1 * e3 - e2 * eta), 2.0 * (e2 * e3 + e1 * eta), 1.0 - 2.0 * (e1 * e1 + e2 * e2))
+
+
+@njit
 def Rquat(q: Vec) -> Vec:
     """Rotation matrix body -> inertial, eq. (6):
     ``R(q) = I + 2 eta S(eps) + 2 S(eps)^2``."""
-    eta, e1, e2, e3 = q[0], q[1], q[2], q[3]
+    e = rotation_entries(q)
     R = np.empty((3, 3))
-    R[0, 0] = 1.0 - 2.0 * (e2 * e2 + e3 * e3)
-    R[0, 1] = 2.0 * (e1 * e2 - e3 * eta)
-    R[0, 2] = 2.0 * (e1 * e3 + e2 * eta)
-    R[1, 0] = 2.0 * (e1 * e2 + e3 * eta)
-    R[1, 1] = 1.0 - 2.0 * (e1 * e1 + e3 * e3)
-    R[1, 2] = 2.0 * (e2 * e3 - e1 * eta)
-    R[2, 0] = 2.0 * (e1 * e3 - e2 * eta)
-    R[2, 1] = 2.0 * (e2 * e3 + e1 * eta)
-    R[2, 2] = 1.0 - 2.0 * (e1 * e1 + e2 * e2)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = e[3 * i + j]
     return R
 
 

@@ -74,3 +74,32 @@ def test_the_stepper_runs_uncompiled_on_a_python_right_hand_side():
         step(fun, 0.01 * k, y, 0.01, None, None, tab.A, tab.B, tab.C, K, y_new)
         y[:] = y_new
     assert abs(y[0] - np.exp(-1.0)) < 1e-9
+
+
+def test_kernel_cache_is_keyed_on_the_sources(tmp_path):
+    """numba re-validates only the file of the function it loads; the cache
+    folder must change when any kernel source changes, so that a kernel that
+    inlined an edited function is recompiled, not served stale."""
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    for pkg in ("plant", "controller"):
+        shutil.copytree(root / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
+    code = "import plant._jit as j; print(j.kernel_cache_dir())"
+    env = {"AUV_NUMBA_CACHE": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
+
+    def cache_dir() -> str:
+        return subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, check=True,
+                              capture_output=True, text=True).stdout.strip()
+
+    first = cache_dir()
+    dyn = tmp_path / "plant" / "dynamics.py"
+    original = dyn.read_text()
+    dyn.write_text(original + "\n# edited\n")
+    edited = cache_dir()
+    dyn.write_text(original)
+    assert first != edited and cache_dir() == first
+    assert first.startswith(str(tmp_path / "cache"))

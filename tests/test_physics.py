@@ -97,3 +97,18 @@ def test_body_acceleration_solves_the_equation_of_motion(rng):
         D = np.diag(v.DL + v.DQ * np.abs(nu))
         residual = v.M @ nudot + m2c(v.M, nu) @ nu + D @ nu + gvect(v.W, v.B, v.rG, v.rB, q) - f
         assert np.max(np.abs(residual)) < 1e-10
+
+
+def test_matrix_free_forms_equal_the_matrices(rng):
+    """The integrators use C(nu) nu and R(q) nu1 without forming matrices;
+    they must equal m2c(M, nu) @ nu and Rquat(q) @ nu1, and q_dot = 1/2 U(q) w."""
+    from plant.dynamics import coriolis_force, kinematics
+
+    M = VehicleParameters().M
+    for _ in range(50):
+        nu, q = rng.normal(size=6), random_quat(rng)
+        assert np.allclose(coriolis_force(M, nu), m2c(M, nu) @ nu, rtol=1e-13, atol=1e-12)
+        out = np.empty(7)
+        kinematics(q, nu, out)
+        assert np.allclose(out[0:3], Rquat(q) @ nu[0:3], atol=1e-14)
+        assert np.allclose(out[3:7], 0.5 * Uquat(q) @ nu[3:6], atol=1e-14)
