@@ -235,6 +235,8 @@ _DELEGATED = {
     "build-fmus": "build the five FMUs into build/fmus (see build-fmus --help)",
     "fmu-benchmark": "call cost of each FMU through fmpy (see fmu-benchmark --help)",
     "hostenv": "environment a non-Python FMI host needs (LD_PRELOAD, PYTHONHOME, PYTHONPATH)",
+    "ssp": "SSP 1.0: export a scenario as .ssp, validate, run an .ssp, benchmark against fmpy "
+           "(see ssp --help)",
 }
 
 
@@ -243,6 +245,8 @@ def _delegate(name: str, rest: Sequence[str]) -> int:
         from fmus.build import main as m
     elif name == "fmu-benchmark":
         from fmus.benchmark import main as m
+    elif name == "ssp":
+        from .ssp_cli import main as m
     else:
         from fmus.hostenv import main as m
     return int(m(list(rest)) or 0)

@@ -89,6 +89,14 @@ def load_scenario(path: str | Path | None = None, text: str | None = None,
         raise ScenarioError(f"{_where(p, None)}: TOML syntax error: {exc}") from None
     base = p.parent if p is not None else Path.cwd()
     doc = _resolve_extends(doc, base, p, text, seen=set())
+    if "ssp" in doc:
+        from .ssp import SSPError, ssp_document
+
+        try:
+            doc = _merge(ssp_document(base / str(doc.pop("ssp"))), doc)
+        except SSPError as exc:
+            line = _line_of(text, r"^\s*ssp\s*=")
+            raise ScenarioError(f"{_where(p, line)}: {exc}") from None
     known = {"description", "connections", "experiment", "components", "events", "plot"}
     for k in doc:
         if k not in known:
@@ -171,6 +179,8 @@ def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
         raise ScenarioError(f"{parent_path}: TOML syntax error: {exc}") from None
     parent = _resolve_extends(parent, parent_path.parent, parent_path, ptext,
                               seen | {parent_path})
+    if isinstance(parent.get("ssp"), str):  # relative to the parent's folder
+        parent["ssp"] = str(parent_path.parent / parent["ssp"])
     for comp in parent.get("components", {}).values():
         # an FMU path in the parent is relative to the parent's folder
         ref = comp.get("fmu")
