@@ -9,7 +9,7 @@ import pytest
 from lxml import etree
 
 from cosim.execution import Execution
-from cosim.scenario import apply_overrides, load_scenario
+from cosim.scenario import ScenarioError, apply_overrides, load_scenario
 from cosim.ssp import SSD_NAME, SSV_NAME, SSPError, export_ssp, load_ssp, schema_errors, \
     validate_ssp
 
@@ -353,3 +353,20 @@ def test_ssp_command_exports_validates_and_reports_bad_input(fmu_dir, exported, 
     doc = ssp_document(out)
     assert doc["experiment"]["stop"] == 0.01 and len(doc["connections"]) == 44
     assert Path(doc["components"]["plant"]["fmu"]).is_file()
+
+
+def test_scenario_file_refers_to_an_ssp_and_adds_settings_on_top(exported, tmp_path):
+    path, _ = exported
+    top = tmp_path / "on_top.toml"
+    top.write_text(f'ssp = "{path}"\n[experiment]\nstop = 0.02\n'
+                   '[components.controller.parameters]\na = 1500.0\n')
+    sc = load_scenario(top)
+    assert sc.settings.stop == 0.02
+    assert {c.name: c for c in sc.components}["controller"].parameters["a"] == 1500.0
+    res = run(sc)
+    assert res.t[-1] == pytest.approx(0.02)
+    assert np.max(np.abs(res["controller.cmd"])) == pytest.approx(2500.0)  # a + b
+    missing = tmp_path / "missing.toml"
+    missing.write_text('ssp = "nowhere.ssp"\n')
+    with pytest.raises(ScenarioError, match=r"missing.toml:1: .*nowhere.ssp"):
+        load_scenario(missing)
