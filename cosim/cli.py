@@ -235,6 +235,9 @@ _DELEGATED = {
     "build-fmus": "build the five FMUs into build/fmus (see build-fmus --help)",
     "fmu-benchmark": "call cost of each FMU through fmpy (see fmu-benchmark --help)",
     "hostenv": "environment a non-Python FMI host needs (LD_PRELOAD, PYTHONHOME, PYTHONPATH)",
+    "study": "step-size / integrator / coupling studies with orders and plots (see study --help)",
+    "compare-laws": "2-SM vs first-order and boundary-layer SMC on a TEST (see compare-laws --help)",
+    "campaign": "Monte-Carlo TEST 4 in parallel or on Dask, resumable (see campaign --help)",
     "ssp": "SSP 1.0: export a scenario as .ssp, validate, run an .ssp, benchmark against fmpy "
            "(see ssp --help)",
 }
@@ -245,6 +248,12 @@ def _delegate(name: str, rest: Sequence[str]) -> int:
         from fmus.build import main as m
     elif name == "fmu-benchmark":
         from fmus.benchmark import main as m
+    elif name == "study":
+        from .study import main as m
+    elif name == "compare-laws":
+        from .controllers import main as m
+    elif name == "campaign":
+        from .campaign import main as m
     elif name == "ssp":
         from .ssp_cli import main as m
     else:

@@ -1,0 +1,274 @@
+"""Figures of merit of one closed-loop run, for monolithic and co-simulation results.
+
+:func:`run_metrics` turns a :class:`cosim.monolithic.SimulationResult` or a
+:class:`cosim.execution.CosimResult` into one flat row: tracking errors over a
+transient and a steady window, reaching time and sliding accuracy of the
+sliding vector (48), control effort, chattering, the error against a
+reference solution, wall time and FMU calls.  :func:`write_table` writes rows
+as CSV and as a Markdown table.
+
+Definitions (``e_r = r - r_d``, ``theta~ = 2 acos|eta~|`` the attitude error
+angle of (28), ``[t0, t1]`` a window):
+
+- ``RMS = sqrt(1/(t1-t0) int |e|^2 dt)``, ``IAE = int |e| dt``, ``peak = sup |e|``
+  (trapezoidal rule on the recorded samples);
+- reaching time ``t_r``: the first recorded time after which
+  ``max_i |sigma_i| < tol`` holds until the end (the last exit from the band;
+  ``sigma(0) = 0`` in the TESTs, so "the first time below tol" would be 0);
+- sliding accuracy: ``sup_{t >= t_r} max_i |sigma_i|`` and the same over the
+  steady window (the 2-SM estimate is ``O(Ts^2)``);
+- control effort ``int |tau|^2 dt``; chattering ``TV_i = sum_k |tau_i(t_k+1) - tau_i(t_k)|``
+  per channel (sampled at the recording interval) and the largest jump
+  ``max_k |tau(t_k+1) - tau(t_k)|``, which stays ``O(a Ts)`` for a continuous
+  force and ``O(K)`` for a switching one;
+- reference error: ``max_t |r(t) - r_ref(t)|`` and the attitude difference
+  ``max_t`` of the angle of ``conj(q_ref) (x) q`` on the run's recorded times (the
+  reference is interpolated linearly; record both on the same grid).
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+Arr = NDArray[np.float64]
+
+#: co-simulation signal names of the quantities the metrics need
+COSIM_SIGNALS = {
+    "r": "plant.r", "quat": "plant.quat", "nu": "plant.nu", "tau": "actuator.tau",
+    "sigma": "controller.sigma", "e_r": "controller.e_r", "eta_tilde": "controller.eta_tilde",
+}
+
+TRANSIENT = (0.0, 5.0)
+STEADY = (10.0, 20.0)
+
+
+class MetricsError(ValueError):
+    """A result that lacks what a metric needs."""
+
+
+@dataclass
+class Signals:
+    """The time series the metrics use; a missing one is ``None``."""
+
+    t: Arr
+    r: Arr | None = None
+    quat: Arr | None = None
+    tau: Arr | None = None
+    sigma: Arr | None = None
+    e_r: Arr | None = None
+    eta_tilde: Arr | None = None
+    wall_time: float = float("nan")
+    fmu_calls: int | None = None
+    steps: int | None = None
+    kind: str = "monolithic"
+
+
+def signals_of(res: Any, names: Mapping[str, str] | None = None) -> Signals:
+    """The signals of a monolithic or a co-simulation result.
+
+    A co-simulation result is read by the names of :data:`COSIM_SIGNALS`
+    (``names`` maps other ones); signals that were not recorded are ``None``.
+    """
+    if isinstance(res, Signals):
+        return res
+    stats = dict(getattr(res, "stats", {}) or {})
+    if hasattr(res, "names") and hasattr(res, "data"):
+        mapping = {**COSIM_SIGNALS, **(names or {})}
+        got: dict[str, Arr | None] = {}
+        for key, sig in mapping.items():
+            try:
+                v = np.asarray(res[sig], dtype=float)
+            except KeyError:
+                v = None
+            if v is not None and key == "eta_tilde":
+                v = v.reshape(-1)
+            got[key] = v
+        return Signals(t=np.asarray(res.t, float), r=got["r"], quat=got["quat"], tau=got["tau"],
+                       sigma=got["sigma"], e_r=got["e_r"], eta_tilde=got["eta_tilde"],
+                       wall_time=float(res.wall_time), fmu_calls=stats.get("fmu_calls"),
+                       steps=stats.get("steps"), kind="co-simulation")
+    for attr in ("t", "r", "quat"):
+        if not hasattr(res, attr):
+            raise MetricsError(
+                f"result of type {type(res).__name__} has no {attr!r}: pass a SimulationResult, "
+                f"a CosimResult or a cosim.metrics.Signals")
+    return Signals(t=np.asarray(res.t, float), r=res.r, quat=res.quat,
+                   tau=getattr(res, "tau", None), sigma=getattr(res, "sigma", None),
+                   e_r=getattr(res, "e_r", None), eta_tilde=getattr(res, "eta_tilde", None),
+                   wall_time=float(getattr(res, "wall_time", float("nan"))),
+                   fmu_calls=None, steps=stats.get("steps"), kind="monolithic")
+
+
+def attitude_error_angle(eta_tilde: Arr) -> Arr:
+    """``theta~ = 2 acos|eta~|`` (rad), the rotation between ``q`` and ``q_d``, eq. (28)."""
+    return 2.0 * np.arccos(np.clip(np.abs(eta_tilde), 0.0, 1.0))
+
+
+def rotation_angle(qa: Arr, qb: Arr) -> Arr:
+    """Angle (rad) of the rotation ``conj(qa) (x) qb``, eq. (22), row by row:
+    ``2 atan2(|vec|, |scalar|)``, accurate for small angles (unlike ``acos``)
+    and insensitive to the norms and signs of the quaternions."""
+    a0, av = qa[:, :1], qa[:, 1:]
+    b0, bv = qb[:, :1], qb[:, 1:]
+    scalar = np.abs(a0[:, 0] * b0[:, 0] + np.sum(av * bv, axis=1))
+    vec = a0 * bv - b0 * av - np.cross(av, bv)
+    return 2.0 * np.arctan2(np.linalg.norm(vec, axis=1), scalar)
+
+
+def _mask(t: Arr, window: tuple[float, float]) -> NDArray[np.bool_]:
+    eps = 1e-9 * max(1.0, abs(window[1]))
+    return (t >= window[0] - eps) & (t <= window[1] + eps)
+
+
+def window_stats(t: Arr, e: Arr, window: tuple[float, float]) -> dict[str, float]:
+    """RMS, IAE and peak of the scalar error ``e(t)`` over ``window``
+    (trapezoidal rule); NaN when the window holds fewer than two samples."""
+    w = _mask(t, window)
+    if w.sum() < 2:
+        return {"rms": math.nan, "iae": math.nan, "peak": math.nan}
+    tw, ew = t[w], np.abs(e[w])
+    span = tw[-1] - tw[0]
+    return {
+        "rms": float(np.sqrt(np.trapezoid(ew ** 2, tw) / span)),
+        "iae": float(np.trapezoid(ew, tw)),
+        "peak": float(ew.max()),
+    }
+
+
+def reaching_time(t: Arr, sigma: Arr, tol: float) -> float:
+    """First recorded time after which ``max_i |sigma_i| < tol`` until the end;
+    NaN if the last sample is not inside the band."""
+    s = np.max(np.abs(sigma), axis=1)
+    outside = np.nonzero(s >= tol)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    k = outside[-1] + 1
+    return float(t[k]) if k < len(t) else math.nan
+
+
+def total_variation(x: Arr) -> Arr:
+    """``TV_i = sum_k |x_i(t_k+1) - x_i(t_k)|`` per column."""
+    return np.sum(np.abs(np.diff(x, axis=0)), axis=0)
+
+
+def reference_error(sig: Signals, ref: Signals) -> dict[str, float]:
+    """``max_t |r - r_ref|`` (m), the same at the final time, and
+    the largest angle of ``conj(q_ref) (x) q`` (rad) on the run's recorded times."""
+    if sig.r is None or ref.r is None:
+        raise MetricsError("reference error needs the position r of both runs (record plant.r)")
+    t = sig.t
+    inside = (t >= ref.t[0] - 1e-12) & (t <= ref.t[-1] + 1e-12)
+    t = t[inside]
+    r_ref = np.column_stack([np.interp(t, ref.t, ref.r[:, i]) for i in range(3)])
+    dr = np.linalg.norm(sig.r[inside] - r_ref, axis=1)
+    out = {"ref_position_error_max": float(dr.max()), "ref_position_error_final": float(dr[-1])}
+    if sig.quat is not None and ref.quat is not None:
+        q_ref = np.column_stack([np.interp(t, ref.t, ref.quat[:, i]) for i in range(4)])
+        out["ref_attitude_error_max"] = float(np.max(rotation_angle(q_ref, sig.quat[inside])))
+    return out
+
+
+def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = 1e-3,
+                transient: tuple[float, float] = TRANSIENT,
+                steady: tuple[float, float] = STEADY,
+                names: Mapping[str, str] | None = None) -> dict[str, Any]:
+    """All metrics of one run as a flat dict (see the module docstring).
+
+    ``reference`` (any result) adds the reference error; ``sigma_tol`` is the
+    band of the reaching time.  A metric whose signal was not recorded is
+    ``None``.
+    """
+    if not sigma_tol > 0:
+        raise MetricsError(f"sigma_tol: must be > 0, got {sigma_tol}")
+    s = signals_of(res, names)
+    t = s.t
+    if len(t) < 2:
+        raise MetricsError(f"result has {len(t)} recorded sample(s); metrics need at least 2")
+    row: dict[str, Any] = {"kind": s.kind, "t_end": float(t[-1]), "samples": len(t)}
+    for label, e in (("pos", None if s.e_r is None else np.linalg.norm(s.e_r, axis=1)),
+                     ("att", None if s.eta_tilde is None else attitude_error_angle(s.eta_tilde))):
+        for wname, win in (("transient", transient), ("steady", steady)):
+            st = window_stats(t, e, win) if e is not None else dict.fromkeys(("rms", "iae", "peak"))
+            for k, v in st.items():
+                row[f"{label}_{k}_{wname}"] = v
+    if s.sigma is not None:
+        tr = reaching_time(t, s.sigma, sigma_tol)
+        row["reaching_time"] = tr
+        smax = np.max(np.abs(s.sigma), axis=1)
+        row["sliding_accuracy"] = (float(smax[t >= tr].max()) if math.isfinite(tr) else math.nan)
+        w = _mask(t, steady)
+        row["sliding_accuracy_steady"] = float(smax[w].max()) if w.any() else math.nan
+    else:
+        row.update(reaching_time=None, sliding_accuracy=None, sliding_accuracy_steady=None)
+    if s.tau is not None:
+        row["control_effort"] = float(np.trapezoid(np.sum(s.tau ** 2, axis=1), t))
+        tv = total_variation(s.tau)
+        for i, v in enumerate(tv, start=1):
+            row[f"tv_tau{i}"] = float(v)
+        row["tv_tau_total"] = float(tv.sum())
+        row["tau_jump_max"] = float(np.max(np.abs(np.diff(s.tau, axis=0))))
+        w = _mask(t, steady)
+        row["tv_tau_steady"] = float(total_variation(s.tau[w]).sum()) if w.sum() > 1 else math.nan
+    else:
+        row.update(control_effort=None, tv_tau_total=None, tau_jump_max=None, tv_tau_steady=None)
+    if reference is not None:
+        row.update(reference_error(s, signals_of(reference, names)))
+    row["wall_time"] = s.wall_time
+    row["steps"] = s.steps
+    row["fmu_calls"] = s.fmu_calls
+    return row
+
+
+def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    cols: list[str] = []
+    for r in rows:
+        for k in r:
+            if k not in cols:
+                cols.append(k)
+    return cols
+
+
+def _fmt(v: Any) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else f"{v:.4g}"
+    return str(v)
+
+
+def write_table(rows: Iterable[Mapping[str, Any]], csv_path: str | Path,
+                md_path: str | Path | None = None, columns: Sequence[str] | None = None,
+                title: str | None = None, note: str | None = None) -> list[Path]:
+    """Write ``rows`` (dicts) as CSV (every column, full precision) and, if
+    ``md_path`` is given, as a Markdown table of ``columns`` (default all)."""
+    rows = list(rows)
+    cols = _columns(rows)
+    csv_path = Path(csv_path)
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols, restval="")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
+    out = [csv_path]
+    if md_path is not None:
+        md_cols = list(columns) if columns is not None else cols
+        lines = []
+        if title:
+            lines += [f"## {title}", ""]
+        if note:
+            lines += [note, ""]
+        lines.append("| " + " | ".join(md_cols) + " |")
+        lines.append("|" + "---|" * len(md_cols))
+        for r in rows:
+            lines.append("| " + " | ".join(_fmt(r.get(c)) for c in md_cols) + " |")
+        md_path = Path(md_path)
+        md_path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+        out.append(md_path)
+    return out

@@ -1,0 +1,585 @@
+"""Comparison studies: step sizes x integrators x coupling, with orders and plots.
+
+Four studies, each a table (CSV + Markdown) and PNG plots in one folder:
+
+- ``plant-order``: the AUVPlant FMU alone, open loop, constant (smooth)
+  inputs, stepped at communication step ``h`` with each fixed-step solver;
+  error of the final state against the same FMU with the adaptive
+  Dormand-Prince 5(4) solver at ``rtol = 1e-13``.  The initial velocity and
+  the held force are chosen so that no component of ``nu`` crosses zero,
+  where the quadratic damping ``DQ_i |nu_i| nu_i`` of (14)-(16) is not smooth.
+  Expected orders 1, 2, 4, 5 (euler, heun, rk4, dopri5).
+- ``splitting``: the open-loop chain Actuator -> AUVPlant with a constant
+  ``cmd`` (no switching law), Jacobi and Gauss-Seidel, against the coupled
+  19-state system (18) + (10) integrated monolithically with the adaptive
+  solver: the coupling error of holding ``tau`` over a macro step.
+- ``closed-loop``: a scenario (default TEST 3) swept over macro steps, plant
+  solver and substeps, algorithm, and co-simulation vs monolithic.  The
+  reference of a run with macro step ``h`` is the monolithic model with the
+  same controller sampling ``Ts = h`` and the adaptive Dormand-Prince 5(4)
+  solver (``rtol = 1e-10``, ``atol = 1e-12``): the study measures the
+  numerical error of the sampled-data loop, not the effect of ``Ts`` itself.
+- ``sliding``: sliding accuracy ``sup |sigma|`` in the steady window against
+  ``Ts`` (monolithic, TEST 3); the 2-SM estimate is ``O(Ts^2)``.
+
+The controller comparison is :mod:`cosim.controllers`.  Run
+``python -m cosim.study --help``.
+"""
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Iterable, Mapping, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from plant.dynamics import N_CLOSED, damping, gvect, m2c, matvec
+from plant.parameters import ActuatorParameters, DisturbanceParameters, VehicleParameters
+from plant.stepping import CLOSED, Stepper
+
+from .execution import CosimResult, Execution, Settings, SimulationError
+from .metrics import run_metrics, write_table
+from .system import ComponentSpec
+
+Arr = NDArray[np.float64]
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXED = ("euler", "heun", "rk4", "dopri5")
+EXPECTED_ORDER = {"euler": 1, "heun": 2, "rk4": 4, "dopri5": 5}
+#: communication steps (s) of the plant-order study, in each solver's asymptotic range
+PLANT_STEPS = {
+    "euler": (0.02, 0.01, 0.005, 0.0025),
+    "heun": (0.02, 0.01, 0.005, 0.0025),
+    "rk4": (0.05, 0.025, 0.0125, 0.00625),
+    "dopri5": (0.2, 0.1, 0.05, 0.025),
+}
+#: open-loop initial body velocity (m/s, rad/s): every component stays > 0.05
+NU0 = (0.6, 0.4, 0.5, 0.3, 0.25, 0.35)
+PLANT_RECORD = ["plant.r", "plant.quat", "plant.nu"]
+
+
+class StudyError(ValueError):
+    """A study asked for something it cannot do."""
+
+
+# -- helpers ---------------------------------------------------------------
+
+
+def observed_order(h: Sequence[float], err: Sequence[float]) -> float:
+    """Least-squares slope ``p`` of ``log err = p log h + c``; NaN with fewer
+    than two positive finite errors."""
+    h_a, e_a = np.asarray(h, float), np.asarray(err, float)
+    ok = np.isfinite(e_a) & (e_a > 0) & np.isfinite(h_a) & (h_a > 0)
+    if ok.sum() < 2:
+        return math.nan
+    return float(np.polyfit(np.log(h_a[ok]), np.log(e_a[ok]), 1)[0])
+
+
+def holding_force(vehicle: VehicleParameters, nu: Sequence[float]) -> Arr:
+    """``tau = C(nu) nu + D(nu) nu + g(q0)`` at level attitude, eqs. (10)-(17):
+    the force for which ``nu_dot = 0`` at ``t = 0``."""
+    nu_a = np.asarray(nu, float)
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    return (matvec(m2c(vehicle.M, nu_a), nu_a) + damping(vehicle.DL, vehicle.DQ, nu_a) * nu_a
+            + gvect(vehicle.W, vehicle.B, vehicle.rG, vehicle.rB, q0))
+
+
+def count_fmu_calls(ex: Execution) -> list[int]:
+    """Count the FMU calls the master makes on the components of ``ex``: every
+    ``read``, ``write`` and ``step`` (one batched FMI call each), including the
+    raw callables the fast loops take from ``raw_reader`` / ``raw_writer`` /
+    ``raw_stepper``.  Returns the counter (a one-element list); the wrapper
+    costs about 0.1 us a call."""
+    counter = [0]
+
+    def counted(fn: Callable) -> Callable:
+        def call(*a: Any) -> Any:
+            counter[0] += 1
+            return fn(*a)
+        return call
+
+    for comp in ex.comps.values():
+        for name in ("read", "write", "step"):
+            setattr(comp, name, counted(getattr(comp, name)))
+        for name in ("raw_reader", "raw_writer", "raw_stepper"):
+            maker = getattr(comp, name, None)
+            if maker is not None:
+                setattr(comp, name, lambda *a, _m=maker: counted(_m(*a)))
+    return counter
+
+
+def run_counted(ex: Execution) -> CosimResult:
+    """``ex.run()`` with ``stats["fmu_calls"]`` filled in."""
+    counter = count_fmu_calls(ex)
+    res = ex.run()
+    res.stats["fmu_calls"] = counter[0]
+    return res
+
+
+def _plant_state(res: CosimResult) -> Arr:
+    return np.concatenate([res["plant.r"][-1], res["plant.quat"][-1], res["plant.nu"][-1]])
+
+
+def _fmu(fmu_dir: Path, name: str) -> str:
+    path = Path(fmu_dir) / f"{name}.fmu"
+    if not path.exists():
+        raise StudyError(f"FMU {path} does not exist: build the FMUs with "
+                         f"'python -m fmus.build --out {fmu_dir}'")
+    return str(path)
+
+
+# -- plant order (open loop, one FMU) --------------------------------------
+
+
+def _plant_run(fmu_dir: Path, solver: str, h: float, t_end: float, tau: Arr,
+               extra: Mapping[str, Any] | None = None) -> CosimResult:
+    params = {"solver": solver, "substeps": 1, **(extra or {})}
+    spec = ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"), parameters=params,
+                         start={"nu": list(NU0), "tau": tau.tolist()})
+    st = Settings(start=0.0, stop=t_end, step=h, output_interval=t_end, record=PLANT_RECORD)
+    return run_counted(Execution([spec], [], st))
+
+
+def plant_order_study(fmu_dir: Path, t_end: float = 2.0,
+                      steps: Mapping[str, Sequence[float]] | None = None) -> list[dict[str, Any]]:
+    """Open-loop AUVPlant FMU: final-state error vs communication step per
+    solver (see the module docstring); one row per run."""
+    steps = dict(steps or PLANT_STEPS)
+    tau = holding_force(VehicleParameters(), NU0)
+    ref = _plant_run(fmu_dir, "adaptive", 0.1, t_end, tau, {"rtol": 1e-13, "atol": 1e-15})
+    y_ref = _plant_state(ref)
+    rows = []
+    for solver, hs in steps.items():
+        for h in hs:
+            res = _plant_run(fmu_dir, solver, h, t_end, tau)
+            err = float(np.max(np.abs(_plant_state(res) - y_ref)))
+            rows.append({"study": "plant-order", "solver": solver, "h": h,
+                         "steps": res.stats["steps"], "error": err,
+                         "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
+    return rows
+
+
+# -- splitting (open-loop chain actuator -> plant) -------------------------
+
+
+def chain_reference(t_end: float, tau0: Arr, cmd: Arr) -> Arr:
+    """The coupled actuator (18) + vehicle (10) as one 19-state ODE with the
+    constant ``cmd`` and no disturbance, adaptive Dormand-Prince 5(4) at
+    ``rtol = 1e-13``; returns the final ``[r, q, nu]``."""
+    p = np.concatenate([VehicleParameters().packed(), ActuatorParameters().packed(),
+                        DisturbanceParameters.none().packed()])
+    y = np.zeros(N_CLOSED)
+    y[3] = 1.0
+    y[7:13] = NU0
+    y[13:19] = tau0
+    s = Stepper(CLOSED, N_CLOSED, "adaptive", 1, 1e-13, 1e-15)
+    n = 100
+    for k in range(n):
+        if not s.advance(y, k * t_end / n, t_end / n, np.asarray(cmd, float), p):
+            raise StudyError("the chain reference became non-finite")
+    return y[:13].copy()
+
+
+def splitting_study(fmu_dir: Path, t_end: float = 2.0,
+                    steps: Sequence[float] = (0.04, 0.02, 0.01, 0.005, 0.0025),
+                    algorithms: Sequence[str] = ("jacobi", "gauss-seidel"),
+                    solver: str = "dopri5", substeps: int = 4) -> list[dict[str, Any]]:
+    """Coupling error of Actuator -> AUVPlant with a constant ``cmd`` that
+    raises ``tau`` from the holding force to 1.3 times it (so ``nu`` stays
+    away from zero), per macro step and algorithm.  Gauss-Seidel steps the
+    actuator first, so the plant sees ``tau(t_k+1)``.  Both components use
+    ``solver`` (the actuator is linear and is integrated exactly enough)."""
+    tau0 = holding_force(VehicleParameters(), NU0)
+    cmd = -ActuatorParameters().H * 1.3 * tau0  # tau -> cmd / (-H) = 1.3 tau0
+    y_ref = chain_reference(t_end, tau0, cmd)
+    rows = []
+    for alg in algorithms:
+        for h in steps:
+            comps = [
+                ComponentSpec(name="actuator", fmu=_fmu(fmu_dir, "Actuator"),
+                              parameters={"solver": solver},
+                              start={"cmd": cmd.tolist(), "tau": tau0.tolist()}),
+                ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"),
+                              parameters={"solver": solver, "substeps": substeps},
+                              start={"nu": list(NU0)}),
+            ]
+            st = Settings(start=0.0, stop=t_end, step=h, algorithm=alg, output_interval=t_end,
+                          record=PLANT_RECORD)
+            res = run_counted(Execution(comps, ["actuator.tau -> plant.tau"], st))
+            err = float(np.max(np.abs(_plant_state(res) - y_ref)))
+            rows.append({"study": "splitting", "algorithm": alg, "h": h,
+                         "steps": res.stats["steps"], "error": err, "wall_time": res.wall_time,
+                         "fmu_calls": res.stats["fmu_calls"]})
+    return rows
+
+
+# -- closed loop -----------------------------------------------------------
+
+CLOSED_RECORD = ["plant.r", "plant.quat", "plant.nu", "actuator.tau", "controller.cmd",
+                 "controller.sigma", "controller.e_r", "controller.eta_tilde"]
+
+
+@dataclass(frozen=True)
+class Case:
+    """One run of the closed-loop sweep."""
+
+    mode: str  # "co-simulation" or "monolithic"
+    h: float  # macro step = controller sampling period Ts (s)
+    solver: str
+    substeps: int
+    algorithm: str  # "jacobi", "gauss-seidel" or "-" (monolithic)
+
+
+def sweep_cases(steps: Iterable[float], solvers: Iterable[str], substeps: Iterable[int],
+                algorithms: Iterable[str], monolithic: bool = True,
+                cosim: bool = True) -> list[Case]:
+    """The cartesian product of the sweep, co-simulation and monolithic."""
+    cases = []
+    for h in steps:
+        for s in solvers:
+            if s not in FIXED:
+                raise StudyError(f"solver {s!r} is not a fixed-step solver ({', '.join(FIXED)})")
+            for n in substeps:
+                if cosim:
+                    cases += [Case("co-simulation", h, s, n, a) for a in algorithms]
+                if monolithic:
+                    cases.append(Case("monolithic", h, s, n, "-"))
+    return cases
+
+
+def _record_interval(steps: Sequence[float], t_end: float) -> float:
+    """The largest step if it is a whole multiple of every step (a common
+    recording grid), else the smallest step."""
+    big = max(steps)
+    ok = all(abs(big / h - round(big / h)) < 1e-9 * big / h for h in steps)
+    return big if ok else min(steps)
+
+
+def closed_loop_study(scenario: Path, test: str, fmu_dir: Path | None, cases: Sequence[Case],
+                      t_end: float, output_interval: float,
+                      progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
+    """Run every case and compare it with the monolithic adaptive reference
+    at the same ``Ts``; one metrics row per run."""
+    from .monolithic import simulate
+    from .scenario import apply_overrides, load_scenario
+
+    base = load_scenario(scenario, fmu_dir=fmu_dir)  # resolves (and builds) the FMUs once
+    refs: dict[float, Any] = {}
+    rows = []
+    for c in cases:
+        if c.h not in refs:
+            refs[c.h] = simulate(test, Ts=c.h, t_end=t_end, integrator="adaptive",
+                                 output_interval=output_interval)
+        if c.mode == "monolithic":
+            res = simulate(test, Ts=c.h, t_end=t_end, integrator=c.solver, substeps=c.substeps,
+                           output_interval=output_interval)
+            failure = res.failure
+        else:
+            sc = apply_overrides(copy.deepcopy(base), {
+                "experiment.step": c.h, "experiment.stop": t_end,
+                "experiment.algorithm": c.algorithm,
+                "experiment.output_interval": output_interval,
+                "experiment.record": CLOSED_RECORD,
+                "plant.solver": c.solver, "plant.substeps": c.substeps})
+            ex = Execution(sc.components, sc.connections, sc.settings, sc.events)
+            try:
+                res, failure = run_counted(ex), None
+            except SimulationError as exc:
+                res, failure = exc.result, str(exc)
+        row = {"mode": c.mode, "h": c.h, "solver": c.solver, "substeps": c.substeps,
+               "algorithm": c.algorithm, "failure": failure}
+        if failure is None:
+            row.update(run_metrics(res, refs[c.h]))
+        rows.append(row)
+        if progress is not None:
+            err = row.get("ref_position_error_max", math.nan)
+            progress(f"{c.mode:13s} h={c.h:.3g} {c.solver:6s} x{c.substeps} {c.algorithm:12s} "
+                     f"error {err:.3g} m, {row.get('wall_time', math.nan):.2f} s")
+    return rows
+
+
+# -- sliding accuracy vs Ts ------------------------------------------------
+
+
+def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5),
+                  t_end: float = 20.0) -> list[dict[str, Any]]:
+    """Steady sliding accuracy ``sup_{10 s <= t <= 20 s} max_i |sigma_i|``
+    against ``Ts`` (monolithic, dopri5)."""
+    from .monolithic import simulate
+
+    rows = []
+    for ts in Ts:
+        res = simulate(test, Ts=ts, t_end=t_end)
+        m = run_metrics(res)
+        rows.append({"study": "sliding", "Ts": ts, **m})
+    return rows
+
+
+# -- plots -----------------------------------------------------------------
+
+
+def _plt() -> Any:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def plot_orders(groups: Mapping[str, tuple[Sequence[float], Sequence[float]]], path: Path,
+                title: str, xlabel: str = "step h (s)", ylabel: str = "error") -> Path:
+    """Error vs step on log-log axes, one line per group, the fitted order
+    in the legend."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    for label, (h, e) in groups.items():
+        p = observed_order(h, e)
+        ax.loglog(h, e, "o-", label=f"{label}: order {p:.2f}")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _label(r: Mapping[str, Any]) -> str:
+    if r["mode"] == "monolithic":
+        return f"monolithic {r['solver']} x{r['substeps']}"
+    return f"{r['algorithm']} {r['solver']} x{r['substeps']}"
+
+
+def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -> Path:
+    """Reference error against wall time and against the number of macro
+    steps, one line per (mode or algorithm, solver, substeps)."""
+    plt = _plt()
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        if r.get("failure") is None and r.get("ref_position_error_max") is not None:
+            groups.setdefault(_label(r), []).append(r)
+    for label, rs in groups.items():
+        rs = sorted(rs, key=lambda r: r["h"])
+        err = [max(r["ref_position_error_max"], 1e-16) for r in rs]
+        style = "s--" if rs[0]["mode"] == "monolithic" else "o-"
+        ax[0].loglog([r["wall_time"] for r in rs], err, style, label=label)
+        ax[1].loglog([r["steps"] for r in rs], err, style, label=label)
+    ax[0].set_xlabel("wall time (s)")
+    ax[1].set_xlabel("macro steps")
+    for a in ax:
+        a.set_ylabel("max |r - r_ref| (m)")
+        a.grid(True, which="both", alpha=0.3)
+    ax[1].legend(fontsize=7, ncol=2)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+    """Steady ``sup |sigma|`` against ``Ts`` with the fitted slope and an
+    ``O(Ts^2)`` guide through the finest point."""
+    plt = _plt()
+    ts = np.array([r["Ts"] for r in rows])
+    s = np.array([r["sliding_accuracy_steady"] for r in rows])
+    p = observed_order(ts, s)
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    ax.loglog(ts, s, "o-", label=f"measured: slope {p:.2f}")
+    k = int(np.argmin(ts))
+    ax.loglog(ts, s[k] * (ts / ts[k]) ** 2, "k:", label="O(Ts^2)")
+    ax.set_xlabel("Ts (s)")
+    ax.set_ylabel("sup |sigma|, 10-20 s")
+    ax.set_title("2-SM sliding accuracy vs sampling period (TEST 3)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+# -- orders summary --------------------------------------------------------
+
+
+def orders_by(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
+              y: str = "error") -> dict[str, float]:
+    """Fitted order per value of ``key`` (e.g. per solver)."""
+    out: dict[str, float] = {}
+    for k in dict.fromkeys(r[key] for r in rows):
+        rs = [r for r in rows if r[key] == k and r.get(y) is not None]
+        out[str(k)] = observed_order([r[x] for r in rs], [r[y] for r in rs])
+    return out
+
+
+def _groups(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
+            y: str = "error") -> dict[str, tuple[list[float], list[float]]]:
+    g: dict[str, tuple[list[float], list[float]]] = {}
+    for r in rows:
+        if r.get(y) is None:
+            continue
+        xs, ys = g.setdefault(str(r[key]), ([], []))
+        xs.append(r[x])
+        ys.append(r[y])
+    return g
+
+
+# -- command line ----------------------------------------------------------
+
+PARTS = ("plant-order", "splitting", "closed-loop", "sliding")
+
+_MD_CLOSED = ["mode", "algorithm", "solver", "substeps", "h", "steps", "ref_position_error_max",
+              "ref_attitude_error_max", "pos_rms_steady", "sliding_accuracy_steady",
+              "tv_tau_total", "wall_time", "fmu_calls", "failure"]
+
+
+def _floats(text: str) -> list[float]:
+    try:
+        return [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated numbers") from None
+
+
+def _names(text: str) -> list[str]:
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="auv-cosim study",
+        description="Step-size, integrator and coupling studies: observed orders of the plant "
+        "FMU's solvers, the co-simulation splitting error (Jacobi, Gauss-Seidel), a closed-loop "
+        "sweep against the monolithic reference with work-precision diagrams, and the 2-SM "
+        "sliding accuracy vs Ts.  Writes tables (CSV, Markdown) and PNG plots.")
+    p.add_argument("--parts", type=_names, default=list(PARTS),
+                   help=f"comma-separated subset of {','.join(PARTS)} (default all)")
+    p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "TEST3.toml",
+                   help="closed-loop scenario (default scenarios/TEST3.toml)")
+    p.add_argument("--test", default="TEST3",
+                   help="the monolithic experiment the scenario corresponds to (default TEST3)")
+    p.add_argument("--steps", type=_floats, default=[8e-4, 4e-4, 2e-4],
+                   help="closed-loop macro steps (s), default 8e-4,4e-4,2e-4")
+    p.add_argument("--solvers", type=_names, default=list(FIXED),
+                   help="plant solvers of the closed-loop sweep (default euler,heun,rk4,dopri5)")
+    p.add_argument("--substeps", type=lambda s: [int(x) for x in _names(s)], default=[1],
+                   help="plant substeps of the closed-loop sweep, e.g. 1,4 (default 1)")
+    p.add_argument("--algorithms", type=_names, default=["jacobi", "gauss-seidel"])
+    p.add_argument("--no-monolithic", action="store_true",
+                   help="closed loop: skip the monolithic runs of the sweep")
+    p.add_argument("--t-end", type=float, default=20.0, help="closed-loop horizon (s), default 20")
+    p.add_argument("--sliding-ts", type=_floats, default=[1e-3, 5e-4, 2e-4, 1e-4, 5e-5],
+                   help="sampling periods of the sliding-accuracy study (s)")
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="folder of the project's FMUs (default build/fmus, built if missing)")
+    p.add_argument("--out", type=Path, default=Path("results/study"), help="output folder")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bad = [x for x in args.parts if x not in PARTS]
+    if bad:
+        print(f"error: --parts: {', '.join(bad)} unknown (choose from {', '.join(PARTS)})",
+              file=sys.stderr)
+        return 2
+    from .scenario import ensure_project_fmus
+
+    fmu_dir = ensure_project_fmus(args.fmu_dir)
+    out: Path = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    report: list[str] = ["# Study report", ""]
+    summary_path = out / "summary.json"
+    # parts run separately add up in one summary
+    summary: dict[str, Any] = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    t0 = time.perf_counter()
+
+    if "plant-order" in args.parts:
+        rows = plant_order_study(fmu_dir)
+        orders = orders_by(rows, "solver")
+        summary["plant_orders"] = orders
+        write_table(rows, out / "plant_order.csv", out / "plant_order.md",
+                    title="Open-loop AUVPlant FMU: final-state error vs communication step",
+                    note="Reference: the same FMU with the adaptive Dormand-Prince 5(4) solver, "
+                    "rtol 1e-13.  Constant held force; nu(0) = " + str(list(NU0)) + ".")
+        plot_orders({f"{k} (expected {EXPECTED_ORDER[k]})": v
+                     for k, v in _groups(rows, "solver").items()}, out / "plant_order.png",
+                    "AUVPlant FMU, open loop: error vs step")
+        print("plant-order: observed orders " + ", ".join(
+            f"{k} {v:.2f} (expected {EXPECTED_ORDER[k]})" for k, v in orders.items()))
+        report += [f"- plant solver orders: {orders}"]
+
+    if "splitting" in args.parts:
+        rows = splitting_study(fmu_dir)
+        orders = orders_by(rows, "algorithm")
+        summary["splitting_orders"] = orders
+        write_table(rows, out / "splitting.csv", out / "splitting.md",
+                    title="Co-simulation splitting error, Actuator -> AUVPlant, constant cmd",
+                    note="Reference: the coupled 19-state system, adaptive Dormand-Prince 5(4), "
+                    "rtol 1e-13.  Both FMUs dopri5 (plant 4 substeps).")
+        plot_orders(_groups(rows, "algorithm"), out / "splitting.png",
+                    "Splitting error, actuator -> plant (open loop)", xlabel="macro step h (s)")
+        print("splitting (open-loop chain): observed orders " + ", ".join(
+            f"{k} {v:.2f}" for k, v in orders.items()))
+        report += [f"- open-loop splitting orders: {orders}"]
+
+    if "closed-loop" in args.parts:
+        cases = sweep_cases(args.steps, args.solvers, args.substeps, args.algorithms,
+                            monolithic=not args.no_monolithic)
+        interval = _record_interval(args.steps, args.t_end)
+        rows = closed_loop_study(args.scenario, args.test, fmu_dir, cases, args.t_end, interval,
+                                 progress=lambda s: print("  " + s, flush=True))
+        write_table(rows, out / "closed_loop.csv", out / "closed_loop.md", columns=_MD_CLOSED,
+                    title=f"Closed-loop sweep of {args.scenario.name}",
+                    note=f"Reference of each run: monolithic {args.test} at the same Ts with the "
+                    f"adaptive Dormand-Prince 5(4) solver (rtol 1e-10, atol 1e-12); recorded "
+                    f"every {interval:g} s.")
+        plot_work_precision(rows, out / "work_precision.png",
+                            f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)")
+        ok = [r for r in rows if r.get("failure") is None]
+        g: dict[str, tuple[list[float], list[float]]] = {}
+        for r in ok:
+            xs, ys = g.setdefault(_label(r), ([], []))
+            xs.append(r["h"])
+            ys.append(r["ref_position_error_max"])
+        plot_orders(g, out / "closed_loop_order.png", "Closed loop: error vs macro step",
+                    xlabel="macro step h = Ts (s)", ylabel="max |r - r_ref| (m)")
+        summary["closed_loop_orders"] = {k: observed_order(*v) for k, v in g.items()}
+        for k, v in summary["closed_loop_orders"].items():
+            print(f"closed loop {k}: observed order {v:.2f}")
+        report += [f"- closed-loop orders: {summary['closed_loop_orders']}"]
+
+    if "sliding" in args.parts:
+        rows = sliding_study(args.test, args.sliding_ts)
+        p = observed_order([r["Ts"] for r in rows], [r["sliding_accuracy_steady"] for r in rows])
+        summary["sliding_order"] = p
+        write_table(rows, out / "sliding.csv", out / "sliding.md",
+                    columns=["Ts", "sliding_accuracy_steady", "reaching_time", "pos_peak_steady",
+                             "att_peak_steady", "wall_time"],
+                    title="2-SM sliding accuracy vs Ts (monolithic, dopri5)",
+                    note=f"Fitted slope of sup|sigma| (10-20 s) vs Ts: {p:.2f} (theory: 2).")
+        plot_sliding(rows, out / "sliding_accuracy.png")
+        print(f"sliding accuracy: sup|sigma| ~ Ts^{p:.2f} (2-SM theory: Ts^2)")
+        report += [f"- sliding accuracy slope: {p:.3f}"]
+
+    summary_path.write_text(json.dumps(summary, indent=2))
+    tables = [f"{part}.md" for part in ("plant_order", "splitting", "closed_loop", "sliding")
+              if (out / f"{part}.md").exists()]
+    report += ["", "Tables: " + ", ".join(tables)]
+    (out / "report.md").write_text("\n".join(report) + "\n")
+    print(f"study done in {time.perf_counter() - t0:.1f} s; tables and plots in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
