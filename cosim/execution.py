@@ -466,8 +466,9 @@ class Execution:
             gs = st.algorithm == "gauss-seidel"
             nonft = [r for r in rts if not r.ft]
             progress = _Progress(n) if st.progress else None
-            if not multirate and not gs and not self.loops:
-                k = self._jacobi_loop(t0, h, n, every, progress)
+            if not multirate and not self.loops:
+                fast = self._gauss_seidel_loop if gs else self._jacobi_loop
+                k = fast(t0, h, n, every, progress)
             for k in range(k, n):
                 t = t0 + k * h
                 if self.events and self._next_event < len(self.events):
@@ -570,6 +571,63 @@ class Execution:
                     st = rd()
                     if st > 1:
                         raise r.comp.fail(r.comp.call_name("GetReal"), st, t1)
+            if not isfinite(outputs.sum()):
+                self._check_finite(t1)
+            if (k + 1) % every == 0 or k + 1 == n:
+                self._record(t1)
+            if progress is not None:
+                progress.update(k + 1)
+        return n
+
+    def _gauss_seidel_loop(self, t0: float, h: float, n: int, every: int,
+                           progress: Any) -> int:
+        """Gauss-Seidel with every component at the macro rate, over raw FMI
+        calls (the semantics of :meth:`_gauss_seidel_step`); hands over to the
+        generic loop at the first event."""
+        plans = {r.name: (r, *r.plan()) for r in self.rt.values()}
+        order = [plans[r.name] for r in self.gs_order]
+        ft = [plans[r.name] for r in self.ft_order]
+        outputs = self._outputs
+        isfinite = math.isfinite
+
+        def check(st: int, r: _Runtime, what: str, t: float) -> None:
+            if st > 1:
+                raise r.comp.fail(r.comp.call_name(what), st, t)
+
+        def evaluate(p: tuple, t: float) -> None:
+            r, g, w, _, rd = p
+            if g is not None:
+                g()
+            if w is not None:
+                check(w(), r, "SetReal", t)
+            if rd is not None:
+                check(rd(), r, "GetReal", t)
+
+        next_event = (self.events[self._next_event].time
+                      if self._next_event < len(self.events) else math.inf)
+        for k in range(n):
+            t = t0 + k * h
+            if t >= next_event - 1e-9 * h:
+                return k
+            t1 = t0 + (k + 1) * h
+            stepped_ft = []
+            for p in order:
+                r, g, w, s, rd = p
+                if r.ft:
+                    check(s(t, h), r, "DoStep", t)
+                    stepped_ft.append(p)
+                    continue
+                if g is not None:
+                    g()
+                if w is not None:
+                    check(w(), r, "SetReal", t)
+                check(s(t, h), r, "DoStep", t)
+                if rd is not None:
+                    check(rd(), r, "GetReal", t1)
+                for f in stepped_ft:
+                    evaluate(f, t1)
+            for p in ft:
+                evaluate(p, t1)
             if not isfinite(outputs.sum()):
                 self._check_finite(t1)
             if (k + 1) % every == 0 or k + 1 == n:

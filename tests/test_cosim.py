@@ -90,6 +90,16 @@ def test_third_party_actuator_fmus_swap_in(fmu_dir, fmu, interface):
     assert np.max(np.abs(base["actuator.tau"][-1])) > 10.0  # the actuator did work
 
 
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_fast_and_generic_loops_step_alike(fmu_dir, algorithm):
+    """An event hands the stepping from the fast loop to the generic one; a
+    no-op event at 0.1 s must leave the run bit-identical."""
+    base = run(fmu_dir, stop=0.2, output_interval=2e-4, algorithm=algorithm)
+    extra = '[[events]]\ntime = 0.1\nadd = { "plant.tau[1]" = 0.0 }\n'
+    res = run(fmu_dir, extra, stop=0.2, output_interval=2e-4, algorithm=algorithm)
+    assert np.array_equal(res.data, base.data)
+
+
 def test_timed_event_adds_a_thruster_bias_from_its_time_on(fmu_dir):
     base = run(fmu_dir, stop=0.2, output_interval=2e-4)
     extra = '[[events]]\ntime = 0.1\nadd = { "plant.tau[1]" = 50.0 }\n'
