@@ -585,6 +585,7 @@ class Execution:
         calls (the semantics of :meth:`_gauss_seidel_step`); hands over to the
         generic loop at the first event."""
         plans = {r.name: (r, *r.plan()) for r in self.rt.values()}
+        sources = self._sources()
         order = [plans[r.name] for r in self.gs_order]
         ft = [plans[r.name] for r in self.ft_order]
         outputs = self._outputs
@@ -624,8 +625,11 @@ class Execution:
                 check(s(t, h), r, "DoStep", t)
                 if rd is not None:
                     check(rd(), r, "GetReal", t1)
+                changed = {r.name}
                 for f in stepped_ft:
-                    evaluate(f, t1)
+                    if sources[f[0].name] & changed:
+                        evaluate(f, t1)
+                        changed.add(f[0].name)
             for p in ft:
                 evaluate(p, t1)
             if not isfinite(outputs.sum()):
@@ -640,8 +644,10 @@ class Execution:
         """Components step in order, each on the freshest outputs.  A
         feedthrough component keeps the inputs of ``t`` for its own step (its
         outputs at ``t`` were computed from them) and is re-evaluated, once
-        stepped, whenever a later component updates what it reads."""
+        stepped, whenever a later component updates what it reads (directly
+        or through another re-evaluated one)."""
         stepped_ft: list[_Runtime] = []
+        sources = self._sources()
         due_set = set(id(r) for r in due)
         for r in self.gs_order:
             if id(r) not in due_set:
@@ -654,10 +660,17 @@ class Execution:
             r.comp.write(r.inbuf)
             r.comp.step(t, h * r.rate)
             r.comp.read(r.outbuf)
+            changed = {r.name}
             for f in stepped_ft:
-                f.gather()
-                f.comp.write(f.inbuf)
-                f.comp.read(f.outbuf)
+                if sources[f.name] & changed:
+                    f.gather()
+                    f.comp.write(f.inbuf)
+                    f.comp.read(f.outbuf)
+                    changed.add(f.name)
+
+    def _sources(self) -> dict[str, set[str]]:
+        """The components each component reads from."""
+        return {r.name: {src.name for src, _, _ in r.links} for r in self.rt.values()}
 
     def close(self) -> None:
         for c in getattr(self, "comps", {}).values():
