@@ -96,6 +96,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     rtf = steps * st.step / res.wall_time if res.wall_time > 0 else float("nan")
     print(f"  {steps} steps in {res.wall_time:.2f} s (real-time factor {rtf:.2f})")
     print(f"  results: {res.paths.get('npz')}, {res.paths.get('csv')}")
+    steady = res.t >= 10.0 - 1e-9
+    if steady.any() and {"controller.e_r[1]", "controller.eta_tilde"} <= set(res.names):
+        import numpy as np
+
+        pos = np.max(np.linalg.norm(res["controller.e_r"][steady], axis=1))
+        eta = np.max(1.0 - np.abs(res["controller.eta_tilde"][steady]))
+        print(f"  steady state (t >= 10 s): max |r - r_d| = {pos:.3g} m, "
+              f"max 1 - |eta~| = {eta:.3g}")
     if not args.no_plots and len(res.t) > 1:
         from .plots import PaperSignals, plot_result
 
