@@ -55,3 +55,18 @@ def control(
     The caller keeps ``sigma`` as the next ``sigma_prev``."""
     sigma, e_r, eta_t = sliding_vector(r, q, nu, r_d, r_d_dot, q_d, omega_d, c)
     return twisting_law(sigma, sigma_prev, c[0], c[1]), sigma, e_r, eta_t
+
+
+@njit
+def control_into(x: Vec, c: Vec, sigma_prev: Vec, has_prev: bool, out: Vec) -> None:
+    """:func:`control` on packed vectors, for adapters that keep their ports
+    in one array: ``x = [r (3), q (4), nu (6), r_d (3), r_d_dot (3), q_d (4),
+    omega_d (3)]`` in, ``out = [cmd (6), sigma (6), e_r (3), eta~]``; without
+    ``has_prev`` the sample is the first (``sigma_{-1} := sigma_0``)."""
+    sigma, e_r, eta_t = sliding_vector(x[0:3], x[3:7], x[7:13], x[13:16], x[16:19],
+                                       x[19:23], x[23:26], c)
+    cmd = twisting_law(sigma, sigma_prev if has_prev else sigma, c[0], c[1])
+    out[0:6] = cmd
+    out[6:12] = sigma
+    out[12:15] = e_r
+    out[15] = eta_t

@@ -22,7 +22,7 @@ provide_packages(str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 
 from controller.parameters import ATTITUDE_REFERENCES, ControllerParameters  # noqa: E402
-from controller.smc import sliding_vector, twisting_law  # noqa: E402
+from controller.smc import control_into  # noqa: E402
 from fmus.slave import INPUT, OUTPUT, PARAMETER, PortSlave  # noqa: E402
 
 DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
@@ -78,6 +78,9 @@ class SMController(PortSlave):
                     + " (proposed: eq. 58, shorter rotation; fossen: eq. 27)")
         self.ports_done()
         self.inputs = slice(self.r.start, self.omega_d.stop)
+        self.outputs_block = slice(self.cmd.start, self.eta_tilde + 1)
+        assert self.sigma.start == self.cmd.stop and self.e_r.start == self.sigma.stop
+        assert self.eta_tilde == self.e_r.stop  # one contiguous block for control_into
         self.sigma_prev = np.zeros(6)
         self.has_prev = False
 
@@ -96,15 +99,8 @@ class SMController(PortSlave):
 
     def outputs(self) -> None:
         """Outputs at ``t_k`` from the inputs at ``t_k``, eqs. (48), (55), (76)."""
-        v = self.v
-        sigma, e_r, eta_t = sliding_vector(
-            v[self.r], v[self.quat], v[self.nu], v[self.r_d], v[self.r_d_dot], v[self.q_d],
-            v[self.omega_d], self.c)
-        sigma_prev = self.sigma_prev if self.has_prev else sigma  # sigma_{-1} := sigma_0
-        v[self.cmd] = twisting_law(sigma, sigma_prev, self.c[0], self.c[1])
-        v[self.sigma] = sigma
-        v[self.e_r] = e_r
-        v[self.eta_tilde] = eta_t
+        control_into(self.v[self.inputs], self.c, self.sigma_prev, self.has_prev,
+                     self.v[self.outputs_block])
 
     def step(self, t: float, h: float) -> bool:
         bad = self.check_inputs(self.inputs)
