@@ -410,6 +410,9 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
     with event indicators is refused."""
 
     kind = "model-exchange"
+    #: the FMI functions the integrator calls, for messages
+    GET_DERIVATIVES = "fmi2GetDerivatives"
+    SET_STATES = "fmi2SetContinuousStates"
 
     def __init__(self, name: str, path: str | Path, integrator: str = "rk4", substeps: int = 1,
                  unzip_dir: str | Path | None = None) -> None:
@@ -473,7 +476,7 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
         if st <= 1:
             st = self._f_der(self._c, self._dx, self.nx)
         if st > 1:
-            raise self.fail("fmi2GetDerivatives", st, t)
+            raise self.fail(self.GET_DERIVATIVES, st, t)
         out[:] = self._dxv
 
     def step(self, t: float, h: float) -> None:
@@ -489,7 +492,7 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
         if st <= 1:
             st = self._f_setx(self._c, self._x, self.nx)
         if st > 1:
-            raise self.fail("fmi2SetContinuousStates", st, t + h)
+            raise self.fail(self.SET_STATES, st, t + h)
         self._call("completedIntegratorStep", self.fmu.completedIntegratorStep, t + h)
         if not math.isfinite(float(np.sum(y))):
             raise ComponentError(f"component {self.name}: states became non-finite at t = {t + h:.9g} s")
@@ -577,6 +580,9 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
 
 class FMI3ModelExchange(_FMI3Mixin, FMI2ModelExchange):
     """An FMI 3.0 model-exchange FMU stepped by this project's integrators."""
+
+    GET_DERIVATIVES = "fmi3GetContinuousStateDerivatives"
+    SET_STATES = "fmi3SetContinuousStates"
 
     def instantiate(self, logging: bool = True) -> None:
         from fmpy.fmi3 import FMU3Model

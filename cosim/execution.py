@@ -79,6 +79,13 @@ class Settings:
                 raise SystemStructureError(
                     f"experiment.output_interval: {self.output_interval} must be a positive "
                     f"whole multiple of the step {self.step}")
+        if not (isinstance(self.loop_tolerance, (int, float)) and self.loop_tolerance > 0):
+            raise SystemStructureError(
+                f"experiment.loop_tolerance: must be > 0, got {self.loop_tolerance!r}")
+        if not (isinstance(self.loop_max_iterations, int) and self.loop_max_iterations >= 1):
+            raise SystemStructureError(
+                f"experiment.loop_max_iterations: must be an integer >= 1, "
+                f"got {self.loop_max_iterations!r}")
         if self.algebraic_loops not in ("error", "iterate"):
             raise SystemStructureError(
                 f"experiment.algebraic_loops: {self.algebraic_loops!r} is unknown "

@@ -1,4 +1,4 @@
-"""Build the plain-C actuator FMUs: ``python -m fmus.cbuild [--out DIR]``.
+"""Build the plain-C FMUs: ``python -m fmus.cbuild [--out DIR]``.
 
 Two FMUs of the actuator of DESIGN.md eq. (18), ``tau_dot = H tau + cmd``,
 written in C with no Python inside, so that the co-simulation master can be
@@ -8,13 +8,19 @@ shown to run a component that pythonfmu did not build:
     FMI 2.0, Co-Simulation (exact step for ``cmd`` held) and Model Exchange
     (states ``tau[1..6]``), from ``fmus/c/actuator_fmi2.c``.
 ``CActuator3.fmu``
-    FMI 3.0 Co-Simulation, from ``fmus/c/actuator_fmi3.c``.
+    FMI 3.0, the same two interfaces, from ``fmus/c/actuator_fmi3.c``.
 
 Both share the model code in ``fmus/c/actuator_model.h`` and the variable
-names and value references (``tau[i]`` 1..6, ``cmd[i]`` 13..18, ``H[i]``
-19..24).  The sources go into each FMU under ``sources/``.  Compiling needs
-``gcc`` and the FMI headers that ship with fmpy (``fmpy/c-code``); the
-result is a Linux shared object.
+names and value references (``tau[i]`` 1..6, ``der(tau[i])`` 7..12,
+``cmd[i]`` 13..18, ``H[i]`` 19..24).
+
+``CGain.fmu``
+    FMI 2.0 Co-Simulation, ``y = k u + c`` with direct feedthrough, from
+    ``fmus/c/gain_fmi2.c``: two of them in a ring make an algebraic loop.
+
+The sources go into each FMU under ``sources/``.  Compiling needs ``gcc``
+and the FMI headers that ship with fmpy (``fmpy/c-code``); the result is a
+Linux shared object.
 """
 from __future__ import annotations
 
@@ -56,6 +62,7 @@ class CFmu:
     description_dir: str  # fmus/c/<dir>/ holds modelDescription.xml (and buildDescription.xml)
     token_macro: str  # the #define in the source that must equal ...
     token_attribute: str  # ... this attribute of the modelDescription
+    headers: tuple[str, ...] = ()  # files of fmus/c/ the source includes, shipped with it
 
     @property
     def description(self) -> Path:
@@ -63,11 +70,12 @@ class CFmu:
 
 
 C_FMUS = (
-    CFmu("CActuator", 2, "actuator_fmi2.c", "fmi2", "MODEL_GUID", "guid"),
+    CFmu("CActuator", 2, "actuator_fmi2.c", "fmi2", "MODEL_GUID", "guid",
+         headers=("actuator_model.h",)),
     CFmu("CActuator3", 3, "actuator_fmi3.c", "fmi3", "INSTANTIATION_TOKEN",
-         "instantiationToken"),
+         "instantiationToken", headers=("actuator_model.h",)),
+    CFmu("CGain", 2, "gain_fmi2.c", "gain", "MODEL_GUID", "guid"),
 )
-SHARED_SOURCES = ("actuator_model.h",)
 
 #: ``platform.machine()`` -> FMI 3.0 architecture name (FMI 3.0 spec, 2.5.1.1)
 FMI3_ARCHITECTURES = {
@@ -149,7 +157,7 @@ def build_c_fmu(fmu: CFmu, out_dir: Path) -> Path:
         with zipfile.ZipFile(partial, "w") as zf:
             _add(zf, "modelDescription.xml", fmu.description.read_bytes())
             _add(zf, binary, so.read_bytes())
-            for name in (fmu.source, *SHARED_SOURCES):
+            for name in (fmu.source, *fmu.headers):
                 _add(zf, f"sources/{name}", (C_DIR / name).read_bytes())
             build_description = fmu.description.with_name("buildDescription.xml")
             if build_description.exists():
@@ -171,9 +179,10 @@ def build_c_fmus(out_dir: Path | str = DEFAULT_OUT) -> dict[str, Path]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m fmus.cbuild",
-        description="Build the plain-C actuator FMUs (DESIGN.md eq. 18): CActuator.fmu "
-                    "(FMI 2.0 Co-Simulation + Model Exchange) and CActuator3.fmu "
-                    "(FMI 3.0 Co-Simulation), with gcc and fmpy's FMI headers.")
+        description="Build the plain-C FMUs with gcc and fmpy's FMI headers: the actuator "
+                    "of DESIGN.md eq. 18 as CActuator.fmu (FMI 2.0) and CActuator3.fmu "
+                    "(FMI 3.0), each Co-Simulation + Model Exchange, and CGain.fmu "
+                    "(FMI 2.0 Co-Simulation, y = k u + c with direct feedthrough).")
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
                         help=f"output folder (default: {DEFAULT_OUT})")
     args = parser.parse_args(argv)

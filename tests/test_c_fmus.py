@@ -1,6 +1,6 @@
-"""The plain-C actuator FMUs (fmus/cbuild.py): FMI 2.0 CS + ME and FMI 3.0 CS
-of eq. (18), tau_dot = H tau + cmd, loaded through fmpy as any third-party
-FMU would be."""
+"""The plain-C FMUs (fmus/cbuild.py), loaded through fmpy as any third-party
+FMU would be: the actuator of eq. (18), tau_dot = H tau + cmd, as FMI 2.0 and
+FMI 3.0 CS + ME, and the static gain y = k u + c (FMI 2.0 CS)."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -10,12 +10,13 @@ import numpy as np
 import pytest
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
-from fmpy.fmi3 import FMU3Slave
+from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
 from fmus.cbuild import C_DIR, CBuildError, build_c_fmus, compile_shared
 
 CS_FMUS = ["CActuator", "CActuator3"]
+ME_FMUS = ["CActuator", "CActuator3"]
 #: per axis: pole H (1/s), held command cmd (N/s, N.m/s), start value tau(0) (N, N.m)
 H = np.array([-2.0, -0.5, -3.0, -1.0, -7.5, -0.25])
 CMD = np.array([3.0, -1.0, 0.5, 2.0, -4.0, 0.125])
@@ -81,7 +82,7 @@ def open_slave(fmus: dict[str, Path], name: str, tmp_path: Path, values: dict[st
 
 
 def test_c_sources_compile_without_warnings(tmp_path):
-    for source in ("actuator_fmi2.c", "actuator_fmi3.c"):
+    for source in ("actuator_fmi2.c", "actuator_fmi3.c", "gain_fmi2.c"):
         warnings = compile_shared(C_DIR / source, tmp_path / "x.so", ["-Werror", "-std=c99"])
         assert warnings == "", f"{source}: {warnings}"
 
@@ -126,7 +127,7 @@ def test_cosimulation_step_is_exact_for_held_command(fmus, name):
 
 
 def model_exchange_error(fmu: Path, relative_tolerance: float) -> float:
-    """Largest error of the FMI 2.0 ME run (fmpy's CVode) against tau_exact,
+    """Largest error of the ME run (fmpy's CVode) against tau_exact,
     relative to max(1, |tau|)."""
     result = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode",
                                relative_tolerance=relative_tolerance, stop_time=2.0,
@@ -136,9 +137,10 @@ def model_exchange_error(fmu: Path, relative_tolerance: float) -> float:
     return float((np.abs(tau - exact) / np.maximum(1.0, np.abs(exact))).max())
 
 
-def test_model_exchange_matches_analytic_solution_within_solver_tolerance(fmus):
-    coarse = model_exchange_error(fmus["CActuator"], 1e-6)
-    fine = model_exchange_error(fmus["CActuator"], 1e-10)
+@pytest.mark.parametrize("name", ME_FMUS)
+def test_model_exchange_matches_analytic_solution_within_solver_tolerance(fmus, name):
+    coarse = model_exchange_error(fmus[name], 1e-6)
+    fine = model_exchange_error(fmus[name], 1e-10)
     # CVode controls the local error: over 2 s (15 time constants of the
     # fastest pole) the global error grows to some tens of rtol ...
     assert coarse < 1e-4
@@ -206,4 +208,130 @@ def test_fmu_state_restore_is_bit_identical(fmus, name, tmp_path):
         slave.freeFMUState(state)
     finally:
         slave.terminate()
+        slave.freeInstance()
+
+
+def open_fmi3_model(fmus: dict[str, Path], tmp_path: Path, values: dict[str, float]):
+    """An fmpy FMI 3.0 ME instance of CActuator3, initialized with ``values``,
+    in Continuous-Time Mode."""
+    md = fmpy.read_model_description(str(fmus["CActuator3"]))
+    model = FMU3Model(guid=md.instantiationToken,
+                      unzipDirectory=fmpy.extract(str(fmus["CActuator3"]), str(tmp_path / "me")),
+                      modelIdentifier=md.modelExchange.modelIdentifier)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    model.instantiate()
+    model.enterInitializationMode(startTime=0.0)
+    model.setFloat64([vr[n] for n in values], list(values.values()))
+    model.exitInitializationMode()
+    assert model.updateDiscreteStates()[:2] == (False, False)
+    model.enterContinuousTimeMode()
+    return model, md, vr
+
+
+def test_fmi3_model_exchange_declares_six_states_and_derivatives(fmus):
+    md = fmpy.read_model_description(str(fmus["CActuator3"]))
+    assert md.modelExchange.modelIdentifier == md.coSimulation.modelIdentifier == "CActuator3"
+    assert (md.numberOfContinuousStates, md.numberOfEventIndicators) == (6, 0)
+    for i, unknown in enumerate(md.derivatives, start=1):
+        der = unknown.variable
+        assert (der.name, der.valueReference, der.derivative.name) == (f"der(tau[{i}])", 6 + i,
+                                                                      f"tau[{i}]")
+        assert der.unit == ("N/s" if i <= 3 else "N.m/s")
+        assert [d.name for d in unknown.dependencies] == [f"tau[{i}]", f"cmd[{i}]"]
+
+
+def test_fmi3_model_exchange_derivatives_are_H_tau_plus_cmd(fmus, tmp_path, rng):
+    model, md, vr = open_fmi3_model(fmus, tmp_path, start_values())
+    try:
+        assert model.getNumberOfContinuousStates() == 6
+        assert model.getNumberOfEventIndicators() == 0
+        x, dx = np.zeros(6), np.zeros(6)
+        model.getContinuousStates(x.ctypes.data_as(fmpy.fmi3.POINTER(fmpy.fmi3.fmi3Float64)), 6)
+        assert np.array_equal(x, TAU0)
+        for t in (0.1, 0.2):
+            tau = rng.normal(scale=100.0, size=6)
+            model.setTime(t)
+            model.setContinuousStates(
+                tau.ctypes.data_as(fmpy.fmi3.POINTER(fmpy.fmi3.fmi3Float64)), 6)
+            model.getContinuousStateDerivatives(
+                dx.ctypes.data_as(fmpy.fmi3.POINTER(fmpy.fmi3.fmi3Float64)), 6)
+            np.testing.assert_allclose(dx, H * tau + CMD, rtol=1e-14, atol=0)
+            # der(tau[i]) read as variables: the same numbers
+            der = model.getFloat64([vr[f"der(tau[{i}])"] for i in range(1, 7)])
+            np.testing.assert_allclose(der, dx, rtol=1e-14, atol=0)
+            assert model.getFloat64([vr["time"]]) == [t]
+        assert model.completedIntegratorStep() == (False, False)
+    finally:
+        model.terminate()
+        model.freeInstance()
+
+
+def test_fmi3_model_exchange_calls_are_refused_by_a_cosimulation_instance(fmus, tmp_path):
+    import ctypes
+
+    md = fmpy.read_model_description(str(fmus["CActuator3"]))
+    slave = FMU3Slave(guid=md.instantiationToken,
+                      unzipDirectory=fmpy.extract(str(fmus["CActuator3"]), str(tmp_path / "cs")),
+                      modelIdentifier=md.coSimulation.modelIdentifier)
+    logged = Logged()
+    slave.instantiate(logMessage=lambda env, status, category, message: logged(message))
+    try:
+        n = ctypes.c_size_t(99)
+        get_nx = slave.dll.fmi3GetNumberOfContinuousStates  # not bound by FMU3Slave
+        get_nx.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t)]
+        get_nx.restype = ctypes.c_int
+        status = get_nx(slave.component, ctypes.byref(n))
+        assert status == 3  # fmi3Error
+        assert n.value == 99
+        assert any("fmi3GetNumberOfContinuousStates is not available in Co-Simulation" in m
+                   and "fmi3InstantiateModelExchange" in m for m in logged.messages), \
+            logged.messages
+    finally:
+        slave.freeInstance()
+
+
+def test_gain_fmu_passes_validation_and_declares_direct_feedthrough(fmus):
+    assert validate_fmu(str(fmus["CGain"])) == []
+    md = fmpy.read_model_description(str(fmus["CGain"]))
+    (y,) = md.outputs
+    assert y.variable.name == "y"
+    assert [d.name for d in y.dependencies] == ["u"]
+    assert all(v.unit is None for v in md.modelVariables)
+
+
+def test_gain_output_follows_its_input_without_a_step(fmus, tmp_path):
+    from fmpy import calloc, free
+    from fmpy.fmi2 import (
+        fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
+        fmi2CallbackLoggerTYPE,
+    )
+
+    md = fmpy.read_model_description(str(fmus["CGain"]))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid,
+                      unzipDirectory=fmpy.extract(str(fmus["CGain"]), str(tmp_path / "gain")),
+                      modelIdentifier=md.coSimulation.modelIdentifier)
+    # own callbacks: fmpy's default ones log through a process-wide proxy that
+    # may still point at the logger of an earlier simulate_fmu call
+    logged = Logged()
+    callbacks = fmi2CallbackFunctions()
+    callbacks.logger = fmi2CallbackLoggerTYPE(logged)
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    slave.instantiate(callbacks=callbacks)
+    try:
+        slave.setupExperiment(startTime=0.0)
+        slave.enterInitializationMode()
+        slave.setReal([vr["k"], vr["c"], vr["u"]], [-0.75, 2.5, 4.0])
+        assert slave.getReal([vr["y"]]) == [-0.75 * 4.0 + 2.5]
+        slave.exitInitializationMode()
+        slave.setReal([vr["u"]], [-3.0])  # no doStep in between
+        assert slave.getReal([vr["y"]]) == [-0.75 * -3.0 + 2.5]
+        slave.doStep(0.0, 0.1)
+        assert slave.getReal([vr["y"]]) == [-0.75 * -3.0 + 2.5]
+        with pytest.raises(FMICallException):
+            slave.setReal([vr["k"]], [1.0])
+        assert any("k and c are fixed parameters" in m for m in logged.messages), logged.messages
+        slave.terminate()
+    finally:
         slave.freeInstance()

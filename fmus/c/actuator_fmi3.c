@@ -1,17 +1,19 @@
 /*
- * CActuator3: the actuator of DESIGN.md eq. (18) as an FMI 3.0
- * Co-Simulation FMU in plain C.  Same model, variable names and value
- * references as the FMI 2.0 CActuator, so a connection written for one
- * works for the other:
+ * CActuator3: the actuator of DESIGN.md eq. (18) as an FMI 3.0 FMU for
+ * both Co-Simulation and Model Exchange, in plain C.  Same model, variable
+ * names and value references as the FMI 2.0 CActuator, so a connection
+ * written for one works for the other:
  *
- *   0 time, 1..6 tau[i] (outputs, states), 13..18 cmd[i] (inputs),
- *   19..24 H[i] (parameters).  7..12 are unused: they are der(tau[i]) in
- *   the FMI 2.0 FMU, which also offers Model Exchange.
+ *   0 time, 1..6 tau[i] (outputs, states), 7..12 der(tau[i]),
+ *   13..18 cmd[i] (inputs), 19..24 H[i] (parameters).
  *
- * fmi3DoStep integrates exactly for cmd held over the step.  Model
- * Exchange, Scheduled Execution, clocks and event mode are not offered;
- * their functions exist (every importer binds the whole API) and fail with
- * a message saying so.
+ *   Co-Simulation:  fmi3DoStep integrates exactly for cmd held over the step.
+ *   Model Exchange: continuous states tau[1..6], derivatives H tau + cmd,
+ *                   no event indicators, no time events.
+ *
+ * Scheduled Execution, clocks and the co-simulation event mode are not
+ * offered; their functions exist (every importer binds the whole API) and
+ * fail with a message saying so.
  */
 #include <stdarg.h>
 #include <stdio.h>
@@ -28,9 +30,13 @@
 typedef enum {
     MODE_INSTANTIATED,
     MODE_INITIALIZATION,
-    MODE_STEP,
+    MODE_STEP,       /* Co-Simulation, after initialization */
+    MODE_EVENT,      /* Model Exchange */
+    MODE_CONTINUOUS, /* Model Exchange */
     MODE_TERMINATED
 } Mode;
+
+typedef enum { INTERFACE_CO_SIMULATION, INTERFACE_MODEL_EXCHANGE } Interface;
 
 typedef struct {
     ActuatorState s;
@@ -39,6 +45,7 @@ typedef struct {
 
 typedef struct {
     Snapshot now;
+    Interface interface;
     char *instance_name;
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
@@ -83,13 +90,17 @@ static const char *mode_name(Mode mode)
     case MODE_INSTANTIATED: return "Instantiated";
     case MODE_INITIALIZATION: return "Initialization Mode";
     case MODE_STEP: return "Step Mode";
+    case MODE_EVENT: return "Event Mode";
+    case MODE_CONTINUOUS: return "Continuous-Time Mode";
     case MODE_TERMINATED: return "Terminated";
     }
     return "unknown mode";
 }
 
 #define M(mode) (1u << (mode))
-#define ANY_MODE (M(MODE_INSTANTIATED) | M(MODE_INITIALIZATION) | M(MODE_STEP) | M(MODE_TERMINATED))
+#define ANY_MODE                                                                                   \
+    (M(MODE_INSTANTIATED) | M(MODE_INITIALIZATION) | M(MODE_STEP) | M(MODE_EVENT) |                \
+     M(MODE_CONTINUOUS) | M(MODE_TERMINATED))
 
 /* Return fmi3Error (after logging) unless m may call `function` now. */
 #define REQUIRE_MODE(m, function, allowed)                                                         \
@@ -99,6 +110,19 @@ static const char *mode_name(Mode mode)
         }                                                                                          \
         if (!(M((m)->now.mode) & (allowed))) {                                                     \
             FAIL((m), "%s is not allowed in %s", (function), mode_name((m)->now.mode));            \
+        }                                                                                          \
+    } while (0)
+
+/* Return fmi3Error (after logging) unless m is a Model Exchange instance. */
+#define REQUIRE_MODEL_EXCHANGE(m, function)                                                        \
+    do {                                                                                           \
+        if ((m) == NULL) {                                                                         \
+            return fmi3Error;                                                                      \
+        }                                                                                          \
+        if ((m)->interface != INTERFACE_MODEL_EXCHANGE) {                                          \
+            FAIL((m), "%s is not available in Co-Simulation (hasEventMode is false and the "       \
+                      "states are internal to fmi3DoStep); Model Exchange needs an instance "      \
+                      "from fmi3InstantiateModelExchange", (function));                            \
         }                                                                                          \
     } while (0)
 
@@ -138,36 +162,19 @@ static void log_without_instance(fmi3InstanceEnvironment env, fmi3LogMessageCall
     }
 }
 
-fmi3Instance fmi3InstantiateCoSimulation(
-    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
-    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
-    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
-    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
-    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
+/* A new instance in Instantiated mode, or NULL (after logging why). */
+static Instance *new_instance(const char *function, fmi3String instanceName,
+                              fmi3String instantiationToken, fmi3Boolean loggingOn,
+                              fmi3InstanceEnvironment env, fmi3LogMessageCallback log,
+                              Interface interface)
 {
-    (void)resourcePath;                  /* the model needs no resources */
-    (void)visible;                       /* nothing to show */
-    (void)earlyReturnAllowed;            /* a step always completes */
-    (void)requiredIntermediateVariables; /* no intermediate updates: */
-    (void)intermediateUpdate;            /* the step is one closed-form update */
     if (instantiationToken == NULL || strcmp(instantiationToken, INSTANTIATION_TOKEN) != 0) {
-        log_without_instance(instanceEnvironment, logMessage,
-                             "fmi3InstantiateCoSimulation: the instantiation token does not "
-                             "match this binary's " INSTANTIATION_TOKEN "; the "
-                             "modelDescription.xml and the shared library come from different "
-                             "builds");
-        return NULL;
-    }
-    if (eventModeUsed) {
-        log_without_instance(instanceEnvironment, logMessage,
-                             "fmi3InstantiateCoSimulation: eventModeUsed must be false "
-                             "(hasEventMode is false: the actuator has no events)");
-        return NULL;
-    }
-    if (nRequiredIntermediateVariables > 0) {
-        log_without_instance(instanceEnvironment, logMessage,
-                             "fmi3InstantiateCoSimulation: intermediate variable access is not "
-                             "provided (providesIntermediateUpdate is false)");
+        char msg[256];
+        snprintf(msg, sizeof msg,
+                 "%s: the instantiation token does not match this binary's "
+                 INSTANTIATION_TOKEN "; the modelDescription.xml and the shared library come "
+                 "from different builds", function);
+        log_without_instance(env, log, msg);
         return NULL;
     }
     const char *name = instanceName != NULL ? instanceName : "CActuator3";
@@ -181,12 +188,41 @@ fmi3Instance fmi3InstantiateCoSimulation(
         return NULL;
     }
     strcpy(m->instance_name, name);
-    m->env = instanceEnvironment;
-    m->log = logMessage;
+    m->interface = interface;
+    m->env = env;
+    m->log = log;
     m->logging_on = loggingOn;
     act_reset(&m->now.s);
     m->now.mode = MODE_INSTANTIATED;
     return m;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String instanceName, fmi3String instantiationToken, fmi3String resourcePath,
+    fmi3Boolean visible, fmi3Boolean loggingOn, fmi3Boolean eventModeUsed,
+    fmi3Boolean earlyReturnAllowed, const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment instanceEnvironment,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate)
+{
+    (void)resourcePath;                  /* the model needs no resources */
+    (void)visible;                       /* nothing to show */
+    (void)earlyReturnAllowed;            /* a step always completes */
+    (void)requiredIntermediateVariables; /* no intermediate updates: */
+    (void)intermediateUpdate;            /* the step is one closed-form update */
+    if (eventModeUsed) {
+        log_without_instance(instanceEnvironment, logMessage,
+                             "fmi3InstantiateCoSimulation: eventModeUsed must be false "
+                             "(hasEventMode is false: the actuator has no events)");
+        return NULL;
+    }
+    if (nRequiredIntermediateVariables > 0) {
+        log_without_instance(instanceEnvironment, logMessage,
+                             "fmi3InstantiateCoSimulation: intermediate variable access is not "
+                             "provided (providesIntermediateUpdate is false)");
+        return NULL;
+    }
+    return new_instance("fmi3InstantiateCoSimulation", instanceName, instantiationToken,
+                        loggingOn, instanceEnvironment, logMessage, INTERFACE_CO_SIMULATION);
 }
 
 fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String instantiationToken,
@@ -195,15 +231,10 @@ fmi3Instance fmi3InstantiateModelExchange(fmi3String instanceName, fmi3String in
                                           fmi3InstanceEnvironment instanceEnvironment,
                                           fmi3LogMessageCallback logMessage)
 {
-    (void)instanceName;
-    (void)instantiationToken;
-    (void)resourcePath;
-    (void)visible;
-    (void)loggingOn;
-    log_without_instance(instanceEnvironment, logMessage,
-                         "fmi3InstantiateModelExchange: CActuator3 offers Co-Simulation only; "
-                         "use the FMI 2.0 CActuator.fmu for Model Exchange");
-    return NULL;
+    (void)resourcePath; /* the model needs no resources */
+    (void)visible;      /* nothing to show */
+    return new_instance("fmi3InstantiateModelExchange", instanceName, instantiationToken,
+                        loggingOn, instanceEnvironment, logMessage, INTERFACE_MODEL_EXCHANGE);
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(
@@ -222,7 +253,7 @@ fmi3Instance fmi3InstantiateScheduledExecution(
     (void)unlockPreemption;
     log_without_instance(instanceEnvironment, logMessage,
                          "fmi3InstantiateScheduledExecution: CActuator3 offers Co-Simulation "
-                         "only");
+                         "and Model Exchange only");
     return NULL;
 }
 
@@ -273,19 +304,25 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
                  k + 1, m->now.s.tau[k], k + 1);
         }
     }
-    m->now.mode = MODE_STEP;
+    /* Model Exchange leaves initialization in Event Mode, Co-Simulation
+     * without event mode in Step Mode. */
+    m->now.mode = m->interface == INTERFACE_MODEL_EXCHANGE ? MODE_EVENT : MODE_STEP;
     return fmi3OK;
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
-    UNSUPPORTED("fmi3EnterEventMode", "hasEventMode is false, the actuator has no events");
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3EnterEventMode");
+    REQUIRE_MODE(m, "fmi3EnterEventMode", M(MODE_CONTINUOUS));
+    m->now.mode = MODE_EVENT;
+    return fmi3OK;
 }
 
 fmi3Status fmi3Terminate(fmi3Instance instance)
 {
     Instance *m = (Instance *)instance;
-    REQUIRE_MODE(m, "fmi3Terminate", M(MODE_STEP));
+    REQUIRE_MODE(m, "fmi3Terminate", M(MODE_STEP) | M(MODE_EVENT) | M(MODE_CONTINUOUS));
     m->now.mode = MODE_TERMINATED;
     return fmi3OK;
 }
@@ -319,13 +356,16 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
             values[k] = s->time;
         } else if (r >= VR_TAU && r < VR_TAU + ACT_N) {
             values[k] = s->tau[r - VR_TAU];
+        } else if (r >= VR_DER_TAU && r < VR_DER_TAU + ACT_N) {
+            const unsigned i = r - VR_DER_TAU;
+            values[k] = s->H[i] * s->tau[i] + s->cmd[i];
         } else if (r >= VR_CMD && r < VR_CMD + ACT_N) {
             values[k] = s->cmd[r - VR_CMD];
         } else if (r >= VR_H && r < VR_H + ACT_N) {
             values[k] = s->H[r - VR_H];
         } else {
-            FAIL(m, "fmi3GetFloat64: no Float64 variable has value reference %u (valid: 0, "
-                    "1..6 tau, 13..18 cmd, 19..24 H)", r);
+            FAIL(m, "fmi3GetFloat64: no Float64 variable has value reference %u (valid: 0..%u)", r,
+                 VR_COUNT - 1);
         }
     }
     return fmi3OK;
@@ -335,13 +375,15 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
                           size_t nValueReferences, const fmi3Float64 values[], size_t nValues)
 {
     Instance *m = (Instance *)instance;
-    REQUIRE_MODE(m, "fmi3SetFloat64", M(MODE_INSTANTIATED) | M(MODE_INITIALIZATION) | M(MODE_STEP));
+    REQUIRE_MODE(m, "fmi3SetFloat64",
+                 M(MODE_INSTANTIATED) | M(MODE_INITIALIZATION) | M(MODE_STEP) | M(MODE_EVENT) |
+                     M(MODE_CONTINUOUS));
     if (nValues != nValueReferences) {
         FAIL(m, "fmi3SetFloat64: nValues = %zu but %zu scalar variables were given", nValues,
              nValueReferences);
     }
     ActuatorState *s = &m->now.s;
-    const int before_start = m->now.mode != MODE_STEP;
+    const int before_start = m->now.mode == MODE_INSTANTIATED || m->now.mode == MODE_INITIALIZATION;
     char name[32];
     for (size_t k = 0; k < nValueReferences; k++) {
         const fmi3ValueReference r = valueReferences[k];
@@ -351,16 +393,16 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
             s->H[r - VR_H] = values[k];
         } else if (r >= VR_TAU && r < VR_TAU + ACT_N && before_start) {
             s->tau[r - VR_TAU] = values[k];
-        } else if (r == VR_TIME || (r >= VR_TAU && r < VR_TAU + ACT_N) ||
-                   (r >= VR_H && r < VR_H + ACT_N)) {
-            /* H is a fixed parameter and tau a state: after initialization
-             * only the inputs may change. */
+        } else if (r < VR_COUNT) {
+            /* H is a fixed parameter, tau a state and der(tau) calculated:
+             * after initialization only the inputs may change
+             * (fmi3SetContinuousStates sets tau in Model Exchange). */
             FAIL(m, "fmi3SetFloat64: %s cannot be set in %s (after initialization only "
                     "cmd[1..6] can be set)", act_variable_name(r, name, sizeof name),
                  mode_name(m->now.mode));
         } else {
-            FAIL(m, "fmi3SetFloat64: no Float64 variable has value reference %u (valid: 0, "
-                    "1..6 tau, 13..18 cmd, 19..24 H)", r);
+            FAIL(m, "fmi3SetFloat64: no Float64 variable has value reference %u (valid: 0..%u)", r,
+                 VR_COUNT - 1);
         }
     }
     return fmi3OK;
@@ -709,30 +751,36 @@ fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance)
     UNSUPPORTED("fmi3EvaluateDiscreteStates", "the model has no discrete states");
 }
 
+/* ------------------------------------------------------------------------
+ * Model Exchange
+ * --------------------------------------------------------------------- */
+
 fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
                                     fmi3Boolean *terminateSimulation,
                                     fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged,
                                     fmi3Boolean *nextEventTimeDefined, fmi3Float64 *nextEventTime)
 {
-    (void)discreteStatesNeedUpdate;
-    (void)terminateSimulation;
-    (void)nominalsOfContinuousStatesChanged;
-    (void)valuesOfContinuousStatesChanged;
-    (void)nextEventTimeDefined;
-    (void)nextEventTime;
-    UNSUPPORTED("fmi3UpdateDiscreteStates", "hasEventMode is false, the actuator has no events");
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3UpdateDiscreteStates");
+    REQUIRE_MODE(m, "fmi3UpdateDiscreteStates", M(MODE_EVENT));
+    /* The model has no discrete states and no events of its own. */
+    *discreteStatesNeedUpdate = fmi3False;
+    *terminateSimulation = fmi3False;
+    *nominalsOfContinuousStatesChanged = fmi3False;
+    *valuesOfContinuousStatesChanged = fmi3False;
+    *nextEventTimeDefined = fmi3False;
+    *nextEventTime = 0.0;
+    return fmi3OK;
 }
-
-/* ------------------------------------------------------------------------
- * Model Exchange: not offered by this FMU (see CActuator.fmu, FMI 2.0)
- * --------------------------------------------------------------------- */
-
-#define NO_ME "CActuator3 offers Co-Simulation only; use the FMI 2.0 CActuator.fmu for Model Exchange"
 
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
-    UNSUPPORTED("fmi3EnterContinuousTimeMode", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3EnterContinuousTimeMode");
+    REQUIRE_MODE(m, "fmi3EnterContinuousTimeMode", M(MODE_EVENT));
+    m->now.mode = MODE_CONTINUOUS;
+    return fmi3OK;
 }
 
 fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
@@ -740,68 +788,125 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
                                        fmi3Boolean *enterEventMode,
                                        fmi3Boolean *terminateSimulation)
 {
-    (void)noSetFMUStatePriorToCurrentPoint;
-    (void)enterEventMode;
-    (void)terminateSimulation;
-    UNSUPPORTED("fmi3CompletedIntegratorStep", NO_ME);
+    Instance *m = (Instance *)instance;
+    (void)noSetFMUStatePriorToCurrentPoint; /* snapshots are kept by the importer */
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3CompletedIntegratorStep");
+    REQUIRE_MODE(m, "fmi3CompletedIntegratorStep", M(MODE_CONTINUOUS));
+    *enterEventMode = fmi3False;
+    *terminateSimulation = fmi3False;
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)
 {
-    (void)time;
-    UNSUPPORTED("fmi3SetTime", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3SetTime");
+    REQUIRE_MODE(m, "fmi3SetTime", M(MODE_EVENT) | M(MODE_CONTINUOUS));
+    m->now.s.time = time;
+    return fmi3OK;
+}
+
+static fmi3Status check_nx(Instance *m, const char *function, size_t nx)
+{
+    if (nx != ACT_N) {
+        FAIL(m, "%s: nContinuousStates = %zu, but the model has %d continuous states "
+                "(tau[1..6])", function, nx, ACT_N);
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    (void)continuousStates;
-    (void)nContinuousStates;
-    UNSUPPORTED("fmi3SetContinuousStates", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3SetContinuousStates");
+    REQUIRE_MODE(m, "fmi3SetContinuousStates", M(MODE_EVENT) | M(MODE_CONTINUOUS));
+    if (check_nx(m, "fmi3SetContinuousStates", nContinuousStates) != fmi3OK) {
+        return fmi3Error;
+    }
+    memcpy(m->now.s.tau, continuousStates, sizeof m->now.s.tau);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
                                              size_t nContinuousStates)
 {
-    (void)derivatives;
-    (void)nContinuousStates;
-    UNSUPPORTED("fmi3GetContinuousStateDerivatives", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3GetContinuousStateDerivatives");
+    REQUIRE_MODE(m, "fmi3GetContinuousStateDerivatives",
+                 M(MODE_INITIALIZATION) | M(MODE_EVENT) | M(MODE_CONTINUOUS) | M(MODE_TERMINATED));
+    if (check_nx(m, "fmi3GetContinuousStateDerivatives", nContinuousStates) != fmi3OK) {
+        return fmi3Error;
+    }
+    const int i = act_first_nonfinite_cmd(&m->now.s);
+    if (i >= 0) {
+        FAIL(m, "fmi3GetContinuousStateDerivatives at t = %.17g s: input cmd[%d] = %g is not "
+                "finite; check the signal connected to cmd[%d]", m->now.s.time, i + 1,
+             m->now.s.cmd[i], i + 1);
+    }
+    act_derivatives(&m->now.s, derivatives);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[],
                                   size_t nEventIndicators)
 {
+    Instance *m = (Instance *)instance;
     (void)eventIndicators;
-    (void)nEventIndicators;
-    UNSUPPORTED("fmi3GetEventIndicators", NO_ME);
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3GetEventIndicators");
+    REQUIRE_MODE(m, "fmi3GetEventIndicators", ANY_MODE);
+    if (nEventIndicators != 0) {
+        FAIL(m, "fmi3GetEventIndicators: nEventIndicators = %zu, but the model has no event "
+                "indicators", nEventIndicators);
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[],
                                    size_t nContinuousStates)
 {
-    (void)continuousStates;
-    (void)nContinuousStates;
-    UNSUPPORTED("fmi3GetContinuousStates", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3GetContinuousStates");
+    REQUIRE_MODE(m, "fmi3GetContinuousStates", ANY_MODE);
+    if (check_nx(m, "fmi3GetContinuousStates", nContinuousStates) != fmi3OK) {
+        return fmi3Error;
+    }
+    memcpy(continuousStates, m->now.s.tau, sizeof m->now.s.tau);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
                                              size_t nContinuousStates)
 {
-    (void)nominals;
-    (void)nContinuousStates;
-    UNSUPPORTED("fmi3GetNominalsOfContinuousStates", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3GetNominalsOfContinuousStates");
+    REQUIRE_MODE(m, "fmi3GetNominalsOfContinuousStates", ANY_MODE);
+    if (check_nx(m, "fmi3GetNominalsOfContinuousStates", nContinuousStates) != fmi3OK) {
+        return fmi3Error;
+    }
+    /* No better scale is known a priori: tau ranges from N to hundreds of N. */
+    for (int i = 0; i < ACT_N; i++) {
+        nominals[i] = 1.0;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators)
 {
-    (void)nEventIndicators;
-    UNSUPPORTED("fmi3GetNumberOfEventIndicators", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3GetNumberOfEventIndicators");
+    REQUIRE_MODE(m, "fmi3GetNumberOfEventIndicators", ANY_MODE);
+    *nEventIndicators = 0;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nContinuousStates)
 {
-    (void)nContinuousStates;
-    UNSUPPORTED("fmi3GetNumberOfContinuousStates", NO_ME);
+    Instance *m = (Instance *)instance;
+    REQUIRE_MODEL_EXCHANGE(m, "fmi3GetNumberOfContinuousStates");
+    REQUIRE_MODE(m, "fmi3GetNumberOfContinuousStates", ANY_MODE);
+    *nContinuousStates = ACT_N;
+    return fmi3OK;
 }
 
 /* ------------------------------------------------------------------------
@@ -870,5 +975,6 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
 {
     (void)clockReference;
     (void)activationTime;
-    UNSUPPORTED("fmi3ActivateModelPartition", "CActuator3 offers Co-Simulation only");
+    UNSUPPORTED("fmi3ActivateModelPartition",
+                "CActuator3 offers Co-Simulation and Model Exchange only");
 }

@@ -17,9 +17,8 @@
 #define ACT_N 6
 
 /* Value references, identical in both FMUs so that a master can swap one for
- * the other without renumbering.  The FMI 2.0 FMU has no variables 7..12 in
- * co-simulation terms but uses them for der(tau[i]) in model exchange; the
- * FMI 3.0 FMU (co-simulation only) leaves them unused. */
+ * the other without renumbering.  7..12 are der(tau[i]), the state
+ * derivatives of model exchange, which both FMUs offer. */
 #define VR_TIME 0u
 #define VR_TAU 1u     /* tau[1..6]      1..6   */
 #define VR_DER_TAU 7u /* der(tau[1..6]) 7..12  */

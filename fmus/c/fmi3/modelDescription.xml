@@ -7,6 +7,12 @@
   generationTool="fmus/cbuild.py"
   variableNamingConvention="structured">
 
+  <ModelExchange
+    modelIdentifier="CActuator3"
+    needsCompletedIntegratorStep="false"
+    canGetAndSetFMUState="true"
+    canSerializeFMUState="true"/>
+
   <CoSimulation
     modelIdentifier="CActuator3"
     canHandleVariableCommunicationStepSize="true"
@@ -43,7 +49,8 @@
 
   <DefaultExperiment startTime="0.0" stopTime="20.0" stepSize="0.0002"/>
 
-  <!-- Value references match the FMI 2.0 CActuator; 7..12 (der(tau[i]) there) are unused. -->
+  <!-- Value references match the FMI 2.0 CActuator:
+       0 time, 1..6 tau[1..6], 7..12 der(tau[1..6]), 13..18 cmd[1..6], 19..24 H[1..6] -->
   <ModelVariables>
     <Float64 name="time" valueReference="0" causality="independent" variability="continuous" unit="s" description="Simulation time"/>
     <Float64 name="tau[1]" valueReference="1" causality="output" variability="continuous" initial="exact" start="0.0" unit="N" description="Generalized force, surge X (state; start value is tau(0))"/>
@@ -52,6 +59,12 @@
     <Float64 name="tau[4]" valueReference="4" causality="output" variability="continuous" initial="exact" start="0.0" unit="N.m" description="Generalized force, roll K (state; start value is tau(0))"/>
     <Float64 name="tau[5]" valueReference="5" causality="output" variability="continuous" initial="exact" start="0.0" unit="N.m" description="Generalized force, pitch M (state; start value is tau(0))"/>
     <Float64 name="tau[6]" valueReference="6" causality="output" variability="continuous" initial="exact" start="0.0" unit="N.m" description="Generalized force, yaw N (state; start value is tau(0))"/>
+    <Float64 name="der(tau[1])" valueReference="7" causality="local" variability="continuous" initial="calculated" derivative="1" unit="N/s" description="Rate of the generalized force, surge X: H[1] tau[1] + cmd[1]"/>
+    <Float64 name="der(tau[2])" valueReference="8" causality="local" variability="continuous" initial="calculated" derivative="2" unit="N/s" description="Rate of the generalized force, sway Y: H[2] tau[2] + cmd[2]"/>
+    <Float64 name="der(tau[3])" valueReference="9" causality="local" variability="continuous" initial="calculated" derivative="3" unit="N/s" description="Rate of the generalized force, heave Z: H[3] tau[3] + cmd[3]"/>
+    <Float64 name="der(tau[4])" valueReference="10" causality="local" variability="continuous" initial="calculated" derivative="4" unit="N.m/s" description="Rate of the generalized force, roll K: H[4] tau[4] + cmd[4]"/>
+    <Float64 name="der(tau[5])" valueReference="11" causality="local" variability="continuous" initial="calculated" derivative="5" unit="N.m/s" description="Rate of the generalized force, pitch M: H[5] tau[5] + cmd[5]"/>
+    <Float64 name="der(tau[6])" valueReference="12" causality="local" variability="continuous" initial="calculated" derivative="6" unit="N.m/s" description="Rate of the generalized force, yaw N: H[6] tau[6] + cmd[6]"/>
     <Float64 name="cmd[1]" valueReference="13" causality="input" variability="continuous" start="0.0" unit="N/s" description="Commanded force rate, surge X"/>
     <Float64 name="cmd[2]" valueReference="14" causality="input" variability="continuous" start="0.0" unit="N/s" description="Commanded force rate, sway Y"/>
     <Float64 name="cmd[3]" valueReference="15" causality="input" variability="continuous" start="0.0" unit="N/s" description="Commanded force rate, heave Z"/>
@@ -67,13 +80,27 @@
   </ModelVariables>
 
   <ModelStructure>
-    <!-- tau[i] is a state: no input reaches an output without a doStep (no direct feedthrough). -->
-    <Output valueReference="1" dependencies=""/>
-    <Output valueReference="2" dependencies=""/>
-    <Output valueReference="3" dependencies=""/>
-    <Output valueReference="4" dependencies=""/>
-    <Output valueReference="5" dependencies=""/>
-    <Output valueReference="6" dependencies=""/>
+    <!-- tau[i] is a continuous state: in Model Exchange it depends only on
+         itself, in Co-Simulation on no known at all; no input reaches an
+         output without a step (no direct feedthrough). -->
+    <Output valueReference="1" dependencies="1" dependenciesKind="constant"/>
+    <Output valueReference="2" dependencies="2" dependenciesKind="constant"/>
+    <Output valueReference="3" dependencies="3" dependenciesKind="constant"/>
+    <Output valueReference="4" dependencies="4" dependenciesKind="constant"/>
+    <Output valueReference="5" dependencies="5" dependenciesKind="constant"/>
+    <Output valueReference="6" dependencies="6" dependenciesKind="constant"/>
+    <ContinuousStateDerivative valueReference="7" dependencies="1 13" dependenciesKind="fixed constant"/>
+    <ContinuousStateDerivative valueReference="8" dependencies="2 14" dependenciesKind="fixed constant"/>
+    <ContinuousStateDerivative valueReference="9" dependencies="3 15" dependenciesKind="fixed constant"/>
+    <ContinuousStateDerivative valueReference="10" dependencies="4 16" dependenciesKind="fixed constant"/>
+    <ContinuousStateDerivative valueReference="11" dependencies="5 17" dependenciesKind="fixed constant"/>
+    <ContinuousStateDerivative valueReference="12" dependencies="6 18" dependenciesKind="fixed constant"/>
+    <InitialUnknown valueReference="7" dependencies="1 13 19"/>
+    <InitialUnknown valueReference="8" dependencies="2 14 20"/>
+    <InitialUnknown valueReference="9" dependencies="3 15 21"/>
+    <InitialUnknown valueReference="10" dependencies="4 16 22"/>
+    <InitialUnknown valueReference="11" dependencies="5 17 23"/>
+    <InitialUnknown valueReference="12" dependencies="6 18 24"/>
   </ModelStructure>
 
 </fmiModelDescription>
