@@ -9,6 +9,7 @@ a step allocates nothing and calls the FMU's C functions directly.
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import functools
 import math
@@ -83,6 +84,32 @@ class RealBuffer:
         self.values = np.ctypeslib.as_array(self.c_values)[:n]
 
 
+#: FMUs extracted in this process, by (resolved path, size, mtime).  Every
+#: instance of one FMU file shares its folder and therefore its loaded binary:
+#: a fresh copy per instance would load one more copy of the binary each time
+#: (a pythonfmu binary brings its own interpreter-state thread and static
+#: destructors), which a long-lived process such as a test session or a
+#: campaign worker pays for in memory and, at exit, in teardown.
+_EXTRACTED: dict[tuple[str, int, int], Path] = {}
+
+
+def extracted(path: Path) -> Path:
+    """The folder this process extracted the FMU at ``path`` to (made once)."""
+    st = path.stat()
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    folder = _EXTRACTED.get(key)
+    if folder is None or not folder.is_dir():
+        folder = Path(extract(str(path), tempfile.mkdtemp(prefix=f"fmu-{path.stem}-")))
+        _EXTRACTED[key] = folder
+    return folder
+
+
+@atexit.register
+def _remove_extracted() -> None:
+    for folder in _EXTRACTED.values():
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 class Component:
     """One instance of an FMU.  Subclasses implement the FMI-specific calls."""
 
@@ -99,9 +126,7 @@ class Component:
             raise ComponentError(
                 f"component {name}: {self.path} is not a readable FMU ({type(exc).__name__}: {exc})"
             ) from None
-        self._own_dir = unzip_dir is None
-        self.unzip_dir = Path(unzip_dir) if unzip_dir else Path(
-            extract(str(self.path), tempfile.mkdtemp(prefix=f"fmu-{name}-")))
+        self.unzip_dir = Path(unzip_dir) if unzip_dir else extracted(self.path)
         self.fmi_version = self.md.fmiVersion
         self.variables: dict[str, Variable] = {}
         for v in self.md.modelVariables:
@@ -256,8 +281,6 @@ class Component:
             except Exception:  # noqa: BLE001
                 pass
             self.fmu = None
-        if self._own_dir:
-            shutil.rmtree(self.unzip_dir, ignore_errors=True)
 
 
 def _summarise(names: Sequence[str], limit: int = 12) -> str:
@@ -628,12 +651,10 @@ def load_component(name: str, path: str | Path, interface: str | None = None,
     if interface is None:
         interface = "co-simulation" if md.coSimulation is not None else "model-exchange"
     if interface not in ("co-simulation", "model-exchange"):
-        shutil.rmtree(unzip, ignore_errors=True)
         raise ComponentError(f"component {name}: interface {interface!r} is unknown "
                              f"(choose co-simulation or model-exchange)")
     major = md.fmiVersion.split(".")[0]
     if major not in ("2", "3"):
-        shutil.rmtree(unzip, ignore_errors=True)
         raise ComponentError(f"component {name}: FMI {md.fmiVersion} is not supported (2.0, 3.0)")
     if interface == "co-simulation":
         cls = FMI2CoSimulation if major == "2" else FMI3CoSimulation
@@ -641,5 +662,4 @@ def load_component(name: str, path: str | Path, interface: str | None = None,
     else:
         cls = FMI2ModelExchange if major == "2" else FMI3ModelExchange
         comp = cls(name, path, integrator=integrator, substeps=substeps, unzip_dir=unzip)
-    comp._own_dir = True
     return comp
