@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import ctypes
 import math
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -457,6 +459,7 @@ class Execution:
         wall0 = time.perf_counter()
         # a non-finite signal is reported by name (_check_finite), not warned about
         saved_err = np.seterr(invalid="ignore", over="ignore")
+        saved_sigint = self._catch_interrupts()
         try:
             try:
                 self.initialize()
@@ -478,6 +481,8 @@ class Execution:
                 k = fast(t0, h, n, every, progress)
             for k in range(k, n):
                 t = t0 + k * h
+                if self.interrupted:
+                    raise KeyboardInterrupt
                 if self.events and self._next_event < len(self.events):
                     if self._apply_events(t):
                         self._propagate()
@@ -513,6 +518,8 @@ class Execution:
             failure = f"interrupted at t = {t0 + k * h:.9g} s"
         finally:
             np.seterr(**saved_err)
+            if saved_sigint is not None:
+                signal.signal(signal.SIGINT, saved_sigint)
             end = time.perf_counter()
             wall = end - wall0
             loop = end - loop0 if loop0 is not None else 0.0
@@ -534,6 +541,23 @@ class Execution:
             raise SimulationError(failure, res)
         return res
 
+    def _catch_interrupts(self) -> Any:
+        """Turn Ctrl-C into a flag the loop checks between steps.
+
+        Raised where it arrives, the KeyboardInterrupt would often land
+        inside a Python FMU's own code (pythonfmu FMUs run in this
+        interpreter), which reports it as a fatal error of that FMU.  Returns
+        the previous handler (None off the main thread, where signals cannot
+        be caught)."""
+        self.interrupted = False
+        if threading.current_thread() is not threading.main_thread():
+            return None
+
+        def on_sigint(signum: int, frame: Any) -> None:
+            self.interrupted = True
+
+        return signal.signal(signal.SIGINT, on_sigint)
+
     def _jacobi_loop(self, t0: float, h: float, n: int, every: int, progress: Any) -> int:
         """Jacobi with every component at the macro rate: the loop with raw
         FMI calls and nothing looked up per step.  Returns the number of
@@ -551,6 +575,8 @@ class Execution:
             t = t0 + k * h
             if t >= next_event - 1e-9 * h:
                 return k
+            if self.interrupted:
+                raise KeyboardInterrupt
             for g, w, r in writes:
                 if g is not None:
                     g()
@@ -617,6 +643,8 @@ class Execution:
             t = t0 + k * h
             if t >= next_event - 1e-9 * h:
                 return k
+            if self.interrupted:
+                raise KeyboardInterrupt
             t1 = t0 + (k + 1) * h
             stepped_ft = []
             for p in order:

@@ -1,6 +1,5 @@
 """The co-simulation master: scenarios, algorithms, events, faults, swaps."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -10,21 +9,10 @@ from cosim.component import ComponentError
 from cosim.execution import Execution, SimulationError
 from cosim.graph import AlgebraicLoopError
 from cosim.monolithic import simulate
-from cosim.scenario import ScenarioError, apply_overrides, load_scenario
+from cosim.scenario import ScenarioError, load_scenario
 from cosim.system import SystemStructureError
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-
-
-def scenario(fmu_dir, extra="", base="TEST3.toml", **sets):
-    text = f'extends = "{SCENARIOS / base}"\n' + extra
-    sc = load_scenario(text=text, fmu_dir=fmu_dir)
-    return apply_overrides(sc, {f"experiment.{k}": v for k, v in sets.items()})
-
-
-def run(fmu_dir, extra="", base="TEST3.toml", out_dir=None, **sets):
-    sc = scenario(fmu_dir, extra, base, **sets)
-    return Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir).run()
+from conftest import SCENARIOS, run, scenario
 
 
 def steady(res, t_from=10.0):
@@ -240,3 +228,30 @@ def test_cli_run_writes_results_and_plots_and_fails_plainly(fmu_dir, tmp_path, m
     assert (bad / "result.npz").exists()
     assert cli(["run", str(SCENARIOS / "TEST3.toml"), "--set", "nobody.x=1"]) == 2
     assert "no component 'nobody'" in capsys.readouterr().err
+
+
+def test_ctrl_c_stops_the_run_and_keeps_what_was_computed(fmu_dir, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "interrupted"
+    env = dict(os.environ, AUV_FMU_DIR=str(fmu_dir))
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "TEST3.toml"),
+                             "--out", str(out), "--no-plots"], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    csv = out / "result.csv"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # wait until rows are on disk (a chunk is 2048 rows)
+        if csv.exists() and len(csv.read_text().splitlines()) > 2048:
+            break
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1
+    assert "interrupted at t = " in err
+    data = np.load(out / "result.npz")["data"]
+    assert 2048 < data.shape[0] < 20001 and np.all(np.isfinite(data))
+    assert len(csv.read_text().splitlines()) == data.shape[0] + 1
