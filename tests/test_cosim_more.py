@@ -1,7 +1,6 @@
 """The co-simulation master with third-party FMUs it has no other test for:
 an FMI 3.0 model-exchange actuator stepped by the master's integrator, and
 algebraic loops of direct-feedthrough gains (y = k u + c, FMI 2.0 CS)."""
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,20 +8,9 @@ import pytest
 from cosim.component import FMI3ModelExchange
 from cosim.execution import Execution, SimulationError
 from cosim.graph import AlgebraicLoopError
-from cosim.scenario import apply_overrides, load_scenario
+from cosim.scenario import load_scenario
 
-SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
-
-
-def scenario(fmu_dir, extra="", base="TEST3.toml", **sets):
-    text = f'extends = "{SCENARIOS / base}"\n' + extra
-    sc = load_scenario(text=text, fmu_dir=fmu_dir)
-    return apply_overrides(sc, {f"experiment.{k}": v for k, v in sets.items()})
-
-
-def run(fmu_dir, extra="", base="TEST3.toml", out_dir=None, **sets):
-    sc = scenario(fmu_dir, extra, base, **sets)
-    return Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir).run()
+from conftest import SCENARIOS, run, scenario
 
 
 # -- FMI 3.0 model exchange --------------------------------------------------------
