@@ -365,7 +365,7 @@ def _parse_set(items: Iterable[str]) -> dict[str, Any]:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-cosim campaign",
-        description="Monte-Carlo TEST 4: N seeds of the +-30 %% plant perturbation in parallel "
+        description="Monte-Carlo TEST 4: N seeds of the +-30 % plant perturbation in parallel "
         "(local cores or Dask), resumable; results in OUT/campaign.parquet, a summary and plots.")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="run (or resume) a campaign")

@@ -283,6 +283,32 @@ class Execution:
                 raise SystemStructureError(
                     f"event at t = {ev.time}: {ev.component}.{ev.variable} is a {var.causality}; "
                     f"only parameters and inputs can be changed")
+            if (var.causality == "parameter" and ev.time > st.start
+                    and var.variability != "tunable"):
+                raise SystemStructureError(
+                    f"event at t = {ev.time}: {ev.component}.{ev.variable} is a "
+                    f"{var.variability} parameter, which the FMU accepts only before "
+                    f"initialization (an event at t = {st.start} sets it there)")
+            if ev.action == "add" and not any(
+                    c.dst == ev.component and c.dst_var == ev.variable for c in self.connections):
+                raise SystemStructureError(
+                    f"event at t = {ev.time}: add biases a connected input, and "
+                    f"{ev.component}.{ev.variable} is not connected; use set")
+        # parameters set by events at the start are set before initialization
+        for ev in self.events:
+            var = rts[ev.component].comp.variables[ev.variable]
+            if var.causality == "parameter" and ev.time <= st.start:
+                self.parameters[ev.component][ev.variable] = ev.value
+        self.events = [ev for ev in self.events
+                       if not (ev.time <= st.start and
+                               rts[ev.component].comp.variables[ev.variable].causality
+                               == "parameter")]
+        for r in rts.values():
+            if r.rate > 1 and st.n_steps % r.rate:
+                raise SystemStructureError(
+                    f"component {r.name}: rate {r.rate} does not divide the {st.n_steps} macro "
+                    f"steps of the run (choose a stop time that is a multiple of "
+                    f"{r.rate} x {st.step} s)")
         # exchange buffers
         for c in self.connections:
             src, dst = rts[c.src], rts[c.dst]
@@ -359,25 +385,29 @@ class Execution:
             else:
                 row_src.append((col, r.inbuf.values, r.in_names.index(v)))
         self._row_src = row_src
+        self._rec_inputs = [rts[c] for c in dict.fromkeys(
+            c for c, v in self.record if v not in rts[c].out_names)]
 
     # -- the loop -------------------------------------------------------------
 
-    def _propagate(self) -> None:
-        """Evaluate the feedthrough components in dependency order (iterating
-        over algebraic loops when asked)."""
-        for r in self.ft_order:
+    def _propagate(self, k: int = 0) -> None:
+        """Evaluate the feedthrough components that sample at macro step
+        ``k`` (every ``rate``-th; between their samples their outputs are
+        held) in dependency order, iterating over algebraic loops when asked."""
+        ft = [r for r in self.ft_order if k % r.rate == 0]
+        for r in ft:
             r.gather()
             r.comp.write(r.inbuf)
             r.comp.read(r.outbuf)
         if self.loops:
             st = self.settings
             for _ in range(st.loop_max_iterations):
-                before = np.concatenate([r.outbuf.values for r in self.ft_order])
-                for r in self.ft_order:
+                before = np.concatenate([r.outbuf.values for r in ft])
+                for r in ft:
                     r.gather()
                     r.comp.write(r.inbuf)
                     r.comp.read(r.outbuf)
-                after = np.concatenate([r.outbuf.values for r in self.ft_order])
+                after = np.concatenate([r.outbuf.values for r in ft])
                 if np.max(np.abs(after - before), initial=0.0) <= st.loop_tolerance * (
                         1.0 + np.max(np.abs(after), initial=0.0)):
                     return
@@ -391,6 +421,8 @@ class Execution:
         if self._rec_idx is not None:
             row[1:] = self._outputs[self._rec_idx]
         else:
+            for r in self._rec_inputs:  # inputs as they stand at t, not as last written
+                r.gather()
             for col, vals, i in self._row_src:
                 row[col] = vals[i]
         self.recorder.commit()
@@ -420,6 +452,7 @@ class Execution:
                 i = r.in_names.index(ev.variable)
                 (r.override_set if ev.action == "set" else r.override_add)[i] = float(ev.value)
             else:
+                r.comp.time = ev.time
                 r.comp.set_value(ev.variable, ev.value)
             hit_ft = hit_ft or r.ft
         return hit_ft
@@ -454,6 +487,7 @@ class Execution:
         every = st.record_every
         failure: str | None = None
         k = 0
+        self._k = 0
         loop0 = None
         self._next_event = 0
         wall0 = time.perf_counter()
@@ -485,13 +519,17 @@ class Execution:
                     raise KeyboardInterrupt
                 if self.events and self._next_event < len(self.events):
                     if self._apply_events(t):
-                        self._propagate()
+                        self._propagate(k)
+                self._k = k
                 if multirate:
+                    # a component of rate n steps over [t_k, t_k + n h] at every
+                    # n-th step; its outputs are read when the master gets there
                     due = [r for r in rts if k % r.rate == 0]
+                    ready = [r for r in rts if (k + 1) % r.rate == 0]
                 else:
-                    due = rts
+                    due = ready = rts
                 if gs:
-                    self._gauss_seidel_step(due, t, h)
+                    self._gauss_seidel_step(due, ready, t, h, k)
                 else:
                     for r in due:
                         if not r.ft:
@@ -499,10 +537,10 @@ class Execution:
                             r.comp.write(r.inbuf)
                     for r in due:
                         r.comp.step(t, h * r.rate)
-                    for r in due:
+                    for r in ready:
                         if not r.ft:
                             r.comp.read(r.outbuf)
-                self._propagate()
+                self._propagate(k + 1)
                 t1 = t0 + (k + 1) * h
                 self._check_finite(t1)
                 if (k + 1) % every == 0 or k + 1 == n:
@@ -514,7 +552,9 @@ class Execution:
                 progress.done()
         except ComponentError as exc:
             failure = str(exc)
+            k = self._k
         except KeyboardInterrupt:
+            k = self._k
             failure = f"interrupted at t = {t0 + k * h:.9g} s"
         finally:
             np.seterr(**saved_err)
@@ -572,6 +612,7 @@ class Execution:
         next_event = (self.events[self._next_event].time
                       if self._next_event < len(self.events) else math.inf)
         for k in range(n):
+            self._k = k
             t = t0 + k * h
             if t >= next_event - 1e-9 * h:
                 return k
@@ -640,6 +681,7 @@ class Execution:
         next_event = (self.events[self._next_event].time
                       if self._next_event < len(self.events) else math.inf)
         for k in range(n):
+            self._k = k
             t = t0 + k * h
             if t >= next_event - 1e-9 * h:
                 return k
@@ -675,25 +717,31 @@ class Execution:
                 progress.update(k + 1)
         return n
 
-    def _gauss_seidel_step(self, due: Sequence[_Runtime], t: float, h: float) -> None:
+    def _gauss_seidel_step(self, due: Sequence[_Runtime], ready: Sequence[_Runtime],
+                           t: float, h: float, k: int) -> None:
         """Components step in order, each on the freshest outputs.  A
         feedthrough component keeps the inputs of ``t`` for its own step (its
         outputs at ``t`` were computed from them) and is re-evaluated, once
         stepped, whenever a later component updates what it reads (directly
-        or through another re-evaluated one)."""
+        or through another re-evaluated one) and it samples at ``t + h``.
+        A component of rate n is read when the master reaches its time."""
         stepped_ft: list[_Runtime] = []
         sources = self._sources()
         due_set = set(id(r) for r in due)
+        ready_set = set(id(r) for r in ready)
         for r in self.gs_order:
-            if id(r) not in due_set:
-                continue
             if r.ft:
-                r.comp.step(t, h * r.rate)
-                stepped_ft.append(r)
+                if id(r) in due_set:
+                    r.comp.step(t, h * r.rate)
+                if (k + 1) % r.rate == 0:
+                    stepped_ft.append(r)
                 continue
-            r.gather()
-            r.comp.write(r.inbuf)
-            r.comp.step(t, h * r.rate)
+            if id(r) in due_set:
+                r.gather()
+                r.comp.write(r.inbuf)
+                r.comp.step(t, h * r.rate)
+            if id(r) not in ready_set:
+                continue
             r.comp.read(r.outbuf)
             changed = {r.name}
             for f in stepped_ft:

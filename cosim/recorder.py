@@ -1,14 +1,16 @@
 """Recording observer: signals at the output interval, written as they come.
 
 Rows are kept in chunks, so memory grows with the number of recorded points
-(never with the number of steps); every full chunk is appended to the CSV
-file at once, so a crash or Ctrl-C keeps what was computed.  ``close()``
+(never with the number of steps); rows are appended to the CSV file as each
+chunk fills and at least every second, so a crash or Ctrl-C keeps what was
+computed.  ``close()``
 writes the binary result (``.npz`` with names, units and metadata) from
 everything recorded.
 """
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -27,7 +29,10 @@ class Recorder:
         self._chunks: list[np.ndarray] = []
         self._cur = np.empty((self.chunk, len(self.names)))
         self._n = 0  # rows in the current chunk
+        self._written = 0  # of which already in the CSV
         self._flushed_rows = 0
+        self.flush_every = 1.0  # s of wall time between CSV flushes
+        self._last_flush = time.monotonic()
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.csv_path = self.npz_path = None
         self._csv = None
@@ -48,15 +53,20 @@ class Recorder:
         self._n += 1
         if self._n == self.chunk:
             self._chunks.append(self._cur)
-            self._write_csv(self._cur)
+            self._write_csv(self._cur[self._written:])
             self._cur = np.empty((self.chunk, len(self.names)))
-            self._n = 0
+            self._n = self._written = 0
+        elif self._csv is not None and time.monotonic() - self._last_flush > self.flush_every:
+            # a slow run (or one killed outright) keeps its rows up to a second ago
+            self._write_csv(self._cur[self._written:self._n])
+            self._written = self._n
 
     def _write_csv(self, rows: np.ndarray) -> None:
         if self._csv is not None and len(rows):
             np.savetxt(self._csv, rows, delimiter=",", fmt="%.12g")
             self._csv.flush()
             self._flushed_rows += len(rows)
+        self._last_flush = time.monotonic()
 
     @property
     def n_rows(self) -> int:
@@ -69,7 +79,7 @@ class Recorder:
         """Flush the CSV, write the ``.npz``; returns all rows."""
         data = self.data()
         if self._csv is not None:
-            self._write_csv(self._cur[: self._n])
+            self._write_csv(self._cur[self._written:self._n])
             self._csv.close()
             self._csv = None
             np.savez(self.npz_path, data=data, names=np.array(self.names),

@@ -97,15 +97,6 @@ def test_timed_event_adds_a_thruster_bias_from_its_time_on(fmu_dir):
     assert np.max(np.abs(res["plant.nu"][after, 0] - base["plant.nu"][after, 0])) > 1e-3
 
 
-def test_multirate_component_holds_its_outputs_between_its_steps(fmu_dir):
-    extra = "[components.trajectory]\nrate = 5\n"
-    res = run(fmu_dir, extra, stop=0.1, output_interval=2e-4)
-    q_d = res["trajectory.r_d"][:, 0]
-    blocks = q_d[1:].reshape(-1, 5)
-    assert np.all(blocks == blocks[:, :1])  # held for 5 macro steps
-    assert len(np.unique(blocks[:, 0])) > 1  # and updated
-
-
 def test_recorded_points_follow_the_output_interval(fmu_dir, tmp_path):
     res = run(fmu_dir, stop=0.2, output_interval=1e-3, out_dir=tmp_path)
     assert res.data.shape[0] == 201
@@ -255,3 +246,65 @@ def test_ctrl_c_stops_the_run_and_keeps_what_was_computed(fmu_dir, tmp_path):
     data = np.load(out / "result.npz")["data"]
     assert 2048 < data.shape[0] < 20001 and np.all(np.isfinite(data))
     assert len(csv.read_text().splitlines()) == data.shape[0] + 1
+
+
+# -- multi-rate, events and recording details ---------------------------------------
+
+
+def test_multirate_source_is_read_when_the_master_reaches_its_time(fmu_dir):
+    """Trajectory at rate 5 steps over [t_k, t_k + 5h]; its output is taken
+    when the master gets to t_k + 5h and held: the row at t holds
+    r_d(floor(t / 5h) 5h), never a value from ahead of t."""
+    from controller.trajectory import trajectory
+    from cosim.experiments import TESTS
+
+    h = 2e-4
+    res = run(fmu_dir, "[components.trajectory]\nrate = 5\n", stop=0.1, output_interval=h)
+    packed = TESTS["TEST3"].trajectory.packed()
+    for t, r_d in zip(res.t, res["trajectory.r_d"]):
+        t_held = np.floor(t / (5 * h) + 1e-9) * 5 * h
+        assert np.allclose(r_d, trajectory(t_held, packed)[0], rtol=1e-12, atol=1e-300)
+
+
+def test_multirate_controller_holds_its_command_between_samples(fmu_dir):
+    res = run(fmu_dir, "[components.controller]\nrate = 5\n", stop=0.2, output_interval=2e-4)
+    cmd = res["controller.cmd"]
+    changes = np.flatnonzero(np.any(np.diff(cmd, axis=0) != 0, axis=1)) + 1
+    assert len(changes) > 10 and np.all(changes % 5 == 0)
+
+
+def test_rate_must_divide_the_run(fmu_dir):
+    sc = scenario(fmu_dir, "[components.trajectory]\nrate = 3\n", stop=0.01)
+    with pytest.raises(SystemStructureError, match=r"rate 3 does not divide the 50 macro steps"):
+        Execution(sc.components, sc.connections, sc.settings)
+
+
+def test_recorded_inputs_are_the_values_at_the_row_time(fmu_dir):
+    text = '[experiment]\nrecord = ["actuator.tau", "plant.tau"]\n'
+    res = run(fmu_dir, text, stop=0.05, output_interval=2e-4)
+    assert np.array_equal(res["plant.tau"], res["actuator.tau"])
+    assert np.max(np.abs(res["plant.tau"])) > 1.0
+
+
+def test_events_on_fixed_parameters_and_unconnected_inputs_are_refused_at_load(fmu_dir):
+    sc = scenario(fmu_dir, '[[events]]\ntime = 0.01\nset = { "controller.a" = 1500.0 }\n')
+    with pytest.raises(SystemStructureError,
+                       match=r"controller.a is a fixed parameter.*only before initialization"):
+        Execution(sc.components, sc.connections, sc.settings, sc.events)
+    conns = [c for c in sc.connections if not c.startswith("disturbance")]
+    sc2 = scenario(fmu_dir, '[[events]]\ntime = 0.01\nadd = { "plant.delta[1]" = 10.0 }\n')
+    with pytest.raises(SystemStructureError, match=r"plant.delta\[1\] is not connected; use set"):
+        Execution(sc2.components, conns, sc2.settings, sc2.events)
+
+
+def test_parameter_event_at_the_start_is_set_before_initialization(fmu_dir):
+    res = run(fmu_dir, '[[events]]\ntime = 0.0\nset = { "controller.a" = 1500.0 }\n',
+              stop=0.01, output_interval=2e-4)
+    assert np.max(np.abs(res["controller.cmd"])) == pytest.approx(2500.0)  # a + b
+
+
+def test_a_failure_reports_the_steps_done(fmu_dir):
+    extra = '[[events]]\ntime = 0.01\nset = { "actuator.cmd[4]" = nan }\n'
+    with pytest.raises(SimulationError) as err:
+        run(fmu_dir, extra, stop=0.1, output_interval=2e-4)
+    assert err.value.result.stats["steps"] == 50
