@@ -120,12 +120,18 @@ def _timed_master(fmu_dir: Path, stop: float) -> tuple[float, float, int]:
     return res.stats["loop_s"], inside[0], inside[1]
 
 
-def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
+def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> dict[str, Any]:
     # warm the compiled kernels and the FMU caches first
     _execution(fmu_dir, 0.01).run()
     hand_loop(fmu_dir, 0.01)
-    master = _execution(fmu_dir, stop).run()
-    hand = hand_loop(fmu_dir, stop)
+    # alternate the two so that a noisy spell of a shared machine hits both;
+    # the best of each is compared
+    masters, hands = [], []
+    for _ in range(repeat):
+        masters.append(_execution(fmu_dir, stop).run())
+        hands.append(hand_loop(fmu_dir, stop))
+    master = min(masters, key=lambda r: r.stats["loop_s"])
+    hand = min(hands)
     timed_wall, inside, calls = _timed_master(fmu_dir, stop)
     mono = simulate("TEST3", t_end=stop)
     steps = master.stats["steps"]
@@ -137,6 +143,9 @@ def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
         "master_real_time_factor": stop / master.wall_time,
         "master_us_per_step": master.wall_time / steps * 1e6,
         "master_loop_s": master.stats["loop_s"],
+        "master_loop_all_s": [r.stats["loop_s"] for r in masters],
+        "hand_loop_all_s": hands,
+        "repeat": repeat,
         "master_initialization_s": master.stats["initialization_s"],
         "hand_loop_wall_s": hand,
         "master_over_hand_loop": master.stats["loop_s"] / hand,
@@ -154,8 +163,8 @@ def main(fmu_dir: Path, stop: float = 20.0) -> dict[str, Any]:
           f"{r['master_real_time_factor']:.2f} ({r['master_us_per_step']:.1f} us/step)")
     print(f"  stepping     {r['master_loop_s']:.2f} s (initialization "
           f"{r['master_initialization_s']:.2f} s)")
-    print(f"  hand loop    {r['hand_loop_wall_s']:.2f} s; master / hand loop (stepping) = "
-          f"{r['master_over_hand_loop']:.3f}")
+    print(f"  hand loop    {r['hand_loop_wall_s']:.2f} s; master / hand loop (stepping, best of "
+          f"{r['repeat']} each) = {r['master_over_hand_loop']:.3f}")
     print(f"  inside FMUs  {100 * r['fmu_call_share']:.0f} % of the master's wall time "
           f"({r['fmu_calls_per_step']:.0f} calls a step)")
     print(f"  monolithic   {r['monolithic_wall_s']:.2f} s (co-simulation is "

@@ -249,9 +249,10 @@ class Component:
             return 0
         return write
 
-    def raw_stepper(self) -> Callable[[float, float], int]:
-        """``step(t, h)`` returning the FMI status (errors may also raise)."""
-        def step(t: float, h: float) -> int:
+    def raw_stepper(self) -> Callable[[float, float, int], int]:
+        """``step(t, h, 1)`` returning the FMI status (errors may also raise);
+        the third argument is FMI's noSetFMUStatePriorToCurrentPoint."""
+        def step(t: float, h: float, no_rollback: int = 1) -> int:
             self.step(t, h)
             return 0
         return step
@@ -411,13 +412,8 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
     def exit_initialization(self) -> None:
         self._call("exit", self.fmu.exitInitializationMode, self.time)
 
-    def raw_stepper(self) -> Callable[[float, float], int]:
-        f, c = self._f_step, self._c
-
-        def step(t: float, h: float) -> int:
-            self.time = t
-            return f(c, t, h, 1)
-        return step
+    def raw_stepper(self) -> Callable[[float, float, int], int]:
+        return functools.partial(self._f_step, self._c)
 
     def step(self, t: float, h: float) -> None:
         st = self._f_step(self._c, t, h, 1)

@@ -185,6 +185,12 @@ class _Runtime:
 
             def gather() -> None:
                 vals[di] = sv[si]
+        elif len(links) == 2:
+            (sv1, si1, di1), (sv2, si2, di2) = links
+
+            def gather() -> None:
+                vals[di1] = sv1[si1]
+                vals[di2] = sv2[si2]
         else:
             def gather() -> None:
                 for sv, si, di in links:
@@ -626,7 +632,7 @@ class Execution:
                     if st > 1:
                         raise r.comp.fail(r.comp.call_name("SetReal"), st, t)
             for s, r in steps:
-                st = s(t, h)
+                st = s(t, h, 1)
                 if st > 1:
                     raise r.comp.fail(r.comp.call_name("DoStep"), st, t)
             t1 = t0 + (k + 1) * h
@@ -692,14 +698,14 @@ class Execution:
             for p in order:
                 r, g, w, s, rd = p
                 if r.ft:
-                    check(s(t, h), r, "DoStep", t)
+                    check(s(t, h, 1), r, "DoStep", t)
                     stepped_ft.append(p)
                     continue
                 if g is not None:
                     g()
                 if w is not None:
                     check(w(), r, "SetReal", t)
-                check(s(t, h), r, "DoStep", t)
+                check(s(t, h, 1), r, "DoStep", t)
                 if rd is not None:
                     check(rd(), r, "GetReal", t1)
                 changed = {r.name}
