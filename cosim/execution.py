@@ -17,7 +17,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -169,6 +169,13 @@ class _Runtime:
             for i, v in self.override_add.items():
                 vals[i] += v
 
+    def evaluate(self) -> None:
+        """Feed the current outputs of the sources in and read the outputs
+        back (a feedthrough component computes them from those inputs)."""
+        self.gather()
+        self.comp.write(self.inbuf)
+        self.comp.read(self.outbuf)
+
     def plan(self) -> tuple[Any, Any, Any, Any]:
         """``(gather, write, step, read)`` as the loop calls them: ``gather``
         copies the connected outputs into the input buffer (None when there
@@ -200,6 +207,22 @@ class _Runtime:
         return gather, write, self.comp.raw_stepper(), read
 
 
+def _check(st: int, r: _Runtime, what: str, t: float) -> None:
+    if st > 1:
+        raise r.comp.fail(r.comp.call_name(what), st, t)
+
+
+def _evaluate(p: tuple, t: float) -> None:
+    """:meth:`_Runtime.evaluate` over a component's raw calls (a plan)."""
+    r, g, w, _, rd = p
+    if g is not None:
+        g()
+    if w is not None:
+        _check(w(), r, "SetReal", t)
+    if rd is not None:
+        _check(rd(), r, "GetReal", t)
+
+
 def _index(idx: list[int]) -> Any:
     """A slice when the indices are contiguous (faster than fancy indexing)."""
     if idx == list(range(idx[0], idx[0] + len(idx))):
@@ -218,7 +241,6 @@ class Execution:
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.events = sorted(events, key=lambda e: e.time)
         self.metadata = metadata or {}
-        self.connection_texts = list(connections)
         names = [s.name for s in self.specs]
         if len(set(names)) != len(names):
             dup = sorted({n for n in names if names.count(n) > 1})
@@ -322,10 +344,8 @@ class Execution:
                 src.out_names.append(c.src_var)
             dst.in_names.append(c.dst_var)
         for c, v in self.record:
-            var = rts[c].comp.variables[v]
-            lst = rts[c].out_names if var.causality == "output" else None
-            if lst is not None and v not in lst:
-                lst.append(v)
+            if rts[c].comp.variables[v].causality == "output" and v not in rts[c].out_names:
+                rts[c].out_names.append(v)
         for ev in self.events:
             var = rts[ev.component].comp.variables[ev.variable]
             if var.causality == "input" and ev.variable not in rts[ev.component].in_names:
@@ -338,6 +358,7 @@ class Execution:
         for r in rts.values():
             r.inbuf = r.comp.buffer(r.in_names)
             r.outbuf = r.comp.buffer(r.out_names, (self._outputs_c, offset))
+            r.out_offset = offset
             offset += len(r.out_names)
         for dst in rts.values():
             pairs: dict[str, tuple[list[int], list[int]]] = {}
@@ -348,6 +369,7 @@ class Execution:
                 si.append(rts[c.src].out_names.index(c.src_var))
                 di.append(dst.in_names.index(c.dst_var))
             dst.links = [(rts[s], _index(si), _index(di)) for s, (si, di) in pairs.items()]
+        self._sources = {r.name: {src.name for src, _, _ in r.links} for r in rts.values()}
         # feedthrough: from ModelStructure, or as the scenario declares
         deps: dict[str, dict[str, list[str]]] = {}
         for n, r in rts.items():
@@ -374,14 +396,9 @@ class Execution:
             self.gs_order = list(rts.values())
         units = [rts[c].comp.variables[v].unit for c, v in self.record]
         self.recorder = Recorder([f"{c}.{v}" for c, v in self.record], units, self.out_dir)
-        out_offset = {}
-        offset = 0
-        for r in rts.values():
-            out_offset[r.name] = offset
-            offset += len(r.out_names)
         self._rec_idx = None
         if all(v in rts[c].out_names for c, v in self.record):
-            self._rec_idx = np.array([out_offset[c] + rts[c].out_names.index(v)
+            self._rec_idx = np.array([rts[c].out_offset + rts[c].out_names.index(v)
                                       for c, v in self.record], dtype=np.intp)
         row_src = []
         for col, (c, v) in enumerate(self.record, start=1):
@@ -402,17 +419,13 @@ class Execution:
         held) in dependency order, iterating over algebraic loops when asked."""
         ft = [r for r in self.ft_order if k % r.rate == 0]
         for r in ft:
-            r.gather()
-            r.comp.write(r.inbuf)
-            r.comp.read(r.outbuf)
+            r.evaluate()
         if self.loops:
             st = self.settings
             for _ in range(st.loop_max_iterations):
                 before = np.concatenate([r.outbuf.values for r in ft])
                 for r in ft:
-                    r.gather()
-                    r.comp.write(r.inbuf)
-                    r.comp.read(r.outbuf)
+                    r.evaluate()
                 after = np.concatenate([r.outbuf.values for r in ft])
                 if np.max(np.abs(after - before), initial=0.0) <= st.loop_tolerance * (
                         1.0 + np.max(np.abs(after), initial=0.0)):
@@ -514,11 +527,10 @@ class Execution:
             rts = list(self.rt.values())
             multirate = any(r.rate > 1 for r in rts)
             gs = st.algorithm == "gauss-seidel"
-            nonft = [r for r in rts if not r.ft]
             progress = _Progress(n) if st.progress else None
             if not multirate and not self.loops:
-                fast = self._gauss_seidel_loop if gs else self._jacobi_loop
-                k = fast(t0, h, n, every, progress)
+                step = self._gauss_seidel_plan() if gs else self._jacobi_plan()
+                k = self._fast_loop(step, t0, h, n, every, progress)
             for k in range(k, n):
                 t = t0 + k * h
                 if self.interrupted:
@@ -604,86 +616,98 @@ class Execution:
 
         return signal.signal(signal.SIGINT, on_sigint)
 
-    def _jacobi_loop(self, t0: float, h: float, n: int, every: int, progress: Any) -> int:
-        """Jacobi with every component at the macro rate: the loop with raw
-        FMI calls and nothing looked up per step.  Returns the number of
-        steps done (it hands over early, at an event, to the generic loop)."""
-        nonft = [(r, *r.plan()) for r in self.rt.values() if not r.ft]
+    def _plans(self) -> dict[str, tuple]:
+        """``name -> (runtime, gather, write, step, read)`` for the fast loops."""
+        return {r.name: (r, *r.plan()) for r in self.rt.values()}
+
+    def _jacobi_plan(self) -> Callable[[float, float, float], None]:
+        """One Jacobi step over raw FMI calls (every component at the macro
+        rate): inputs of ``t`` in, all step, outputs of ``t + h`` out, then
+        the feedthrough components in dependency order."""
+        plans = self._plans()
+        nonft = [plans[r.name] for r in self.rt.values() if not r.ft]
         writes = [(g, w, r) for r, g, w, _, _ in nonft]
         reads = [(rd, r) for r, _, _, _, rd in nonft if rd is not None]
-        steps = [(r.plan()[2], r) for r in self.rt.values()]
-        ft = [(r, *r.plan()) for r in self.ft_order]
-        outputs = self._outputs
-        isfinite = math.isfinite
-        next_event = (self.events[self._next_event].time
-                      if self._next_event < len(self.events) else math.inf)
-        for k in range(n):
-            self._k = k
-            t = t0 + k * h
-            if t >= next_event - 1e-9 * h:
-                return k
-            if self.interrupted:
-                raise KeyboardInterrupt
+        steps = [(s, r) for r, _, _, s, _ in plans.values()]
+        ft = [plans[r.name] for r in self.ft_order]
+
+        # the status checks are written out: this is the hottest loop
+        def step(t: float, h: float, t1: float) -> None:
             for g, w, r in writes:
                 if g is not None:
                     g()
                 if w is not None:
                     st = w()
                     if st > 1:
-                        raise r.comp.fail(r.comp.call_name("SetReal"), st, t)
+                        _check(st, r, "SetReal", t)
             for s, r in steps:
                 st = s(t, h, 1)
                 if st > 1:
-                    raise r.comp.fail(r.comp.call_name("DoStep"), st, t)
-            t1 = t0 + (k + 1) * h
+                    _check(st, r, "DoStep", t)
             for rd, r in reads:
                 st = rd()
                 if st > 1:
-                    raise r.comp.fail(r.comp.call_name("GetReal"), st, t1)
+                    _check(st, r, "GetReal", t1)
             for r, g, w, _, rd in ft:
                 if g is not None:
                     g()
                 if w is not None:
                     st = w()
                     if st > 1:
-                        raise r.comp.fail(r.comp.call_name("SetReal"), st, t1)
+                        _check(st, r, "SetReal", t1)
                 if rd is not None:
                     st = rd()
                     if st > 1:
-                        raise r.comp.fail(r.comp.call_name("GetReal"), st, t1)
-            if not isfinite(outputs.sum()):
-                self._check_finite(t1)
-            if (k + 1) % every == 0 or k + 1 == n:
-                self._record(t1)
-            if progress is not None:
-                progress.update(k + 1)
-        return n
+                        _check(st, r, "GetReal", t1)
+        return step
 
-    def _gauss_seidel_loop(self, t0: float, h: float, n: int, every: int,
-                           progress: Any) -> int:
-        """Gauss-Seidel with every component at the macro rate, over raw FMI
-        calls (the semantics of :meth:`_gauss_seidel_step`); hands over to the
-        generic loop at the first event."""
-        plans = {r.name: (r, *r.plan()) for r in self.rt.values()}
-        sources = self._sources()
-        order = [plans[r.name] for r in self.gs_order]
+    def _gauss_seidel_plan(self) -> Callable[[float, float, float], None]:
+        """One Gauss-Seidel step over raw FMI calls, with the semantics of
+        :meth:`_gauss_seidel_step`.  At the macro rate the feedthrough
+        components to re-evaluate after each component are the same every
+        step, so they are listed here once."""
+        plans = self._plans()
+        order = []
+        stepped: list[tuple] = []
+        for r in self.gs_order:
+            p = plans[r.name]
+            if r.ft:
+                stepped.append(p)
+                order.append((p, []))
+                continue
+            changed, again = {r.name}, []
+            for f in stepped:
+                if self._sources[f[0].name] & changed:
+                    again.append(f)
+                    changed.add(f[0].name)
+            order.append((p, again))
         ft = [plans[r.name] for r in self.ft_order]
+
+        def step(t: float, h: float, t1: float) -> None:
+            for (r, g, w, s, rd), again in order:
+                if r.ft:
+                    _check(s(t, h, 1), r, "DoStep", t)
+                    continue
+                if g is not None:
+                    g()
+                if w is not None:
+                    _check(w(), r, "SetReal", t)
+                _check(s(t, h, 1), r, "DoStep", t)
+                if rd is not None:
+                    _check(rd(), r, "GetReal", t1)
+                for f in again:
+                    _evaluate(f, t1)
+            for p in ft:
+                _evaluate(p, t1)
+        return step
+
+    def _fast_loop(self, step: Callable[[float, float, float], None], t0: float, h: float,
+                   n: int, every: int, progress: Any) -> int:
+        """Macro steps with every component at the macro rate and nothing
+        looked up per step.  Returns the number of steps done: it hands over
+        to the generic loop at the first event."""
         outputs = self._outputs
         isfinite = math.isfinite
-
-        def check(st: int, r: _Runtime, what: str, t: float) -> None:
-            if st > 1:
-                raise r.comp.fail(r.comp.call_name(what), st, t)
-
-        def evaluate(p: tuple, t: float) -> None:
-            r, g, w, _, rd = p
-            if g is not None:
-                g()
-            if w is not None:
-                check(w(), r, "SetReal", t)
-            if rd is not None:
-                check(rd(), r, "GetReal", t)
-
         next_event = (self.events[self._next_event].time
                       if self._next_event < len(self.events) else math.inf)
         for k in range(n):
@@ -694,27 +718,7 @@ class Execution:
             if self.interrupted:
                 raise KeyboardInterrupt
             t1 = t0 + (k + 1) * h
-            stepped_ft = []
-            for p in order:
-                r, g, w, s, rd = p
-                if r.ft:
-                    check(s(t, h, 1), r, "DoStep", t)
-                    stepped_ft.append(p)
-                    continue
-                if g is not None:
-                    g()
-                if w is not None:
-                    check(w(), r, "SetReal", t)
-                check(s(t, h, 1), r, "DoStep", t)
-                if rd is not None:
-                    check(rd(), r, "GetReal", t1)
-                changed = {r.name}
-                for f in stepped_ft:
-                    if sources[f[0].name] & changed:
-                        evaluate(f, t1)
-                        changed.add(f[0].name)
-            for p in ft:
-                evaluate(p, t1)
+            step(t, h, t1)
             if not isfinite(outputs.sum()):
                 self._check_finite(t1)
             if (k + 1) % every == 0 or k + 1 == n:
@@ -732,7 +736,7 @@ class Execution:
         or through another re-evaluated one) and it samples at ``t + h``.
         A component of rate n is read when the master reaches its time."""
         stepped_ft: list[_Runtime] = []
-        sources = self._sources()
+        sources = self._sources
         due_set = set(id(r) for r in due)
         ready_set = set(id(r) for r in ready)
         for r in self.gs_order:
@@ -752,14 +756,8 @@ class Execution:
             changed = {r.name}
             for f in stepped_ft:
                 if sources[f.name] & changed:
-                    f.gather()
-                    f.comp.write(f.inbuf)
-                    f.comp.read(f.outbuf)
+                    f.evaluate()
                     changed.add(f.name)
-
-    def _sources(self) -> dict[str, set[str]]:
-        """The components each component reads from."""
-        return {r.name: {src.name for src, _, _ in r.links} for r in self.rt.values()}
 
     def close(self) -> None:
         for c in getattr(self, "comps", {}).values():
