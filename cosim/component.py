@@ -15,7 +15,6 @@ import functools
 import math
 import shutil
 import tempfile
-import zipfile
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -110,22 +109,26 @@ def _remove_extracted() -> None:
         shutil.rmtree(folder, ignore_errors=True)
 
 
+def model_description(name: str, path: Path) -> Any:
+    """fmpy's model description of the FMU at ``path`` (component ``name``)."""
+    if not path.exists():
+        raise ComponentError(f"component {name}: FMU file {path} does not exist")
+    try:
+        return read_model_description(str(path), validate=False)
+    except Exception as exc:  # a broken archive or XML surfaces as many types
+        raise ComponentError(
+            f"component {name}: {path} is not a readable FMU ({type(exc).__name__}: {exc})"
+        ) from None
+
+
 class Component:
     """One instance of an FMU.  Subclasses implement the FMI-specific calls."""
 
-    kind = "co-simulation"
-
-    def __init__(self, name: str, path: str | Path, unzip_dir: str | Path | None = None) -> None:
+    def __init__(self, name: str, path: str | Path, unzip_dir: str | Path | None = None,
+                 md: Any = None) -> None:
         self.name = name
         self.path = Path(path)
-        if not self.path.exists():
-            raise ComponentError(f"component {name}: FMU file {self.path} does not exist")
-        try:
-            self.md = read_model_description(str(self.path), validate=False)
-        except (zipfile.BadZipFile, KeyError, OSError, Exception) as exc:  # noqa: B014
-            raise ComponentError(
-                f"component {name}: {self.path} is not a readable FMU ({type(exc).__name__}: {exc})"
-            ) from None
+        self.md = md if md is not None else model_description(name, self.path)
         self.unzip_dir = Path(unzip_dir) if unzip_dir else extracted(self.path)
         self.fmi_version = self.md.fmiVersion
         self.variables: dict[str, Variable] = {}
@@ -192,16 +195,12 @@ class Component:
             f"component {self.name}: {function} returned {label}{when}\n  FMU log:\n    {log}"
         )
 
-    def _check(self, function: str, status: int, t: float | None = None) -> None:
-        if status > 1:
-            raise self.fail(function, status, t)
-
     # -- scalar access (set-up) ------------------------------------------------
 
     #: fmpy's setter and getter for each variable type, per FMI version
     ACCESSORS: dict[str, tuple[str, str]] = {}
 
-    def _call(self, what: str, fn: Callable[[], Any], t: float | None = None) -> Any:
+    def _call(self, fn: Callable[[], Any], t: float | None = None) -> Any:
         from fmpy.fmi1 import FMICallException
 
         try:
@@ -218,12 +217,12 @@ class Component:
             raise ComponentError(
                 f"component {self.name}: {name} is {v.type}, got {value!r}") from None
         setter = getattr(self.fmu, self.ACCESSORS[v.type][0])
-        self._call("set", lambda: setter([v.vr], [x]), self.time)
+        self._call(lambda: setter([v.vr], [x]), self.time)
 
     def get_value(self, name: str) -> Any:
         v = self.variable(name)
         getter = getattr(self.fmu, self.ACCESSORS[v.type][1])
-        x = self._call("get", lambda: getter([v.vr]), self.time)[0]
+        x = self._call(lambda: getter([v.vr]), self.time)[0]
         return x.decode() if isinstance(x, bytes) else x
 
     # -- raw calls for the master's loop ------------------------------------------
@@ -237,17 +236,21 @@ class Component:
 
     def raw_reader(self, buf: RealBuffer) -> Callable[[], int]:
         """A call without arguments that reads ``buf`` and returns the FMI status."""
-        def read() -> int:
-            self.read(buf)
-            return 0
-        return read
+        raise NotImplementedError
 
     def raw_writer(self, buf: RealBuffer) -> Callable[[], int]:
         """A call without arguments that writes ``buf`` and returns the FMI status."""
-        def write() -> int:
-            self.write(buf)
-            return 0
-        return write
+        raise NotImplementedError
+
+    def read(self, buf: RealBuffer) -> None:
+        st = self.raw_reader(buf)()
+        if st > 1:
+            raise self.fail(self.call_name("GetReal"), st, self.time)
+
+    def write(self, buf: RealBuffer) -> None:
+        st = self.raw_writer(buf)()
+        if st > 1:
+            raise self.fail(self.call_name("SetReal"), st, self.time)
 
     def raw_stepper(self) -> Callable[[float, float, int], int]:
         """``step(t, h, 1)`` returning the FMI status (errors may also raise);
@@ -263,8 +266,6 @@ class Component:
     def setup(self, t0: float, t_end: float) -> None: ...
     def enter_initialization(self) -> None: ...
     def exit_initialization(self) -> None: ...
-    def read(self, buf: RealBuffer) -> None: ...
-    def write(self, buf: RealBuffer) -> None: ...
     def step(self, t: float, h: float) -> None: ...
 
     def terminate(self) -> None:
@@ -372,22 +373,12 @@ class _FMI2Mixin:
     def raw_writer(self, buf: RealBuffer) -> Callable[[], int]:
         return functools.partial(self._f_set, self._c, buf.c_vr, buf.n, buf.c_values)
 
-    def read(self, buf: RealBuffer) -> None:
-        st = self._f_get(self._c, buf.c_vr, buf.n, buf.c_values)
-        if st > 1:
-            raise self.fail("fmi2GetReal", st, self.time)
-
-    def write(self, buf: RealBuffer) -> None:
-        st = self._f_set(self._c, buf.c_vr, buf.n, buf.c_values)
-        if st > 1:
-            raise self.fail("fmi2SetReal", st, self.time)
-
     def setup(self, t0: float, t_end: float) -> None:
         self.time = t0
-        self._call("setup", lambda: self.fmu.setupExperiment(startTime=t0, stopTime=t_end), t0)
+        self._call(lambda: self.fmu.setupExperiment(startTime=t0, stopTime=t_end), t0)
 
     def enter_initialization(self) -> None:
-        self._call("enter", self.fmu.enterInitializationMode, self.time)
+        self._call(self.fmu.enterInitializationMode, self.time)
 
 
 class FMI2CoSimulation(_FMI2Mixin, Component):
@@ -402,7 +393,7 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=self.name)
-        self._call("instantiate", lambda: self.fmu.instantiate(
+        self._call(lambda: self.fmu.instantiate(
             callbacks=self._callbacks(), loggingOn=logging))
         if not self.fmu.component:
             raise self.fail("fmi2Instantiate", 3)
@@ -410,7 +401,7 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
         self._f_step = self.fmu._functions["fmi2DoStep"]
 
     def exit_initialization(self) -> None:
-        self._call("exit", self.fmu.exitInitializationMode, self.time)
+        self._call(self.fmu.exitInitializationMode, self.time)
 
     def raw_stepper(self) -> Callable[[float, float, int], int]:
         return functools.partial(self._f_step, self._c)
@@ -428,14 +419,13 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
     inputs held over the step.  Time and state events are not handled: an FMU
     with event indicators is refused."""
 
-    kind = "model-exchange"
     #: the FMI functions the integrator calls, for messages
     GET_DERIVATIVES = "fmi2GetDerivatives"
     SET_STATES = "fmi2SetContinuousStates"
 
     def __init__(self, name: str, path: str | Path, integrator: str = "rk4", substeps: int = 1,
-                 unzip_dir: str | Path | None = None) -> None:
-        super().__init__(name, path, unzip_dir)
+                 unzip_dir: str | Path | None = None, md: Any = None) -> None:
+        super().__init__(name, path, unzip_dir, md)
         self.tab = tableau(integrator)
         if self.tab.adaptive:
             raise ComponentError(f"component {name}: integrator 'adaptive' is not available for "
@@ -455,7 +445,7 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
         self.fmu = FMU2Model(guid=self.md.guid, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.modelExchange.modelIdentifier,
                              instanceName=self.name)
-        self._call("instantiate", lambda: self.fmu.instantiate(
+        self._call(lambda: self.fmu.instantiate(
             callbacks=self._callbacks(), loggingOn=logging))
         self._bind()
         f = self.fmu._functions
@@ -470,13 +460,15 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
         self.x = np.ctypeslib.as_array(self._x)[:self.nx]
         self._dxv = np.ctypeslib.as_array(self._dx)[:self.nx]
         self._K = np.zeros((self.tab.n_stages, self.nx))
-        self._y_new_v = np.zeros(self.nx)
+        self._y = np.zeros(self.nx)
+        self._y_new = np.zeros(self.nx)
+        self._rk_step = py_func(rk_step)
 
     def exit_initialization(self) -> None:
-        self._call("exit", self.fmu.exitInitializationMode, self.time)
-        self._call("event", self._settle_discrete_states, self.time)
-        self._call("ct", self.fmu.enterContinuousTimeMode, self.time)
-        self._call("x", lambda: self.fmu.getContinuousStates(self._x, self.nx), self.time)
+        self._call(self.fmu.exitInitializationMode, self.time)
+        self._call(self._settle_discrete_states, self.time)
+        self._call(self.fmu.enterContinuousTimeMode, self.time)
+        self._call(lambda: self.fmu.getContinuousStates(self._x, self.nx), self.time)
 
     def _settle_discrete_states(self) -> None:
         while True:
@@ -487,11 +479,14 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
             if not need_more:
                 return
 
-    def _rhs(self, t: float, y: np.ndarray, u: Any, p: Any, out: np.ndarray) -> None:
+    def _set_state(self, t: float, y: np.ndarray) -> int:
+        """Hand time and continuous states to the FMU; the worst status."""
         self.x[:] = y
         st = self._f_time(self._c, t)
-        if st <= 1:
-            st = self._f_setx(self._c, self._x, self.nx)
+        return st if st > 1 else self._f_setx(self._c, self._x, self.nx)
+
+    def _rhs(self, t: float, y: np.ndarray, u: Any, p: Any, out: np.ndarray) -> None:
+        st = self._set_state(t, y)
         if st <= 1:
             st = self._f_der(self._c, self._dx, self.nx)
         if st > 1:
@@ -500,19 +495,16 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
 
     def step(self, t: float, h: float) -> None:
         tab, hs = self.tab, h / self.substeps
-        stepper = py_func(rk_step)
-        y = self.x.copy()
-        y_new = self._y_new_v
+        y, y_new = self._y, self._y_new
+        y[:] = self.x
         for k in range(self.substeps):
-            stepper(self._rhs, t + k * hs, y, hs, None, None, tab.A, tab.B, tab.C, self._K, y_new)
+            self._rk_step(self._rhs, t + k * hs, y, hs, None, None, tab.A, tab.B, tab.C,
+                          self._K, y_new)
             y[:] = y_new
-        self.x[:] = y
-        st = self._f_time(self._c, t + h)
-        if st <= 1:
-            st = self._f_setx(self._c, self._x, self.nx)
+        st = self._set_state(t + h, y)
         if st > 1:
             raise self.fail(self.SET_STATES, st, t + h)
-        self._call("completedIntegratorStep", self.fmu.completedIntegratorStep, t + h)
+        self._call(self.fmu.completedIntegratorStep, t + h)
         if not math.isfinite(float(np.sum(y))):
             raise ComponentError(f"component {self.name}: states became non-finite at t = {t + h:.9g} s")
         self.time = t + h
@@ -542,22 +534,12 @@ class _FMI3Mixin:
     def raw_writer(self, buf: RealBuffer) -> Callable[[], int]:
         return functools.partial(self._f_set, self._c, buf.c_vr, buf.n, buf.c_values, buf.n)
 
-    def read(self, buf: RealBuffer) -> None:
-        st = self._f_get(self._c, buf.c_vr, buf.n, buf.c_values, buf.n)
-        if st > 1:
-            raise self.fail("fmi3GetFloat64", st, self.time)
-
-    def write(self, buf: RealBuffer) -> None:
-        st = self._f_set(self._c, buf.c_vr, buf.n, buf.c_values, buf.n)
-        if st > 1:
-            raise self.fail("fmi3SetFloat64", st, self.time)
-
     def setup(self, t0: float, t_end: float) -> None:
         self.time = t0
         self._t_end = t_end
 
     def enter_initialization(self) -> None:
-        self._call("enter", lambda: self.fmu.enterInitializationMode(
+        self._call(lambda: self.fmu.enterInitializationMode(
             startTime=self.time, stopTime=self._t_end), self.time)
 
 
@@ -573,7 +555,7 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
         self.fmu = FMU3Slave(guid=self.md.instantiationToken, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=self.name)
-        self._call("instantiate", lambda: self.fmu.instantiate(
+        self._call(lambda: self.fmu.instantiate(
             loggingOn=logging, logMessage=self._logger()))
         if not self.fmu.component:
             raise self.fail("fmi3InstantiateCoSimulation", 3)
@@ -585,7 +567,7 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
                       ctypes.byref(self._early), ctypes.byref(self._last))
 
     def exit_initialization(self) -> None:
-        self._call("exit", self.fmu.exitInitializationMode, self.time)
+        self._call(self.fmu.exitInitializationMode, self.time)
 
     def step(self, t: float, h: float) -> None:
         st = self._f_step(self._c, t, h, True, *self._refs)
@@ -612,7 +594,7 @@ class FMI3ModelExchange(_FMI3Mixin, FMI2ModelExchange):
         self.fmu = FMU3Model(guid=self.md.instantiationToken, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.modelExchange.modelIdentifier,
                              instanceName=self.name)
-        self._call("instantiate", lambda: self.fmu.instantiate(
+        self._call(lambda: self.fmu.instantiate(
             loggingOn=logging, logMessage=self._logger()))
         _FMI3Mixin._bind(self)
         f = self.fmu._functions
@@ -631,19 +613,13 @@ class FMI3ModelExchange(_FMI3Mixin, FMI2ModelExchange):
             if not need_more:
                 return
 
-    def exit_initialization(self) -> None:
-        self._call("exit", self.fmu.exitInitializationMode, self.time)
-        self._call("event", self._settle_discrete_states, self.time)
-        self._call("ct", self.fmu.enterContinuousTimeMode, self.time)
-        self._call("x", lambda: self.fmu.getContinuousStates(self._x, self.nx), self.time)
-
 
 def load_component(name: str, path: str | Path, interface: str | None = None,
                    integrator: str = "rk4", substeps: int = 1) -> Component:
     """Open the FMU at ``path`` as component ``name``.  ``interface`` is
     ``"co-simulation"`` (default when the FMU has it) or ``"model-exchange"``."""
-    probe = Component(name, path)
-    md, unzip = probe.md, probe.unzip_dir
+    path = Path(path)
+    md = model_description(name, path)
     if interface is None:
         interface = "co-simulation" if md.coSimulation is not None else "model-exchange"
     if interface not in ("co-simulation", "model-exchange"):
@@ -654,8 +630,6 @@ def load_component(name: str, path: str | Path, interface: str | None = None,
         raise ComponentError(f"component {name}: FMI {md.fmiVersion} is not supported (2.0, 3.0)")
     if interface == "co-simulation":
         cls = FMI2CoSimulation if major == "2" else FMI3CoSimulation
-        comp = cls(name, path, unzip_dir=unzip)
-    else:
-        cls = FMI2ModelExchange if major == "2" else FMI3ModelExchange
-        comp = cls(name, path, integrator=integrator, substeps=substeps, unzip_dir=unzip)
-    return comp
+        return cls(name, path, md=md)
+    cls = FMI2ModelExchange if major == "2" else FMI3ModelExchange
+    return cls(name, path, integrator=integrator, substeps=substeps, md=md)
