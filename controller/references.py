@@ -58,3 +58,10 @@ def fossen_attitude_reference(q: Vec, q_d: Vec, omega_d: Vec, Kp: float) -> tupl
     UT = Uquat(q).T.copy()
     nu2_r = 2.0 * matvec(UT, q_d_dot - Kp * (q - q_d))
     return nu2_r, attitude_error(q, q_d)[0]
+
+
+def attitude_error_angle(eta_tilde: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation angle between ``q`` and ``q_d``, ``2 acos|eta~|`` (rad), from
+    the scalar part of the attitude error (28); plain NumPy, for results."""
+    return 2.0 * np.arccos(np.clip(np.abs(eta_tilde), 0.0, 1.0))
+

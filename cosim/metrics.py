@@ -36,6 +36,10 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from controller.references import attitude_error_angle
+from plant._jit import py_func
+from plant.quaternion import qmul
+
 Arr = NDArray[np.float64]
 
 #: co-simulation signal names of the quantities the metrics need
@@ -105,20 +109,13 @@ def signals_of(res: Any, names: Mapping[str, str] | None = None) -> Signals:
                    fmu_calls=None, steps=stats.get("steps"), kind="monolithic")
 
 
-def attitude_error_angle(eta_tilde: Arr) -> Arr:
-    """``theta~ = 2 acos|eta~|`` (rad), the rotation between ``q`` and ``q_d``, eq. (28)."""
-    return 2.0 * np.arccos(np.clip(np.abs(eta_tilde), 0.0, 1.0))
-
-
 def rotation_angle(qa: Arr, qb: Arr) -> Arr:
     """Angle (rad) of the rotation ``conj(qa) (x) qb``, eq. (22), row by row:
     ``2 atan2(|vec|, |scalar|)``, accurate for small angles (unlike ``acos``)
     and insensitive to the norms and signs of the quaternions."""
-    a0, av = qa[:, :1], qa[:, 1:]
-    b0, bv = qb[:, :1], qb[:, 1:]
-    scalar = np.abs(a0[:, 0] * b0[:, 0] + np.sum(av * bv, axis=1))
-    vec = a0 * bv - b0 * av - np.cross(av, bv)
-    return 2.0 * np.arctan2(np.linalg.norm(vec, axis=1), scalar)
+    a, b = qa.T, qb.T
+    d = py_func(qmul)(a[0], -a[1], -a[2], -a[3], b[0], b[1], b[2], b[3])
+    return 2.0 * np.arctan2(np.sqrt(d[1] ** 2 + d[2] ** 2 + d[3] ** 2), np.abs(d[0]))
 
 
 def _mask(t: Arr, window: tuple[float, float]) -> NDArray[np.bool_]:

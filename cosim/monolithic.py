@@ -17,6 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 from numpy.typing import NDArray
 
+from controller.references import attitude_error_angle
 from controller.smc import sliding_vector, twisting_law
 from controller.trajectory import trajectory
 from plant._jit import njit
@@ -111,7 +112,7 @@ class SimulationResult:
     @property
     def attitude_error(self) -> Arr:
         """Attitude error angle ``2 acos|eta~|`` (rad)."""
-        return 2.0 * np.arccos(np.clip(np.abs(self.eta_tilde), 0.0, 1.0))
+        return attitude_error_angle(self.eta_tilde)
 
     @property
     def delta(self) -> Arr:

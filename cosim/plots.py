@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from controller.references import attitude_error_angle  # noqa: E402
 from plant.quaternion import euler_from_quat  # noqa: E402
 
 class PaperSignals:
@@ -167,8 +168,7 @@ def plot_comparison(runs: Sequence[Any], labels: Sequence[str], path: str | Path
     fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
     for res, label in zip(runs, labels):
         ax[0].plot(res.t, np.linalg.norm(res.e_r, axis=1), label=label)
-        ang = 2 * np.arccos(np.clip(np.abs(res.eta_tilde), 0, 1))
-        ax[1].plot(res.t, np.rad2deg(ang), label=label)
+        ax[1].plot(res.t, np.rad2deg(attitude_error_angle(res.eta_tilde)), label=label)
         ax[2].plot(res.t, np.linalg.norm(res.tau[:, :3], axis=1), label=label)
     ax[0].set_ylabel("|r - r_d| (m)")
     ax[0].set_yscale("log")
