@@ -82,6 +82,21 @@ def _save(fig: Any, path: Path) -> Path:
     return path
 
 
+def _three_by_two(t: np.ndarray, x: np.ndarray, labels: Sequence[str],
+                  ylabels: Sequence[str], title: str, path: Path) -> Path:
+    """Columns 1-3 of ``x`` above, 4-6 below (linear / angular)."""
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for row in range(2):
+        for i in range(3):
+            ax[row].plot(t, x[:, 3 * row + i], label=labels[3 * row + i])
+        ax[row].set_ylabel(ylabels[row])
+        ax[row].legend(ncol=3)
+        ax[row].grid(True, alpha=0.3)
+    ax[0].set_title(title)
+    ax[-1].set_xlabel("t (s)")
+    return _save(fig, path)
+
+
 def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
                 steady_from: float = 10.0) -> list[Path]:
     """Write the panels of one run into ``out_dir``; returns the PNG paths."""
@@ -103,19 +118,9 @@ def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
     ax[-1].set_xlabel("t (s)")
     paths.append(_save(fig, out / "attitude.png"))
 
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for i, n in enumerate("uvw"):
-        ax[0].plot(t, res.nu[:, i], label=n)
-    for i, n in enumerate("pqr"):
-        ax[1].plot(t, res.nu[:, 3 + i], label=n)
-    ax[0].set_ylabel("linear (m/s)")
-    ax[1].set_ylabel("angular (rad/s)")
-    ax[0].set_title(f"{title}: body velocities")
-    for a in ax:
-        a.legend(ncol=3)
-        a.grid(True, alpha=0.3)
-    ax[-1].set_xlabel("t (s)")
-    paths.append(_save(fig, out / "velocities.png"))
+    paths.append(_three_by_two(t, res.nu, ("u", "v", "w", "p", "q", "r"),
+                               ("linear (m/s)", "angular (rad/s)"),
+                               f"{title}: body velocities", out / "velocities.png"))
 
     fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     for i, n in enumerate(("$\\eta$", "$\\epsilon_1$", "$\\epsilon_2$", "$\\epsilon_3$")):
@@ -148,18 +153,9 @@ def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
         a.set_xlabel("t (s)")
     paths.append(_save(fig, out / "position_error.png"))
 
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for i in range(3):
-        ax[0].plot(t, res.tau[:, i], label=f"$\\tau_{i + 1}$")
-        ax[1].plot(t, res.tau[:, 3 + i], label=f"$\\tau_{i + 4}$")
-    ax[0].set_ylabel("force (N)")
-    ax[1].set_ylabel("torque (N m)")
-    ax[0].set_title(f"{title}: actuator forces and torques")
-    for a in ax:
-        a.legend(ncol=3)
-        a.grid(True, alpha=0.3)
-    ax[-1].set_xlabel("t (s)")
-    paths.append(_save(fig, out / "forces.png"))
+    paths.append(_three_by_two(t, res.tau, [f"$\\tau_{i}$" for i in range(1, 7)],
+                               ("force (N)", "torque (N m)"),
+                               f"{title}: actuator forces and torques", out / "forces.png"))
     return paths
 
 
