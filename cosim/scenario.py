@@ -83,10 +83,7 @@ def load_scenario(path: str | Path | None = None, text: str | None = None,
         if p is None or not p.exists():
             raise ScenarioError(f"scenario file {p} does not exist")
         text = p.read_text(encoding="utf-8")
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{_where(p, None)}: TOML syntax error: {exc}") from None
+    doc = _parse_toml(text, p)
     base = p.parent if p is not None else Path.cwd()
     doc = _resolve_extends(doc, base, p, text, seen=set())
     if "ssp" in doc:
@@ -161,6 +158,13 @@ def load_scenario(path: str | Path | None = None, text: str | None = None,
                     description=str(doc.get("description", "")))
 
 
+def _parse_toml(text: str, path: Path | None) -> dict[str, Any]:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{_where(path, None)}: TOML syntax error: {exc}") from None
+
+
 def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
                      seen: set[Path]) -> dict[str, Any]:
     """Merge the chain of ``extends = "other.toml"`` (relative to the file)."""
@@ -173,10 +177,7 @@ def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
     if not parent_path.exists():
         raise ScenarioError(f"{_where(p, line)}: extends {parent_path}, which does not exist")
     ptext = parent_path.read_text(encoding="utf-8")
-    try:
-        parent = tomllib.loads(ptext)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"{parent_path}: TOML syntax error: {exc}") from None
+    parent = _parse_toml(ptext, parent_path)
     parent = _resolve_extends(parent, parent_path.parent, parent_path, ptext,
                               seen | {parent_path})
     if isinstance(parent.get("ssp"), str):  # relative to the parent's folder

@@ -112,23 +112,20 @@ class PortSlave(Fmi2Slave):
 
     def integer(self, name: str, start: int, description: str) -> int:
         """Register a fixed Integer parameter."""
-        vr = len(self.vars)
-        self._others[vr] = int(start)
-        self.register_variable(Integer(
-            name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
-            description=description, getter=lambda: self._others[vr],
-            setter=lambda value: self._others.__setitem__(vr, int(value))), nested=False)
-        self.vr[name] = vr
-        return vr
+        return self._fixed_parameter(Integer, int, name, start, description)
 
     def string(self, name: str, start: str, description: str) -> int:
         """Register a fixed String parameter."""
+        return self._fixed_parameter(String, str, name, start, description)
+
+    def _fixed_parameter(self, kind: type, convert: Any, name: str, start: Any,
+                         description: str) -> int:
         vr = len(self.vars)
-        self._others[vr] = str(start)
-        self.register_variable(String(
+        self._others[vr] = convert(start)
+        self.register_variable(kind(
             name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
             description=description, getter=lambda: self._others[vr],
-            setter=lambda value: self._others.__setitem__(vr, str(value))), nested=False)
+            setter=lambda value: self._others.__setitem__(vr, convert(value))), nested=False)
         self.vr[name] = vr
         return vr
 
