@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from plant._jit import njit
+from plant.jit import njit
 
 Vec = NDArray[np.float64]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from plant._jit import njit
+from plant.jit import njit
 from plant.dynamics import matvec
 from plant.quaternion import Rquat, Uquat, quat_conj, quat_product
 

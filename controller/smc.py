@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from plant._jit import njit
+from plant.jit import njit
 
 from .references import (
     fossen_attitude_reference,

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from plant._jit import njit
+from plant.jit import njit
 from plant.quaternion import quat_from_axis_angle
 
 Vec = NDArray[np.float64]

@@ -6,7 +6,7 @@ Direct feedthrough: ``cmd`` read at ``t_k`` after the inputs are set is
 from those inputs (lazily: on the first read, or at ``doStep`` if nobody read it);
 ``doStep`` only moves the memory ``sigma_{k-1} := sigma_k``.  Before the first
 step ``sigma_{-1} := sigma_0`` (DESIGN.md section 3), as in
-:mod:`cosim.monolithic`.
+:mod:`cosim.reference.monolithic`.
 
 ``attitude_reference`` is a String parameter: ``proposed`` (58) or
 ``fossen`` (27).

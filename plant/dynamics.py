@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ._jit import njit
+from .jit import njit
 from .quaternion import qmul, rotation_entries, skew
 
 Vec = NDArray[np.float64]

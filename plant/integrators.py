@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from ._jit import njit
+from .jit import njit
 
 Vec = NDArray[np.float64]
 

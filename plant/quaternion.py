@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ._jit import njit
+from .jit import njit
 
 Vec = NDArray[np.float64]
 

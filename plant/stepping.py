@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from ._jit import njit
+from .jit import njit
 from .dynamics import actuator_rhs, closed_rhs, plant_rhs
 from .integrators import rk_adaptive, rk_fixed, tableau
 

@@ -41,7 +41,7 @@ def scenario(fmu_dir, extra="", base="TEST3.toml", **sets):
 
 def run(fmu_dir, extra="", base="TEST3.toml", out_dir=None, **sets):
     """Co-simulate :func:`scenario` and return the result."""
-    from cosim.execution import Execution
+    from cosim.master import Execution
 
     sc = scenario(fmu_dir, extra, base, **sets)
     return Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir).run()

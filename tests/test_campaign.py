@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from cosim.campaign import Campaign, CampaignError, RunSpec, parse_seeds, run_one, summarize
+from cosim.studies.campaign import Campaign, CampaignError, RunSpec, parse_seeds, run_one, summarize
 
 T_END = 0.2
 VOLATILE = {"pid", "wall_time", "sim_wall_time"}

@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 
 from cosim.cli import main as cli
-from cosim.component import ComponentError
-from cosim.execution import Execution, SimulationError
-from cosim.graph import AlgebraicLoopError
-from cosim.monolithic import simulate
+from cosim.fmi import ComponentError
+from cosim.master import Execution, SimulationError
+from cosim.system import AlgebraicLoopError
+from cosim.reference.monolithic import simulate
 from cosim.scenario import ScenarioError, load_scenario
 from cosim.system import SystemStructureError
 
@@ -256,7 +256,7 @@ def test_multirate_source_is_read_when_the_master_reaches_its_time(fmu_dir):
     when the master gets to t_k + 5h and held: the row at t holds
     r_d(floor(t / 5h) 5h), never a value from ahead of t."""
     from controller.trajectory import trajectory
-    from cosim.experiments import TESTS
+    from cosim.reference.experiments import TESTS
 
     h = 2e-4
     res = run(fmu_dir, "[components.trajectory]\nrate = 5\n", stop=0.1, output_interval=h)

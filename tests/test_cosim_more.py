@@ -5,9 +5,9 @@ algebraic loops of direct-feedthrough gains (y = k u + c, FMI 2.0 CS)."""
 import numpy as np
 import pytest
 
-from cosim.component import FMI3ModelExchange
-from cosim.execution import Execution, SimulationError
-from cosim.graph import AlgebraicLoopError
+from cosim.fmi.component import FMI3ModelExchange
+from cosim.master import Execution, SimulationError
+from cosim.system import AlgebraicLoopError
 from cosim.scenario import load_scenario
 
 from conftest import SCENARIOS, run, scenario

@@ -21,7 +21,7 @@ from fmpy.validation import validate_fmu
 from controller.parameters import ControllerParameters, TrajectoryParameters
 from controller.smc import sliding_vector, twisting_law
 from controller.trajectory import trajectory
-from cosim.monolithic import simulate
+from cosim.reference.monolithic import simulate
 from fmus import build, hostenv
 from plant.dynamics import disturbance, gvect
 from plant.parameters import ActuatorParameters, DisturbanceParameters, VehicleParameters

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from plant._jit import py_func
+from plant.jit import py_func
 from plant.integrators import TABLEAUS, rk_step, tableau
 from plant.parameters import VehicleParameters
 from plant.stepping import PLANT, Stepper
@@ -88,7 +88,7 @@ def test_kernel_cache_is_keyed_on_the_sources(tmp_path):
     root = Path(__file__).resolve().parents[1]
     for pkg in ("plant", "controller"):
         shutil.copytree(root / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    code = "import plant._jit as j; print(j.kernel_cache_dir())"
+    code = "import plant.jit as j; print(j.kernel_cache_dir())"
     env = {"AUV_NUMBA_CACHE": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
 
     def cache_dir() -> str:

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from cosim.monolithic import simulate
+from cosim.reference.monolithic import simulate
 
 STEADY_POSITION = 5e-4  # m, the zoom of the paper's Fig. 6
 STEADY_ETA = 1e-3  # 1 - |eta~|
@@ -110,7 +110,7 @@ def test_independent_weight_and_buoyancy_exceed_the_controllers_authority():
 def test_uncompiled_kernels_give_the_compiled_result():
     """The same functions run without numba (NUMBA_DISABLE_JIT=1)."""
     code = (
-        "import numpy as np, sys; from cosim.monolithic import simulate; "
+        "import numpy as np, sys; from cosim.reference.monolithic import simulate; "
         "r = simulate('TEST3', t_end=0.02); np.save(sys.argv[1], np.c_[r.r, r.quat, r.nu, r.tau])"
     )
     out = os.path.join(os.environ.get("TMPDIR", "/tmp"), f"plain_{os.getpid()}.npy")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from controller.parameters import ControllerParameters, TrajectoryParameters
-from cosim.experiments import experiment
+from cosim.reference.experiments import experiment
 from plant.parameters import ActuatorParameters, ParameterError, VehicleParameters
 from plant.stepping import PLANT, Stepper
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from lxml import etree
 
-from cosim.execution import Execution
+from cosim.master import Execution
 from cosim.scenario import ScenarioError, apply_overrides, load_scenario
-from cosim.ssp import SSD_NAME, SSV_NAME, SSPError, export_ssp, load_ssp, schema_errors, \
+from cosim.ssp.archive import SSD_NAME, SSV_NAME, SSPError, export_ssp, load_ssp, schema_errors, \
     validate_ssp
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -87,7 +87,7 @@ def test_fmpy_simulate_ssp_runs_the_export_and_matches_the_master(exported):
     so its loop runs cmd = -a sign(sigma): the two then differ by O(b)."""
     from fmpy.ssp.simulation import simulate_ssp
 
-    from cosim.ssp_benchmark import fmpy_parameter_set
+    from cosim.bench.ssp import fmpy_parameter_set
 
     path, honoured = exported
     ps = fmpy_parameter_set(path)
@@ -339,7 +339,7 @@ def test_extraction_stays_in_its_folder_and_is_removed_with_the_scenario(exporte
 def test_ssp_command_exports_validates_and_reports_bad_input(fmu_dir, exported, tmp_path,
                                                               monkeypatch, capsys):
     from cosim.ssp import ssp_document
-    from cosim.ssp_cli import main
+    from cosim.cli.ssp import main
 
     monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
     out = tmp_path / "t.ssp"

@@ -4,11 +4,11 @@ import math
 import numpy as np
 import pytest
 
-from cosim.metrics import (
+from cosim.studies.metrics import (
     Signals, reaching_time, rotation_angle, run_metrics, total_variation, window_stats,
     write_table,
 )
-from cosim.study import EXPECTED_ORDER, observed_order, orders_by, plant_order_study, \
+from cosim.studies.study import EXPECTED_ORDER, observed_order, orders_by, plant_order_study, \
     splitting_study
 
 
@@ -84,10 +84,10 @@ def test_open_loop_splitting_error_is_first_order_in_the_macro_step(fmu_dir):
 def test_metrics_read_a_cosimulation_and_compare_it_with_the_monolithic_reference(fmu_dir):
     import copy
 
-    from cosim.monolithic import simulate
+    from cosim.reference.monolithic import simulate
     from cosim.scenario import apply_overrides, load_scenario
-    from cosim.study import CLOSED_RECORD, ROOT, run_counted
-    from cosim.execution import Execution
+    from cosim.studies.study import CLOSED_RECORD, ROOT, run_counted
+    from cosim.master import Execution
 
     sc = load_scenario(ROOT / "scenarios" / "TEST3.toml", fmu_dir=fmu_dir)
     sc = apply_overrides(copy.deepcopy(sc), {"experiment.stop": 0.4,
@@ -105,7 +105,7 @@ def test_metrics_read_a_cosimulation_and_compare_it_with_the_monolithic_referenc
 
 
 def test_2sm_force_is_continuous_and_first_order_smc_force_switches():
-    from cosim.monolithic_laws import simulate_law
+    from cosim.reference.laws import simulate_law
 
     Ts = 2e-4
     two = run_metrics(simulate_law("2sm", "TEST3", t_end=1.0, Ts=Ts))
@@ -119,7 +119,7 @@ def test_2sm_force_is_continuous_and_first_order_smc_force_switches():
 
 
 def test_2sm_sliding_accuracy_is_second_order_in_Ts():
-    from cosim.monolithic import simulate
+    from cosim.reference.monolithic import simulate
 
     win = (10.0, 12.0)  # the reference is at rest from 10 s; the disturbance goes on
     s = [run_metrics(simulate("TEST3", Ts=ts, t_end=12.0), steady=win)["sliding_accuracy_steady"]

@@ -6,57 +6,24 @@ any FMU is stepped and reports problems with the file's line.
 """
 from __future__ import annotations
 
+import json
 import os
 import re
 import tomllib
-from dataclasses import dataclass, field, fields
+from dataclasses import fields
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from .execution import Event, Settings
-from .system import ComponentSpec, SystemStructureError
+from ..errors import CosimError
+from ..ssp.archive import SSPError, ssp_document
+from ..system.description import Scenario
+from ..system.settings import Event, Settings
+from ..system.structure import ComponentSpec, SystemStructureError
+from .resolver import Resolver, project_resolver
 
 
-class ScenarioError(ValueError):
+class ScenarioError(CosimError):
     """A scenario file that cannot be used as written."""
-
-
-PROJECT_FMUS = ("AUVPlant", "Actuator", "SMController", "Trajectory", "Disturbance")
-
-
-def project_fmu_dir() -> Path:
-    """Where the project's FMUs are built: ``$AUV_FMU_DIR`` or ``build/fmus``
-    in the project folder."""
-    env = os.environ.get("AUV_FMU_DIR")
-    return Path(env) if env else Path(__file__).resolve().parents[1] / "build" / "fmus"
-
-
-def ensure_project_fmus(out_dir: Path | None = None) -> Path:
-    """Build the project's FMUs if any is missing or older than the code it
-    bundles; returns their folder."""
-    d = out_dir or project_fmu_dir()
-    fmus = [d / f"{n}.fmu" for n in PROJECT_FMUS]
-    root = Path(__file__).resolve().parents[1]
-    sources = [f for pkg in ("plant", "controller", "fmus") for f in (root / pkg).glob("*.py")]
-    newest = max((f.stat().st_mtime for f in sources), default=0.0)
-    if not all(f.exists() and f.stat().st_mtime >= newest for f in fmus):
-        from fmus.build import build
-
-        build(d)
-    return d
-
-
-@dataclass
-class Scenario:
-    """What a scenario file describes."""
-
-    path: Path | None
-    components: list[ComponentSpec]
-    connections: list[str]
-    settings: Settings
-    events: list[Event] = field(default_factory=list)
-    plot: dict[str, str] = field(default_factory=dict)  # paper panel -> recorded signal
-    description: str = ""
 
 
 _SETTINGS = {f.name for f in fields(Settings)}
@@ -75,9 +42,11 @@ def _where(path: Path | None, line: int | None) -> str:
 
 
 def load_scenario(path: str | Path | None = None, text: str | None = None,
-                  fmu_dir: Path | None = None) -> Scenario:
+                  fmu_dir: Path | None = None, resolver: Resolver | None = None) -> Scenario:
     """Read a scenario from ``path`` (or from ``text``, FMU paths then
-    relative to the working directory)."""
+    relative to the working directory).  ``fmu = "NAME"`` is first offered
+    to ``resolver`` (default: the project's FMUs, built into ``fmu_dir``)."""
+    resolver = resolver or project_resolver(fmu_dir)
     p = Path(path) if path is not None else None
     if text is None:
         if p is None or not p.exists():
@@ -85,10 +54,8 @@ def load_scenario(path: str | Path | None = None, text: str | None = None,
         text = p.read_text(encoding="utf-8")
     doc = _parse_toml(text, p)
     base = p.parent if p is not None else Path.cwd()
-    doc = _resolve_extends(doc, base, p, text, seen=set())
+    doc = _resolve_extends(doc, base, p, text, seen=set(), names=getattr(resolver, "names", ()))
     if "ssp" in doc:
-        from .ssp import SSPError, ssp_document
-
         try:
             doc = _merge(ssp_document(base / str(doc.pop("ssp"))), doc)
         except SSPError as exc:
@@ -124,7 +91,7 @@ def load_scenario(path: str | Path | None = None, text: str | None = None,
         if "fmu" not in c:
             raise ScenarioError(f"{_where(p, line)}: components.{name} needs fmu = \"path.fmu\"")
         comps.append(ComponentSpec(
-            name=name, fmu=str(resolve_fmu(str(c["fmu"]), base, fmu_dir, p, line)),
+            name=name, fmu=str(resolve_fmu(str(c["fmu"]), base, resolver, p, line)),
             parameters=dict(c.get("parameters", {})), start=dict(c.get("start", {})),
             rate=c.get("rate", 1), interface=c.get("interface"),
             integrator=c.get("integrator", "rk4"), substeps=c.get("substeps", 1),
@@ -166,8 +133,9 @@ def _parse_toml(text: str, path: Path | None) -> dict[str, Any]:
 
 
 def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
-                     seen: set[Path]) -> dict[str, Any]:
-    """Merge the chain of ``extends = "other.toml"`` (relative to the file)."""
+                     seen: set[Path], names: Sequence[str] = ()) -> dict[str, Any]:
+    """Merge the chain of ``extends = "other.toml"`` (relative to the file);
+    ``names`` are FMU names (not paths) that the resolver knows."""
     if "extends" not in doc:
         return doc
     parent_path = (base / str(doc.pop("extends"))).resolve()
@@ -179,13 +147,13 @@ def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
     ptext = parent_path.read_text(encoding="utf-8")
     parent = _parse_toml(ptext, parent_path)
     parent = _resolve_extends(parent, parent_path.parent, parent_path, ptext,
-                              seen | {parent_path})
+                              seen | {parent_path}, names)
     if isinstance(parent.get("ssp"), str):  # relative to the parent's folder
         parent["ssp"] = str(parent_path.parent / parent["ssp"])
     for comp in parent.get("components", {}).values():
         # an FMU path in the parent is relative to the parent's folder
         ref = comp.get("fmu")
-        if isinstance(ref, str) and ref not in PROJECT_FMUS and not Path(ref).is_absolute():
+        if isinstance(ref, str) and ref not in names and not Path(ref).is_absolute():
             comp["fmu"] = str(parent_path.parent / ref)
     return _merge(parent, doc)
 
@@ -201,20 +169,41 @@ def _merge(parent: dict[str, Any], child: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def resolve_fmu(ref: str, base: Path, fmu_dir: Path | None, p: Path | None,
+def resolve_fmu(ref: str, base: Path, resolver: Resolver, p: Path | None,
                 line: int | None) -> Path:
-    """A path relative to the scenario's folder, or the name of one of the
-    project's FMUs (built on first use)."""
-    if ref in PROJECT_FMUS:
-        return ensure_project_fmus(fmu_dir) / f"{ref}.fmu"
+    """A name the resolver knows, or a path relative to the scenario's folder."""
+    named = resolver(ref)
+    if named is not None:
+        return named
     path = Path(os.path.expandvars(ref))
     if not path.is_absolute():
         path = base / path
     if not path.exists():
+        names = getattr(resolver, "names", ())
+        hint = f"; the project's own FMUs are named {', '.join(names)}" if names else ""
         raise ScenarioError(f"{_where(p, line)}: FMU file {path} does not exist (a path is "
-                            f"relative to the scenario's folder; the project's own FMUs are "
-                            f"named {', '.join(PROJECT_FMUS)})")
+                            f"relative to the scenario's folder{hint})")
     return path
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: JSON (numbers, lists, true/false, quoted strings), else the text."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def parse_sets(items: Sequence[str]) -> dict[str, Any]:
+    """``["controller.a=1500", "plant.solver=rk4"]`` -> ``{"controller.a": 1500, ...}``."""
+    out: dict[str, Any] = {}
+    for item in items:
+        if "=" not in item:
+            raise ScenarioError(
+                f"--set {item!r}: expected name=value, e.g. controller.a=1500 or experiment.stop=5")
+        k, v = item.split("=", 1)
+        out[k.strip()] = parse_value(v.strip())
+    return out
 
 
 def apply_overrides(sc: Scenario, sets: Mapping[str, Any]) -> Scenario:

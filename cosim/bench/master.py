@@ -14,12 +14,12 @@ from typing import Any
 
 import numpy as np
 
-from .component import Component, load_component
-from .execution import Execution
-from .monolithic import simulate
-from .scenario import apply_overrides, load_scenario
+from ..fmi import Component, load_component
+from ..master import CallTimer, Execution
+from ..reference.monolithic import simulate
+from ..scenario import apply_overrides, load_scenario
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "TEST3.toml"
+SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "TEST3.toml"
 
 
 def _buffers(comp: Component, names: list[str]) -> tuple[Any, Any, np.ndarray, int]:
@@ -98,26 +98,11 @@ def _execution(fmu_dir: Path, stop: float) -> Execution:
 
 
 def _timed_master(fmu_dir: Path, stop: float) -> tuple[float, float, int]:
-    """Master run with a timer around every FMU call: (wall, inside FMUs, calls)."""
+    """Master run with a timer around every FMU call: (loop wall, inside FMUs, calls)."""
     ex = _execution(fmu_dir, stop)
-    inside = [0.0, 0]
-
-    def timed(fn):
-        def call(*a):
-            t = time.perf_counter()
-            try:
-                return fn(*a)
-            finally:
-                inside[0] += time.perf_counter() - t
-                inside[1] += 1
-        return call
-
-    for comp in ex.comps.values():
-        for name in ("raw_reader", "raw_writer", "raw_stepper"):
-            make = getattr(comp, name)
-            setattr(comp, name, lambda *a, _make=make: timed(_make(*a)))
+    timer = ex.add_observer(CallTimer())
     res = ex.run()
-    return res.stats["loop_s"], inside[0], inside[1]
+    return res.stats["loop_s"], timer.seconds, timer.calls
 
 
 def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> dict[str, Any]:

@@ -36,10 +36,11 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from lxml import etree
 
-from .component import Component, Variable
-from .execution import Event, Settings
-from .scenario import Scenario
-from .system import ComponentSpec, SystemStructureError, expand_connections, expand_values
+from ..errors import CosimError
+from ..fmi import Component, Variable
+from ..system.description import Scenario
+from ..system.settings import Event, Settings
+from ..system.structure import ComponentSpec, SystemStructureError, expand_connections, expand_values
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -65,7 +66,7 @@ _SCHEMAS = {"ssd": "SystemStructureDescription.xsd", "ssv": "SystemStructurePara
 _schema_cache: dict[str, etree.XMLSchema] = {}
 
 
-class SSPError(ValueError):
+class SSPError(CosimError):
     """An SSP archive or file that cannot be used as written."""
 
 
@@ -695,7 +696,7 @@ def load_ssp(path: str | Path, extract_to: str | Path | None = None) -> Scenario
     An archive is extracted into ``extract_to`` (kept), or into a fresh
     temporary folder removed when the returned scenario is garbage collected
     (the master extracts its own copy of each FMU, so running does not need
-    the folder after the :class:`~cosim.execution.Execution` is built)."""
+    the folder after the :class:`~cosim.master.Execution` is built)."""
     p = Path(path)
     if not p.exists():
         raise SSPError(f"{p} does not exist (give an .ssp archive or an .ssd file)")

@@ -1,7 +1,7 @@
 """The paper's figure panels for a run, and an overlay of two runs (PNG).
 
 Works on any result with the attributes of
-:class:`cosim.monolithic.SimulationResult` (``t, r, quat, nu, tau, e_r,
+:class:`cosim.reference.monolithic.SimulationResult` (``t, r, quat, nu, tau, e_r,
 eta_tilde, r_d, q_d``).
 """
 from __future__ import annotations
@@ -17,6 +17,8 @@ import numpy as np  # noqa: E402
 
 from controller.references import attitude_error_angle  # noqa: E402
 from plant.quaternion import euler_from_quat  # noqa: E402
+
+from ..errors import CosimError  # noqa: E402
 
 class PaperSignals:
     """The signals the paper's panels need, taken from a co-simulation result
@@ -55,12 +57,12 @@ def load_run(path: str | Path) -> Any:
         raise FileNotFoundError(f"{p}: no such result (give a result.npz or its folder)")
     d = np.load(p)
     if "names" in d:
-        from .execution import CosimResult
+        from ..master import CosimResult
 
         res = CosimResult(names=list(d["names"]), units=list(d["units"]), data=d["data"])
         sig = PaperSignals.from_result(res)
         if sig.missing:
-            raise KeyError(f"{p}: not recorded: {', '.join(sig.missing)}")
+            raise CosimError(f"{p}: not recorded: {', '.join(sig.missing)}")
         return sig
     sig = PaperSignals()
     for k in ("t", "r", "quat", "nu", "tau", "e_r", "eta_tilde", "r_d", "q_d"):

@@ -9,31 +9,15 @@ from typing import Any, Sequence
 
 from plant.parameters import ParameterError
 
-
-def _parse_value(text: str) -> Any:
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def _parse_sets(items: Sequence[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise ParameterError(
-                f"--set {item!r}: expected name=value, e.g. controller.a=1500 or Ts=1e-4"
-            )
-        k, v = item.split("=", 1)
-        out[k.strip()] = _parse_value(v.strip())
-    return out
+from ..errors import CosimError
+from ..scenario import parse_sets
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
-    from .experiments import experiment
-    from .monolithic import simulate
+    from ..reference.experiments import experiment
+    from ..reference.monolithic import simulate
 
-    overrides = _parse_sets(args.set)
+    overrides = parse_sets(args.set)
     ex = experiment(args.test, overrides)  # validates before any work
     res = simulate(ex)
     out = Path(args.out or f"results/{ex.name}-reference")
@@ -48,7 +32,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     print(f"  final attitude error {summary['final_attitude_error_rad']:.3g} rad")
     print(f"  results: {paths['npz']}, {paths['csv']}, {paths['summary']}")
     if not args.no_plots:
-        from .plots import plot_result
+        from ..studies.plots import plot_result
 
         pngs = plot_result(res, out, title=ex.name)
         print(f"  plots: {', '.join(str(p) for p in pngs)}")
@@ -59,18 +43,18 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
-    from .benchmark import main as bench
+    from ..bench.reference import main as bench
 
     bench(t_end=args.t_end, repeat=args.repeat, json_path=args.json, cosim=not args.no_cosim)
     return 0
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .execution import Execution, SimulationError
-    from .scenario import apply_overrides, load_scenario
+    from ..master import Execution, SimulationError
+    from ..scenario import apply_overrides, load_scenario
 
     sc = load_scenario(args.scenario)
-    sets = _parse_sets(args.set)
+    sets = parse_sets(args.set)
     if args.step is not None:
         sets["experiment.step"] = args.step
     if args.stop is not None:
@@ -105,7 +89,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"  steady state (t >= 10 s): max |r - r_d| = {pos:.3g} m, "
               f"max 1 - |eta~| = {eta:.3g}")
     if not args.no_plots and len(res.t) > 1:
-        from .plots import PaperSignals, plot_result
+        from ..studies.plots import PaperSignals, plot_result
 
         signals = PaperSignals.from_result(res, sc.plot)
         if signals.missing:
@@ -146,7 +130,7 @@ def _cmd_perturb(args: argparse.Namespace) -> int:
 
 
 def _cmd_compare(args: argparse.Namespace) -> int:
-    from .plots import load_run, plot_comparison
+    from ..studies.plots import load_run, plot_comparison
 
     runs = [load_run(p) for p in args.runs]
     labels = args.labels or [str(p) for p in args.runs]
@@ -158,7 +142,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 
 def _cmd_list(args: argparse.Namespace) -> int:
-    from .experiments import TESTS
+    from ..reference.experiments import TESTS
 
     for name, ex in TESTS.items():
         print(f"{name:7s} trajectory {ex.trajectory.profile}, attitude reference "
@@ -257,13 +241,13 @@ def _delegate(name: str, rest: Sequence[str]) -> int:
     elif name == "fmu-benchmark":
         from fmus.benchmark import main as m
     elif name == "study":
-        from .study import main as m
+        from ..studies.study import main as m
     elif name == "compare-laws":
-        from .controllers import main as m
+        from ..studies.controllers import main as m
     elif name == "campaign":
-        from .campaign import main as m
+        from ..studies.campaign import main as m
     elif name == "ssp":
-        from .ssp_cli import main as m
+        from .ssp import main as m
     else:
         from fmus.hostenv import main as m
     return int(m(list(rest)) or 0)
@@ -274,15 +258,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv and argv[0] in _DELEGATED:
         return _delegate(argv[0], argv[1:])
     args = build_parser().parse_args(argv)
-    from .component import ComponentError
-    from .graph import AlgebraicLoopError
-    from .scenario import ScenarioError
-    from .system import SystemStructureError
-
     try:
         return args.func(args)
-    except (ParameterError, ScenarioError, SystemStructureError, AlgebraicLoopError,
-            ComponentError, FileNotFoundError, KeyError) as exc:
+    except (CosimError, ParameterError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -23,7 +23,7 @@ Four studies, each a table (CSV + Markdown) and PNG plots in one folder:
   ``Ts`` (monolithic, TEST 3); the 2-SM estimate is ``O(Ts^2)``.
 
 The controller comparison is :mod:`cosim.controllers`.  Run
-``python -m cosim.study --help``.
+``python -m cosim.studies.study --help``.
 """
 from __future__ import annotations
 
@@ -44,13 +44,14 @@ from plant.dynamics import N_CLOSED, damping, gvect, m2c, matvec
 from plant.parameters import ActuatorParameters, DisturbanceParameters, VehicleParameters
 from plant.stepping import CLOSED, Stepper
 
-from .execution import CosimResult, Execution, Settings, SimulationError
+from ..master import CallCounter, CosimResult, Execution, SimulationError
+from ..system import ComponentSpec, Settings
 from .metrics import run_metrics, write_table
-from .system import ComponentSpec
+from ..errors import CosimError
 
 Arr = NDArray[np.float64]
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FIXED = ("euler", "heun", "rk4", "dopri5")
 EXPECTED_ORDER = {"euler": 1, "heun": 2, "rk4": 4, "dopri5": 5}
 #: communication steps (s) of the plant-order study, in each solver's asymptotic range
@@ -65,7 +66,7 @@ NU0 = (0.6, 0.4, 0.5, 0.3, 0.25, 0.35)
 PLANT_RECORD = ["plant.r", "plant.quat", "plant.nu"]
 
 
-class StudyError(ValueError):
+class StudyError(CosimError):
     """A study asked for something it cannot do."""
 
 
@@ -91,35 +92,12 @@ def holding_force(vehicle: VehicleParameters, nu: Sequence[float]) -> Arr:
             + gvect(vehicle.W, vehicle.B, vehicle.rG, vehicle.rB, q0))
 
 
-def count_fmu_calls(ex: Execution) -> list[int]:
-    """Count the FMU calls the master makes on the components of ``ex``: every
-    ``read``, ``write`` and ``step`` (one batched FMI call each), including the
-    raw callables the fast loops take from ``raw_reader`` / ``raw_writer`` /
-    ``raw_stepper``.  Returns the counter (a one-element list); the wrapper
-    costs about 0.1 us a call."""
-    counter = [0]
-
-    def counted(fn: Callable) -> Callable:
-        def call(*a: Any) -> Any:
-            counter[0] += 1
-            return fn(*a)
-        return call
-
-    for comp in ex.comps.values():
-        for name in ("read", "write", "step"):
-            setattr(comp, name, counted(getattr(comp, name)))
-        for name in ("raw_reader", "raw_writer", "raw_stepper"):
-            maker = getattr(comp, name, None)
-            if maker is not None:
-                setattr(comp, name, lambda *a, _m=maker: counted(_m(*a)))
-    return counter
-
-
 def run_counted(ex: Execution) -> CosimResult:
-    """``ex.run()`` with ``stats["fmu_calls"]`` filled in."""
-    counter = count_fmu_calls(ex)
+    """``ex.run()`` with ``stats["fmu_calls"]``: every batched FMI call the
+    master makes (set, step, get), initialization included."""
+    counter = ex.add_observer(CallCounter())
     res = ex.run()
-    res.stats["fmu_calls"] = counter[0]
+    res.stats["fmu_calls"] = counter.count
     return res
 
 
@@ -267,8 +245,8 @@ def closed_loop_study(scenario: Path, test: str, fmu_dir: Path | None, cases: Se
                       progress: Callable[[str], None] | None = None) -> list[dict[str, Any]]:
     """Run every case and compare it with the monolithic adaptive reference
     at the same ``Ts``; one metrics row per run."""
-    from .monolithic import simulate
-    from .scenario import apply_overrides, load_scenario
+    from ..reference.monolithic import simulate
+    from ..scenario import apply_overrides, load_scenario
 
     base = load_scenario(scenario, fmu_dir=fmu_dir)  # resolves (and builds) the FMUs once
     refs: dict[float, Any] = {}
@@ -312,7 +290,7 @@ def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 
                   t_end: float = 20.0) -> list[dict[str, Any]]:
     """Steady sliding accuracy ``sup_{10 s <= t <= 20 s} max_i |sigma_i|``
     against ``Ts`` (monolithic, dopri5)."""
-    from .monolithic import simulate
+    from ..reference.monolithic import simulate
 
     rows = []
     for ts in Ts:
@@ -493,7 +471,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"error: --parts: {', '.join(bad)} unknown (choose from {', '.join(PARTS)})",
               file=sys.stderr)
         return 2
-    from .scenario import ensure_project_fmus
+    from ..scenario import ensure_project_fmus
 
     fmu_dir = ensure_project_fmus(args.fmu_dir)
     out: Path = args.out

@@ -23,11 +23,15 @@ from typing import Any, Callable, Sequence
 import numpy as np
 from fmpy import extract, read_model_description
 
-from plant._jit import py_func
 from plant.integrators import rk_step, tableau
+from plant.jit import py_func
+
+from ..errors import CosimError
+from . import status as fmi_status
+from .status import ERROR, OK, WARNING
 
 
-class ComponentError(RuntimeError):
+class ComponentError(CosimError):
     """An FMU failed, or refused what it was given."""
 
 
@@ -43,9 +47,6 @@ class Variable:
     unit: str | None
     start: Any
     description: str = ""
-
-
-_STATUS = ["ok", "warning", "discard", "error", "fatal", "pending"]
 
 
 def _unit_of(v: Any) -> str | None:
@@ -168,7 +169,7 @@ class Component:
         cands = [n for n, v in self.variables.items()
                  if causality is None or v.causality == causality]
         return (f"component {self.name} ({self.md.modelName}) has no variable {name!r}"
-                f" ({causality + 's' if causality else 'variables'}: {_summarise(cands)})")
+                f" ({causality + 's' if causality else 'variables'}: {summarise(cands)})")
 
     def buffer(self, names: Sequence[str], storage: tuple[Any, int] | None = None) -> RealBuffer:
         vrs = []
@@ -184,11 +185,11 @@ class Component:
     def _log_message(self, status: int, category: bytes | None, message: bytes | None) -> None:
         text = (message or b"").decode("utf-8", "replace")
         cat = (category or b"").decode("utf-8", "replace")
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        label = fmi_status.name(status)
         self.log.append(f"[{label}] {cat}: {text}" if cat else f"[{label}] {text}")
 
     def fail(self, function: str, status: int, t: float | None = None) -> ComponentError:
-        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        label = fmi_status.name(status)
         when = f" at t = {t:.9g} s" if t is not None else ""
         log = "\n    ".join(list(self.log)[-10:]) or "(the FMU logged nothing)"
         return ComponentError(
@@ -244,12 +245,12 @@ class Component:
 
     def read(self, buf: RealBuffer) -> None:
         st = self.raw_reader(buf)()
-        if st > 1:
+        if st > WARNING:
             raise self.fail(self.call_name("GetReal"), st, self.time)
 
     def write(self, buf: RealBuffer) -> None:
         st = self.raw_writer(buf)()
-        if st > 1:
+        if st > WARNING:
             raise self.fail(self.call_name("SetReal"), st, self.time)
 
     def raw_stepper(self) -> Callable[[float, float, int], int]:
@@ -257,7 +258,7 @@ class Component:
         the third argument is FMI's noSetFMUStatePriorToCurrentPoint."""
         def step(t: float, h: float, no_rollback: int = 1) -> int:
             self.step(t, h)
-            return 0
+            return OK
         return step
 
     # -- to implement ------------------------------------------------------------
@@ -285,7 +286,7 @@ class Component:
             self.fmu = None
 
 
-def _summarise(names: Sequence[str], limit: int = 12) -> str:
+def summarise(names: Sequence[str], limit: int = 12) -> str:
     """``tau[1]..tau[6], delta[1]..delta[6]`` for structured names."""
     groups: dict[str, list[int]] = {}
     plain: list[str] = []
@@ -396,7 +397,7 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
         self._call(lambda: self.fmu.instantiate(
             callbacks=self._callbacks(), loggingOn=logging))
         if not self.fmu.component:
-            raise self.fail("fmi2Instantiate", 3)
+            raise self.fail("fmi2Instantiate", ERROR)
         self._bind()
         self._f_step = self.fmu._functions["fmi2DoStep"]
 
@@ -408,7 +409,7 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
 
     def step(self, t: float, h: float) -> None:
         st = self._f_step(self._c, t, h, 1)
-        if st > 1:
+        if st > WARNING:
             raise self.fail("fmi2DoStep", st, t)
         self.time = t + h
 
@@ -483,13 +484,13 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
         """Hand time and continuous states to the FMU; the worst status."""
         self.x[:] = y
         st = self._f_time(self._c, t)
-        return st if st > 1 else self._f_setx(self._c, self._x, self.nx)
+        return st if st > WARNING else self._f_setx(self._c, self._x, self.nx)
 
     def _rhs(self, t: float, y: np.ndarray, u: Any, p: Any, out: np.ndarray) -> None:
         st = self._set_state(t, y)
         if st <= 1:
             st = self._f_der(self._c, self._dx, self.nx)
-        if st > 1:
+        if st > WARNING:
             raise self.fail(self.GET_DERIVATIVES, st, t)
         out[:] = self._dxv
 
@@ -502,7 +503,7 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
                           self._K, y_new)
             y[:] = y_new
         st = self._set_state(t + h, y)
-        if st > 1:
+        if st > WARNING:
             raise self.fail(self.SET_STATES, st, t + h)
         self._call(self.fmu.completedIntegratorStep, t + h)
         if not math.isfinite(float(np.sum(y))):
@@ -558,7 +559,7 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
         self._call(lambda: self.fmu.instantiate(
             loggingOn=logging, logMessage=self._logger()))
         if not self.fmu.component:
-            raise self.fail("fmi3InstantiateCoSimulation", 3)
+            raise self.fail("fmi3InstantiateCoSimulation", ERROR)
         self._bind()
         self._f_step = self.fmu._functions["fmi3DoStep"]
         self._ev, self._term = ctypes.c_bool(), ctypes.c_bool()
@@ -571,7 +572,7 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
 
     def step(self, t: float, h: float) -> None:
         st = self._f_step(self._c, t, h, True, *self._refs)
-        if st > 1:
+        if st > WARNING:
             raise self.fail("fmi3DoStep", st, t)
         if self._term.value:
             raise ComponentError(f"component {self.name}: the FMU requested termination at "

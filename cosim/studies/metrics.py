@@ -1,7 +1,7 @@
 """Figures of merit of one closed-loop run, for monolithic and co-simulation results.
 
-:func:`run_metrics` turns a :class:`cosim.monolithic.SimulationResult` or a
-:class:`cosim.execution.CosimResult` into one flat row: tracking errors over a
+:func:`run_metrics` turns a :class:`cosim.reference.monolithic.SimulationResult` or a
+:class:`cosim.master.CosimResult` into one flat row: tracking errors over a
 transient and a steady window, reaching time and sliding accuracy of the
 sliding vector (48), control effort, chattering, the error against a
 reference solution, wall time and FMU calls.  :func:`write_table` writes rows
@@ -37,8 +37,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.references import attitude_error_angle
-from plant._jit import py_func
+from plant.jit import py_func
 from plant.quaternion import qmul
+from ..errors import CosimError
 
 Arr = NDArray[np.float64]
 
@@ -52,7 +53,7 @@ TRANSIENT = (0.0, 5.0)
 STEADY = (10.0, 20.0)
 
 
-class MetricsError(ValueError):
+class MetricsError(CosimError):
     """A result that lacks what a metric needs."""
 
 
@@ -101,7 +102,7 @@ def signals_of(res: Any, names: Mapping[str, str] | None = None) -> Signals:
         if not hasattr(res, attr):
             raise MetricsError(
                 f"result of type {type(res).__name__} has no {attr!r}: pass a SimulationResult, "
-                f"a CosimResult or a cosim.metrics.Signals")
+                f"a CosimResult or a cosim.studies.metrics.Signals")
     return Signals(t=np.asarray(res.t, float), r=res.r, quat=res.quat,
                    tau=getattr(res, "tau", None), sigma=getattr(res, "sigma", None),
                    e_r=getattr(res, "e_r", None), eta_tilde=getattr(res, "eta_tilde", None),

@@ -17,11 +17,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .monolithic import simulate
+from ..reference.monolithic import simulate
 
 _COLD = (
     "import time; t0 = time.perf_counter(); "
-    "from cosim.monolithic import simulate; r = simulate('TEST3', t_end=0.01); "
+    "from cosim.reference.monolithic import simulate; r = simulate('TEST3', t_end=0.01); "
     "print(time.perf_counter() - t0)"
 )
 
@@ -49,7 +49,7 @@ def run_benchmark(t_end: float = 20.0, repeat: int = 3, plain_steps: int = 200) 
     cold = _subprocess_seconds(_COLD)
     Ts = 2e-4
     plain_code = (
-        "import time; from cosim.monolithic import simulate; "
+        "import time; from cosim.reference.monolithic import simulate; "
         f"r = simulate('TEST3', t_end={plain_steps * Ts!r}); print(r.wall_time)"
     )
     plain = _subprocess_seconds(plain_code, dict(os.environ, NUMBA_DISABLE_JIT="1"))
@@ -86,8 +86,8 @@ def main(t_end: float = 20.0, repeat: int = 3, json_path: str | Path | None = No
         print(f"  {name:9s} {r['wall_s']:.3f} s  RTF {r['real_time_factor']:.1f}  "
               f"({r['accepted_steps']} steps)")
     if cosim:
-        from .bench_cosim import main as cosim_main
-        from .scenario import ensure_project_fmus
+        from .master import main as cosim_main
+        from ..scenario import ensure_project_fmus
 
         res["cosim"] = cosim_main(ensure_project_fmus(), stop=t_end)
     if json_path is not None:

@@ -19,11 +19,11 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from .execution import Execution
-from .scenario import apply_overrides, ensure_project_fmus, load_scenario
-from .ssp import SSV_NAME, export_ssp, load_ssp
+from ..master import Execution
+from ..scenario import apply_overrides, ensure_project_fmus, load_scenario
+from ..ssp.archive import SSV_NAME, export_ssp, load_ssp
 
-SCENARIO = Path(__file__).resolve().parents[1] / "scenarios" / "TEST3.toml"
+SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "TEST3.toml"
 
 
 def fmpy_parameter_set(ssp: str | Path) -> Any:

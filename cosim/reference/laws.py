@@ -3,9 +3,9 @@ force directly (no actuator).
 
 The vehicle (13 states) is integrated with the force ``tau_k = law(sigma_k)``
 held over ``[t_k, t_k+1)`` (ZOH) and the disturbance evaluated at the stage
-times, as in :mod:`cosim.monolithic`; the 2-SM law through the actuator is
-:func:`cosim.monolithic.simulate` itself (``law="2sm"`` delegates to it).
-The result is a :class:`cosim.monolithic.SimulationResult` whose ``tau`` and
+times, as in :mod:`cosim.reference.monolithic`; the 2-SM law through the actuator is
+:func:`cosim.reference.monolithic.simulate` itself (``law="2sm"`` delegates to it).
+The result is a :class:`cosim.reference.monolithic.SimulationResult` whose ``tau`` and
 ``cmd`` are the held force.
 """
 from __future__ import annotations
@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 from controller.laws import BOUNDARY_LAYER, FIRST_ORDER, LAWS, boundary_layer_smc, first_order_smc
 from controller.smc import sliding_vector
 from controller.trajectory import trajectory
-from plant._jit import njit
+from plant.jit import njit
 from plant.dynamics import N_PLANT, NV, body_acceleration, disturbance, kinematics
 from plant.integrators import rk_fixed, tableau
 from plant.parameters import ParameterError

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 from typing import Mapping, Sequence
 
-from .system import Connection
+from .structure import Connection, SystemStructureError
 
 
-class AlgebraicLoopError(ValueError):
+class AlgebraicLoopError(SystemStructureError):
     """The feedthrough graph has a cycle."""
 
     def __init__(self, loops: list[list[str]]) -> None:

@@ -3,7 +3,7 @@ in parallel, resumable, stored in one Parquet file.
 
 Every run is independent: :func:`run_one` simulates one seed with the
 monolithic reference and returns a flat row (seed, the perturbation factors
-and the plant parameters as JSON, the metrics of :mod:`cosim.metrics`, wall
+and the plant parameters as JSON, the metrics of :mod:`cosim.studies.metrics`, wall
 time, status).  It never raises: a failed run is a row with
 ``status = "failed"`` and its error.
 
@@ -18,7 +18,7 @@ cache, before its first run.  The results are collected into
 ``OUT/campaign.parquet``, summarised (distribution of the steady-state
 position error, fraction of runs within the paper's 5e-4 m) and plotted.
 
-Run ``python -m cosim.campaign --help``.
+Run ``python -m cosim.studies.campaign --help``.
 """
 from __future__ import annotations
 
@@ -36,12 +36,15 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+from ..scenario import parse_sets
+from ..errors import CosimError
+
 #: the paper's TEST-4 accuracy claim (Fig. 6 zoom): steady |e_r_i| within 5e-4 m
 TOLERANCE = 5e-4
 STEADY_FROM = 10.0
 
 
-class CampaignError(ValueError):
+class CampaignError(CosimError):
     """A campaign that cannot run as asked."""
 
 
@@ -62,7 +65,7 @@ class RunSpec:
 
 def warm() -> None:
     """Load the compiled monolithic kernel in this process (from numba's cache)."""
-    from .monolithic import simulate
+    from ..reference.monolithic import simulate
 
     simulate("TEST3", t_end=2 * 2e-4)
 
@@ -78,7 +81,7 @@ def run_one(spec: RunSpec | dict[str, Any]) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         from .metrics import run_metrics
-        from .monolithic import simulate
+        from ..reference.monolithic import simulate
 
         res = simulate(spec.test, spec.overrides, seed=spec.seed, t_end=spec.t_end, Ts=spec.Ts,
                        output_interval=spec.Ts * max(1, round(1e-3 / spec.Ts)))
@@ -349,19 +352,6 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def _parse_set(items: Iterable[str]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise CampaignError(f"--set {item!r}: expected name=value, e.g. controller.a=1500")
-        k, v = item.split("=", 1)
-        try:
-            out[k.strip()] = json.loads(v)
-        except json.JSONDecodeError:
-            out[k.strip()] = v
-    return out
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-cosim campaign",
@@ -401,7 +391,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                       f"sum of run times {p['sum_run_s']:.2f} s")
             return 0
         seeds = parse_seeds(args.seeds)
-        overrides = _parse_set(args.set)
+        overrides = parse_sets(args.set)
         specs = [RunSpec(seed=s, test=args.test, t_end=args.t_end, Ts=args.Ts,
                          overrides=overrides) for s in seeds]
         if args.fresh and args.out.exists():

@@ -13,10 +13,11 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
-from .component import Component, _summarise
+from ..errors import CosimError
+from ..fmi import Component, summarise
 
 
-class SystemStructureError(ValueError):
+class SystemStructureError(CosimError):
     """The system description is inconsistent with the FMUs."""
 
 
@@ -108,13 +109,13 @@ def expand_connection(text: str, comps: Mapping[str, Component]) -> list[Connect
         if vs.causality != "output":
             raise SystemStructureError(
                 f"connection {text!r}: {a}.{s} is {vs.causality}, not an output "
-                f"(outputs of {a}: {_summarise([n for n, v in ca.variables.items() if v.causality == 'output'])})"
+                f"(outputs of {a}: {summarise([n for n, v in ca.variables.items() if v.causality == 'output'])})"
             )
         if vd.causality != "input":
             raise SystemStructureError(
                 f"connection {text!r}: {b}.{d} is {vd.causality}, not an input: an output "
                 f"cannot be driven (inputs of {b}: "
-                f"{_summarise([n for n, v in cb.variables.items() if v.causality == 'input'])})"
+                f"{summarise([n for n, v in cb.variables.items() if v.causality == 'input'])})"
             )
         if vs.type != vd.type:
             raise SystemStructureError(f"connection {text!r}: type mismatch, {a}.{s} is {vs.type} and "

@@ -27,7 +27,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .metrics import run_metrics, write_table
-from .monolithic_laws import simulate_law
+from ..reference.laws import simulate_law
 
 #: the laws compared and their gains: K in N (forces) and N m (torques), phi in m/s, rad/s
 DEFAULT_LAWS = (

@@ -12,7 +12,8 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
-from .ssp import SSPError, export_ssp, load_ssp, validate_ssp
+from ..errors import CosimError
+from ..ssp import export_ssp, load_ssp, validate_ssp
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -45,16 +46,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input, 1 for a failed run)."""
-    from .cli import _parse_sets
-    from .component import ComponentError
-    from .execution import Execution, SimulationError
-    from .scenario import ScenarioError, apply_overrides, load_scenario
-    from .system import SystemStructureError
+    from ..scenario import parse_sets
+    from ..master import Execution, SimulationError
+    from ..scenario import apply_overrides, load_scenario
 
     args = build_parser().parse_args(argv)
     try:
         if args.command == "export":
-            sc = apply_overrides(load_scenario(args.scenario), _parse_sets(args.set))
+            sc = apply_overrides(load_scenario(args.scenario), parse_sets(args.set))
             out = export_ssp(sc, args.ssp)
             print(f"{out}: {len(sc.components)} components, {len(sc.connections)} connections")
             return 0
@@ -70,12 +69,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{args.path}: valid SSP 1.0, consistent with its FMUs")
             return 0
         if args.command == "benchmark":
-            from .ssp_benchmark import main as bench
+            from ..bench.ssp import main as bench
 
             bench(stop=args.stop, step=args.step, json_path=args.json, repeat=args.repeat)
             return 0
         sc = load_ssp(args.path)
-        sets = _parse_sets(args.set)
+        sets = parse_sets(args.set)
         for key in ("step", "stop", "algorithm"):
             if getattr(args, key) is not None:
                 sets[f"experiment.{key}"] = getattr(args, key)
@@ -92,7 +91,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{args.path}: {res.stats['steps']} steps of {sc.settings.step:g} s in "
               f"{res.wall_time:.2f} s; results in {out}")
         return 0
-    except (SSPError, ScenarioError, SystemStructureError, ComponentError) as exc:
+    except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 from controller.references import attitude_error_angle
 from controller.smc import sliding_vector, twisting_law
 from controller.trajectory import trajectory
-from plant._jit import njit
+from plant.jit import njit
 from plant.dynamics import closed_rhs, disturbance
 from plant.integrators import rk_adaptive, rk_fixed, tableau
 from plant.quaternion import euler_from_quat
@@ -189,7 +189,7 @@ def initial_state() -> Arr:
 def simulate(exp: str | Experiment = "TEST3", overrides: Mapping[str, Any] | None = None,
              **kw: Any) -> SimulationResult:
     """Run the monolithic reference for a TEST name (or an Experiment) with
-    overrides (see :func:`cosim.experiments.experiment`)."""
+    overrides (see :func:`cosim.reference.experiments.experiment`)."""
     ex = experiment(exp, overrides, **kw)
     vehicle, factors = ex.plant_vehicle()
     tab = tableau(ex.integrator)

@@ -1,0 +1,4 @@
+"""The ``auv-cosim`` command line (``auv-cosim --help``)."""
+from .main import build_parser, main
+
+__all__ = ["build_parser", "main"]

@@ -1,0 +1,16 @@
+"""The co-simulation master: the execution owns time and the loop; an
+algorithm (Jacobi, Gauss-Seidel) steps the components and exchanges their
+values; manipulators apply timed events; observers record, show progress and
+count calls."""
+from .algorithm import Algorithm
+from .execution import ALGORITHMS, Execution
+from .gauss_seidel import GaussSeidel
+from .jacobi import Jacobi
+from .manipulators import TimedEvents
+from .observers import CallCounter, CallTimer, Observer, Progress
+from .recorder import Recorder, RecordingObserver
+from .result import CosimResult, SimulationError
+
+__all__ = ["Algorithm", "ALGORITHMS", "Execution", "GaussSeidel", "Jacobi", "TimedEvents",
+           "CallCounter", "CallTimer", "Observer", "Progress", "Recorder", "RecordingObserver",
+           "CosimResult", "SimulationError"]

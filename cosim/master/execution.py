@@ -1,0 +1,338 @@
+"""The execution: owns time and the loop of a co-simulation.
+
+It loads the components, lays out their exchange buffers, initializes them
+in dependency order, and then, for every macro step: applies the timed
+events that are due (manipulators), lets the algorithm step the system
+(``jacobi.py``, ``gauss_seidel.py``), advances time, checks that every
+exchanged signal is finite, and tells the observers (recording, progress,
+call counting).  Faults (an FMU error, discard or fatal status, a
+non-finite exchanged signal, Ctrl-C) stop the run with a message naming the
+component, the signal and the time; what was recorded up to then is kept
+and written.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ..fmi import Component, ComponentError, load_component
+from ..system.graph import evaluation_order
+from ..system.settings import Event, Settings
+from ..system.structure import (
+    ComponentSpec, Connection, SystemStructureError, expand_connections, expand_values,
+)
+from .algorithm import Algorithm
+from .gauss_seidel import GaussSeidel
+from .jacobi import Jacobi
+from .manipulators import TimedEvents
+from .observers import Observer, Progress
+from .recorder import RecordingObserver, recorded_signals
+from .result import CosimResult, SimulationError
+from .slot import Slot, index
+
+#: ``experiment.algorithm`` -> the algorithm's class
+ALGORITHMS: dict[str, type[Algorithm]] = {"jacobi": Jacobi, "gauss-seidel": GaussSeidel}
+
+
+class Execution:
+    """Runs a system of components over an experiment."""
+
+    def __init__(self, components: Sequence[ComponentSpec], connections: Sequence[str],
+                 settings: Settings, events: Sequence[Event] = (),
+                 out_dir: str | Path | None = None, metadata: dict[str, Any] | None = None,
+                 observers: Sequence[Observer] = ()) -> None:
+        self.specs = list(components)
+        self.settings = settings
+        self.out_dir = Path(out_dir) if out_dir is not None else None
+        self.metadata = metadata or {}
+        self.observers: list[Observer] = list(observers)
+        names = [s.name for s in self.specs]
+        if len(set(names)) != len(names):
+            dup = sorted({n for n in names if names.count(n) > 1})
+            raise SystemStructureError(f"components: duplicate instance names {dup}")
+        self.comps: dict[str, Component] = {}
+        try:
+            for s in self.specs:
+                if not (isinstance(s.rate, int) and s.rate >= 1):
+                    raise SystemStructureError(
+                        f"component {s.name}: rate must be an integer >= 1, got {s.rate!r}")
+                self.comps[s.name] = load_component(s.name, s.fmu, s.interface, s.integrator,
+                                                    s.substeps)
+            self.connections: list[Connection] = expand_connections(connections, self.comps)
+            self._build(events)
+        except Exception:
+            self.close()
+            raise
+
+    def add_observer(self, observer: Observer) -> Observer:
+        self.observers.append(observer)
+        return observer
+
+    # -- set-up -------------------------------------------------------------
+
+    def _build(self, events: Sequence[Event]) -> None:
+        st = self.settings
+        slots = {n: Slot(c, s) for (n, c), s in zip(self.comps.items(), self.specs)}
+        self.slots = slots
+        self.parameters = {n: expand_values(slots[n].comp, s.parameters, "parameter")
+                           for n, s in zip(slots, self.specs)}
+        self.starts = {n: expand_values(slots[n].comp, s.start, "start value")
+                       for n, s in zip(slots, self.specs)}
+        record = recorded_signals(st.record, slots)
+        self.events = TimedEvents(events, slots, self.connections, st, self.parameters)
+        for s in slots.values():
+            if s.rate > 1 and st.n_steps % s.rate:
+                raise SystemStructureError(
+                    f"component {s.name}: rate {s.rate} does not divide the {st.n_steps} macro "
+                    f"steps of the run (choose a stop time that is a multiple of "
+                    f"{s.rate} x {st.step} s)")
+        self._layout(record)
+        self.ft_order, self.loops = self._feedthrough()
+        if st.order is not None:
+            unknown = [n for n in st.order if n not in slots]
+            missing = [n for n in slots if n not in st.order]
+            if unknown or missing:
+                raise SystemStructureError(
+                    f"experiment.order: must list every component once "
+                    f"(unknown: {unknown or 'none'}, missing: {missing or 'none'})")
+            order = [slots[n] for n in st.order]
+        else:
+            order = list(slots.values())
+        self.algorithm = ALGORITHMS[st.algorithm](list(slots.values()), self.ft_order,
+                                                  self.loops, st, order)
+        self.recording = RecordingObserver(record, slots, self._outputs, self.out_dir,
+                                           st.record_every, st.n_steps)
+
+    def _layout(self, record: list[tuple[str, str]]) -> None:
+        """Exchange buffers: what each slot reads and writes, and the links
+        from outputs to inputs.  All outputs live in one array, so one sum
+        checks a step for non-finite values."""
+        slots = self.slots
+        for c in self.connections:
+            src, dst = slots[c.src], slots[c.dst]
+            if c.src_var not in src.out_names:
+                src.out_names.append(c.src_var)
+            dst.in_names.append(c.dst_var)
+        for c, v in record:
+            if slots[c].comp.variables[v].causality == "output" and v not in slots[c].out_names:
+                slots[c].out_names.append(v)
+        for c, v in self.events.inputs():
+            if v not in slots[c].in_names:
+                slots[c].in_names.append(v)
+        n_out = sum(len(s.out_names) for s in slots.values())
+        self._outputs_c = (ctypes.c_double * max(n_out, 1))()
+        self._outputs = np.ctypeslib.as_array(self._outputs_c)[:n_out]
+        offset = 0
+        for s in slots.values():
+            s.inbuf = s.comp.buffer(s.in_names)
+            s.outbuf = s.comp.buffer(s.out_names, (self._outputs_c, offset))
+            s.out_offset = offset
+            offset += len(s.out_names)
+        for dst in slots.values():
+            pairs: dict[str, tuple[list[int], list[int]]] = {}
+            for c in self.connections:
+                if c.dst != dst.name:
+                    continue
+                si, di = pairs.setdefault(c.src, ([], []))
+                si.append(slots[c.src].out_names.index(c.src_var))
+                di.append(dst.in_names.index(c.dst_var))
+            dst.links = [(slots[s], index(si), index(di)) for s, (si, di) in pairs.items()]
+            dst.sources = {src.name for src, _, _ in dst.links}
+
+    def _feedthrough(self) -> tuple[list[Slot], list[list[str]]]:
+        """Feedthrough components in dependency order (from ModelStructure,
+        or as the scenario declares), and the algebraic loops."""
+        deps: dict[str, dict[str, list[str]]] = {}
+        for n, s in self.slots.items():
+            d = s.comp.outputs_depending_on_inputs()
+            if s.spec.feedthrough is not None:
+                ins = [k for k, v in s.comp.variables.items() if v.causality == "input"]
+                d = {o: (list(ins) if s.spec.feedthrough else []) for o in d}
+            deps[n] = {o: [i for i in ins if i in s.in_names] for o, ins in d.items()}
+        order, loops = evaluation_order(self.connections, deps,
+                                        allow_loops=self.settings.algebraic_loops == "iterate")
+        for n in order:
+            self.slots[n].ft = True
+        return [self.slots[n] for n in order], loops
+
+    # -- initialization -----------------------------------------------------------
+
+    def initialize(self, wrap: Callable | None = None) -> None:
+        """Instantiate, set parameters and start values, initialize, and
+        exchange so that every input holds its source's value at the start.
+        The algorithm takes its raw calls (through ``wrap``) once the FMUs
+        are instantiated."""
+        st = self.settings
+        for s in self.slots.values():
+            s.comp.instantiate(logging=True)
+        self.algorithm.plan(wrap)
+        for s in self.slots.values():
+            s.comp.setup(st.start, st.stop)
+            for n, v in {**self.parameters[s.name], **self.starts[s.name]}.items():
+                s.comp.set_value(n, v)
+            s.comp.enter_initialization()
+        self._exchange_all()
+        for s in self.slots.values():
+            s.comp.exit_initialization()
+        self._exchange_all()
+
+    def _exchange_all(self) -> None:
+        """Outputs out, feedthrough evaluated, inputs in: every component."""
+        t = self.settings.start
+        calls = self.algorithm.calls
+        for s in self.slots.values():
+            c = calls[s.name]
+            if not s.ft and c.read is not None:
+                s.check(c.read(), "GetReal", t)
+        self.algorithm.propagate(0, t)
+        for s in self.slots.values():
+            c = calls[s.name]
+            if not s.ft:
+                if c.gather is not None:
+                    c.gather()
+                if c.write is not None:
+                    s.check(c.write(), "SetReal", t)
+
+    def _wrapper(self) -> Callable | None:
+        """The observers' ``wrap_call``s composed into one (None if none)."""
+        wraps = [ob.wrap_call for ob in self.observers if ob.wrap_call is not None]
+        if not wraps:
+            return None
+
+        def wrap(component: str, function: str, call: Callable[..., int]) -> Callable[..., int]:
+            for w in wraps:
+                call = w(component, function, call)
+            return call
+        return wrap
+
+    # -- the loop -------------------------------------------------------------------
+
+    def _check_finite(self, t: float) -> None:
+        for s in self.slots.values():
+            vals = s.outbuf.values
+            if s.outbuf.n and not math.isfinite(vals.sum()):
+                bad = [n for n, x in zip(s.out_names, vals) if not math.isfinite(x)]
+                if bad:
+                    raise ComponentError(
+                        f"signal {s.name}.{bad[0]} is {vals[s.out_names.index(bad[0])]} at "
+                        f"t = {t:.9g} s" + (f" (also {', '.join(bad[1:4])})" if len(bad) > 1 else ""))
+
+    def run(self) -> CosimResult:
+        """Initialize, step to ``stop``, terminate; always writes what was recorded."""
+        st = self.settings
+        h, t0, n = st.step, st.start, st.n_steps
+        observers = [self.recording] + self.observers
+        if st.progress and not any(isinstance(ob, Progress) for ob in observers):
+            observers.append(Progress())
+        failure: str | None = None
+        self._k = 0
+        started: list[Observer] = []
+        loop0 = None
+        wall0 = time.perf_counter()
+        # a non-finite signal is reported by name (_check_finite), not warned about
+        saved_err = np.seterr(invalid="ignore", over="ignore")
+        saved_sigint = self._catch_interrupts()
+        try:
+            wrap = self._wrapper()
+            try:
+                self.initialize(wrap)
+            except ComponentError as exc:
+                raise ComponentError(f"initialization failed: {exc}") from None
+            events, algorithm = self.events, self.algorithm
+            if events.apply(t0)[0]:
+                algorithm.plan(wrap)
+            if events.events:
+                self._exchange_all()
+            self._check_finite(t0)
+            for ob in observers:
+                ob.started(self, t0)
+                started.append(ob)
+            loop0 = time.perf_counter()
+            self._loop(algorithm, events, observers, wrap, t0, h, n)
+        except ComponentError as exc:
+            failure = str(exc)
+        except KeyboardInterrupt:
+            failure = f"interrupted at t = {t0 + self._k * h:.9g} s"
+        finally:
+            k = self._k
+            np.seterr(**saved_err)
+            if saved_sigint is not None:
+                signal.signal(signal.SIGINT, saved_sigint)
+            end = time.perf_counter()
+            wall = end - wall0
+            loop = end - loop0 if loop0 is not None else 0.0
+            for s in self.slots.values():
+                s.comp.terminate()
+            for ob in started[1:]:
+                ob.ended(self, k, failure)
+            data = self.recording.close({**self.metadata, "failure": failure,
+                                         "steps_completed": k})
+            self.close()
+        rec = self.recording.recorder
+        res = CosimResult(
+            names=rec.names, units=rec.units, data=data, wall_time=wall,
+            stats={"steps": k, "algorithm": st.algorithm, "step": h, "loop_s": loop,
+                   "initialization_s": wall - loop,
+                   "feedthrough_order": [s.name for s in self.ft_order]},
+            failure=failure, metadata=self.metadata,
+            paths={"csv": rec.csv_path, "npz": rec.npz_path} if rec.csv_path else {},
+        )
+        if failure is not None:
+            raise SimulationError(failure, res)
+        return res
+
+    def _loop(self, algorithm: Algorithm, events: TimedEvents, observers: list[Observer],
+              wrap: Callable | None, t0: float, h: float, n: int) -> None:
+        """The macro steps; ``self._k`` counts those completed."""
+        step = algorithm.step
+        outputs = self._outputs
+        isfinite = math.isfinite
+        done = [ob.step_complete for ob in observers]
+        next_event = events.next_time
+        for k in range(n):
+            t = t0 + k * h
+            if self.interrupted:
+                raise KeyboardInterrupt
+            if t >= next_event - 1e-9 * h:
+                inputs, feedthrough = events.apply(t)
+                if inputs:
+                    algorithm.plan(wrap)
+                if feedthrough:
+                    algorithm.propagate(k, t)
+                next_event = events.next_time
+            t1 = t0 + (k + 1) * h
+            step(k, t, h, t1)
+            if not isfinite(outputs.sum()):
+                self._check_finite(t1)
+            self._k = k + 1
+            for cb in done:
+                cb(k + 1, t1)
+
+    def _catch_interrupts(self) -> Any:
+        """Turn Ctrl-C into a flag the loop checks between steps.
+
+        Raised where it arrives, the KeyboardInterrupt would often land
+        inside a Python FMU's own code (pythonfmu FMUs run in this
+        interpreter), which reports it as a fatal error of that FMU.  Returns
+        the previous handler (None off the main thread, where signals cannot
+        be caught)."""
+        self.interrupted = False
+        if threading.current_thread() is not threading.main_thread():
+            return None
+
+        def on_sigint(signum: int, frame: Any) -> None:
+            self.interrupted = True
+
+        return signal.signal(signal.SIGINT, on_sigint)
+
+    def close(self) -> None:
+        for c in getattr(self, "comps", {}).values():
+            c.free()
+        self.comps = {}

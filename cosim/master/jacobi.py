@@ -1,0 +1,45 @@
+"""Jacobi: every component steps on the values of ``t_k``.
+
+Inputs of ``t_k`` are written to every component that steps now, all step,
+the outputs of those that reach ``t_k + h`` are read, then the feedthrough
+components are evaluated in dependency order on those outputs.
+"""
+from __future__ import annotations
+
+from ..fmi.status import WARNING
+from .algorithm import Algorithm
+
+
+class Jacobi(Algorithm):
+    name = "jacobi"
+
+    def plan_phase(self, p: int) -> tuple:
+        """``(writes, steps, reads, feedthrough)`` of the steps ``k = p mod period``."""
+        h = self.h
+        due = [s for s in self.slots if p % s.rate == 0]
+        ready = [s for s in self.slots if (p + 1) % s.rate == 0]
+        calls = self.calls
+        writes = [(calls[s.name].gather, calls[s.name].write, s) for s in due if not s.ft]
+        steps = [(calls[s.name].step, h * s.rate, s) for s in due]
+        reads = [(calls[s.name].read, s) for s in ready if not s.ft and calls[s.name].read]
+        return writes, steps, reads, self.sampling(p + 1)
+
+    # the status checks are written out: this is the hottest loop of a run
+    def step(self, k: int, t: float, h: float, t1: float) -> None:
+        writes, steps, reads, fts = self._phases[0] if self.period == 1 else self.phase(k)
+        for g, w, s in writes:
+            if g is not None:
+                g()
+            if w is not None:
+                st = w()
+                if st > WARNING:
+                    s.check(st, "SetReal", t)
+        for do_step, hr, s in steps:
+            st = do_step(t, hr, 1)
+            if st > WARNING:
+                s.check(st, "DoStep", t)
+        for rd, s in reads:
+            st = rd()
+            if st > WARNING:
+                s.check(st, "GetReal", t1)
+        self.settle(fts, t1)

@@ -1,0 +1,101 @@
+"""Observers: what watches a run without the loop knowing how.
+
+The execution calls :meth:`Observer.started` once the system is initialized
+(with the state at the start time), :meth:`Observer.step_complete` after
+every macro step, and :meth:`Observer.ended` when the run stops, whatever
+the reason.  An observer that defines :meth:`Observer.wrap_call` sees every
+FMU call the algorithm makes (it returns the call to make instead, as
+FMPy's ``fmi_call_logger`` does).  Recording (``recorder.py``), the
+progress bar and call counting are observers.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Callable
+
+#: the running :class:`~cosim.master.execution.Execution` (it imports this module)
+Execution = Any
+
+
+class Observer:
+    """Base class: every hook does nothing."""
+
+    def started(self, ex: Execution, t: float) -> None:
+        """The system is initialized at ``t`` (the start time)."""
+
+    def step_complete(self, k: int, t: float) -> None:
+        """Macro step ``k`` is done; the system stands at ``t``."""
+
+    def ended(self, ex: Execution, steps: int, failure: str | None) -> None:
+        """The run stopped after ``steps`` macro steps (``failure`` says why, if it failed)."""
+
+    #: set to a method ``wrap_call(component, function, call) -> call`` to see FMU calls
+    wrap_call: Callable[[str, str, Callable[..., int]], Callable[..., int]] | None = None
+
+
+class Progress(Observer):
+    """A one-line progress bar on stderr, refreshed at every percent."""
+
+    def __init__(self, stream: Any = None) -> None:
+        self.stream = stream or sys.stderr
+
+    def started(self, ex: Execution, t: float) -> None:
+        self.n = ex.settings.n_steps
+        self.every = max(1, self.n // 100)
+        self.t0 = time.perf_counter()
+
+    def step_complete(self, k: int, t: float) -> None:
+        if k % self.every:
+            return
+        frac = k / self.n
+        el = time.perf_counter() - self.t0
+        eta = el / frac - el if frac > 0 else 0.0
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  {el:6.1f} s elapsed, "
+                          f"{eta:6.1f} s left")
+        self.stream.flush()
+
+    def ended(self, ex: Execution, steps: int, failure: str | None) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+class CallCounter(Observer):
+    """Counts the FMU calls of a run (one batched set, get or step is one
+    call); ``by_function`` splits the count by FMI function."""
+
+    def __init__(self) -> None:
+        self.count = 0
+        self.by_function: dict[str, int] = {}
+
+    def wrap_call(self, component: str, function: str,
+                  call: Callable[..., int]) -> Callable[..., int]:
+        self.by_function.setdefault(function, 0)
+
+        def counted(*args: Any) -> int:
+            self.count += 1
+            self.by_function[function] += 1
+            return call(*args)
+        return counted
+
+
+class CallTimer(Observer):
+    """Wall time spent inside FMU calls, and how many calls."""
+
+    def __init__(self) -> None:
+        self.seconds = 0.0
+        self.calls = 0
+
+    def wrap_call(self, component: str, function: str,
+                  call: Callable[..., int]) -> Callable[..., int]:
+        clock = time.perf_counter
+
+        def timed(*args: Any) -> int:
+            t = clock()
+            try:
+                return call(*args)
+            finally:
+                self.seconds += clock() - t
+                self.calls += 1
+        return timed
