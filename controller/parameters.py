@@ -11,12 +11,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from plant.layout import Layout
 from plant.parameters import ParameterError, _array, _scalar
 
 Vec = NDArray[np.float64]
 
 ATTITUDE_REFERENCES = ("proposed", "fossen")
 PROFILES = ("constant", "A", "B")
+
+#: The packed controller parameters (attitude_reference as its index in ATTITUDE_REFERENCES).
+CONTROLLER_LAYOUT = Layout([("a", 1), ("b", 1), ("lam", 1), ("k", 1), ("Kp", 1),
+                            ("attitude_reference", 1)])
+#: The packed trajectory parameters (profile as its index in PROFILES).
+TRAJECTORY_LAYOUT = Layout([("profile", 1), ("axis", 3), ("theta", 1), ("r", 3), ("T", 1)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -52,10 +59,9 @@ class ControllerParameters:
             )
 
     def packed(self) -> Vec:
-        return np.array(
-            [self.a, self.b, self.lam, self.k, self.Kp,
-             float(ATTITUDE_REFERENCES.index(self.attitude_reference))]
-        )
+        return CONTROLLER_LAYOUT.pack(
+            a=self.a, b=self.b, lam=self.lam, k=self.k, Kp=self.Kp,
+            attitude_reference=float(ATTITUDE_REFERENCES.index(self.attitude_reference)))
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -102,9 +108,8 @@ class TrajectoryParameters:
         object.__setattr__(self, "T", T)
 
     def packed(self) -> Vec:
-        return np.concatenate(
-            [[float(PROFILES.index(self.profile))], self.axis, [self.theta], self.r, [self.T]]
-        )
+        return TRAJECTORY_LAYOUT.pack(profile=float(PROFILES.index(self.profile)), axis=self.axis,
+                                      theta=self.theta, r=self.r, T=self.T)
 
     def as_dict(self) -> dict[str, Any]:
         return {

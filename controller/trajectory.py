@@ -13,9 +13,13 @@ from numpy.typing import NDArray
 from plant.jit import njit
 from plant.quaternion import quat_from_axis_angle
 
+from .parameters import TRAJECTORY_LAYOUT
+
 Vec = NDArray[np.float64]
 
 CONSTANT, PROFILE_A, PROFILE_B = 0, 1, 2
+# offsets in the packed trajectory parameters (compile-time constants for numba)
+_PROFILE, _AXIS, _THETA, _R, _T = (TRAJECTORY_LAYOUT[f] for f in ("profile", "axis", "theta", "r", "T"))
 
 
 @njit
@@ -37,14 +41,14 @@ def smooth_step(x: float) -> tuple[float, float]:
 def trajectory(t: float, c: Vec) -> tuple[Vec, Vec, Vec, Vec]:
     """``(r_d, r_d_dot, q_d, omega_d)`` at time ``t``; ``c`` is packed
     ``[profile, axis (3), theta, r (3), T]``."""
-    profile = int(c[0])
-    n = c[1:4]
-    theta = c[4]
-    r = c[5:8]
+    profile = int(c[_PROFILE])
+    n = c[_AXIS:_AXIS + 3]
+    theta = c[_THETA]
+    r = c[_R:_R + 3]
     if profile == CONSTANT:
         s, ds = 1.0, 0.0
     elif profile == PROFILE_A:
-        T = c[8]
+        T = c[_T]
         s, ds = smooth_step(t / T)
         ds = ds / T
     else:

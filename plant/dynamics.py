@@ -15,13 +15,20 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .jit import njit
+from .parameters import ACTUATOR_LAYOUT, DISTURBANCE_LAYOUT, VEHICLE_LAYOUT
 from .quaternion import qmul, rotation_entries, skew
 
 Vec = NDArray[np.float64]
 
-# packed vehicle parameters, see parameters.VEHICLE_LAYOUT
-_M, _MINV, _DL, _DQ, _RG, _RB, _W, _B = 0, 36, 72, 78, 84, 87, 90, 91
-NV = 92  # vehicle parameter count
+# offsets in the packed vehicle parameters (compile-time constants for numba)
+_M, _MINV, _DL, _DQ, _RG, _RB, _W, _B = (VEHICLE_LAYOUT[f] for f in
+                                         ("M", "Minv", "DL", "DQ", "rG", "rB", "W", "B"))
+NV = VEHICLE_LAYOUT.size  # vehicle parameter count
+# the closed loop's parameters are [vehicle, actuator, disturbance]
+_H = NV
+_DIST = NV + ACTUATOR_LAYOUT.size
+_NP_CLOSED = _DIST + DISTURBANCE_LAYOUT.size
+_OMEGA = DISTURBANCE_LAYOUT["omega"]
 N_PLANT, N_ACT, N_CLOSED = 13, 6, 19
 
 
@@ -166,7 +173,7 @@ def actuator_rhs(t: float, y: Vec, u: Vec, p: Vec, out: Vec) -> None:
 @njit
 def disturbance_at(t: float, d: Vec, i: int) -> float:
     """``delta_i(t) = A_i (1 - cos(omega_i t))`` with ``d = [A (6), omega (6)]``."""
-    return d[i] * (1.0 - np.cos(d[6 + i] * t))
+    return d[i] * (1.0 - np.cos(d[_OMEGA + i] * t))
 
 
 @njit
@@ -187,10 +194,10 @@ def closed_rhs(t: float, y: Vec, u: Vec, p: Vec, out: Vec) -> None:
     nu = y[7:13]
     tau = y[13:19]
     kinematics(q, nu, out)
-    dist = p[NV + 6:NV + 18]
+    dist = p[_DIST:_NP_CLOSED]
     force = np.empty(6)
     for i in range(6):
         force[i] = tau[i] + disturbance_at(t, dist, i)
     body_acceleration_into(q, nu, force, p[0:NV], out[7:13])
     for i in range(6):
-        out[13 + i] = p[NV + i] * tau[i] + u[i]
+        out[13 + i] = p[_H + i] * tau[i] + u[i]

@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .layout import Layout
+
 Vec = NDArray[np.float64]
 
 PAPER_M = (
@@ -105,9 +107,8 @@ class VehicleParameters:
 
     def packed(self) -> Vec:
         """Flat array for the kernels; layout in :data:`VEHICLE_LAYOUT`."""
-        return np.concatenate(
-            [self.M.ravel(), self.Minv.ravel(), self.DL, self.DQ, self.rG, self.rB, [self.W, self.B]]
-        )
+        return VEHICLE_LAYOUT.pack(M=self.M, Minv=self.Minv, DL=self.DL, DQ=self.DQ, rG=self.rG,
+                                   rB=self.rB, W=self.W, B=self.B)
 
     def as_dict(self) -> dict[str, Any]:
         return {f.name: np.asarray(getattr(self, f.name)).tolist() for f in fields(self)}
@@ -166,9 +167,13 @@ class VehicleParameters:
         return new, {k: np.asarray(v).tolist() for k, v in factors.items()}
 
 
-#: Offsets of the packed vehicle parameter array.
-VEHICLE_LAYOUT = {"M": 0, "Minv": 36, "DL": 72, "DQ": 78, "rG": 84, "rB": 87, "W": 90, "B": 91}
-VEHICLE_SIZE = 92
+#: The packed vehicle parameter array (M and its inverse row by row).
+VEHICLE_LAYOUT = Layout([("M", 36), ("Minv", 36), ("DL", 6), ("DQ", 6), ("rG", 3), ("rB", 3),
+                         ("W", 1), ("B", 1)])
+#: The packed actuator parameters: the diagonal of H.
+ACTUATOR_LAYOUT = Layout([("H", 6)])
+#: The packed disturbance parameters.
+DISTURBANCE_LAYOUT = Layout([("amplitude", 6), ("omega", 6)])
 
 
 @dataclass(frozen=True, eq=False)
@@ -190,7 +195,7 @@ class ActuatorParameters:
             )
 
     def packed(self) -> Vec:
-        return np.array(self.H, dtype=float)
+        return ACTUATOR_LAYOUT.pack(H=self.H)
 
     def as_dict(self) -> dict[str, Any]:
         return {"H": self.H.tolist()}
@@ -213,7 +218,7 @@ class DisturbanceParameters:
         object.__setattr__(self, "omega", _array("omega", self.omega, (6,)))
 
     def packed(self) -> Vec:
-        return np.concatenate([self.amplitude, self.omega])
+        return DISTURBANCE_LAYOUT.pack(amplitude=self.amplitude, omega=self.omega)
 
     def as_dict(self) -> dict[str, Any]:
         return {"amplitude": self.amplitude.tolist(), "omega": self.omega.tolist()}
