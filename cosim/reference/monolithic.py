@@ -18,25 +18,49 @@ import numpy as np
 from numpy.typing import NDArray
 
 from controller.references import attitude_error_angle
+from controller.laws import FIRST_ORDER, TWISTING, boundary_layer_smc, first_order_smc
+from controller.parameters import CONTROLLER_LAYOUT
 from controller.smc import sliding_vector, twisting_law
 from controller.trajectory import trajectory
 from plant.jit import njit
-from plant.dynamics import closed_rhs, disturbance
+from plant.dynamics import NV, body_acceleration, closed_rhs, disturbance, kinematics
 from plant.integrators import rk_adaptive, rk_fixed, tableau
+from plant.parameters import DISTURBANCE_LAYOUT
 from plant.quaternion import euler_from_quat
 
 from .experiments import Experiment, experiment
 
 Arr = NDArray[np.float64]
 
+# offsets of the 2-SM gains in the packed controller parameters (numba constants)
+_A, _B = CONTROLLER_LAYOUT["a"], CONTROLLER_LAYOUT["b"]
+# the disturbance's place in the parameters of a law that sets the force directly
+_DIST, _DIST_END = NV, NV + DISTURBANCE_LAYOUT.size
+
 
 @njit
-def _closed_loop(y, t0, Ts, n_steps, n_sub, adaptive, rtol, atol, A, B, C, E, err_exp,
-                 p, c, traj, rec_every, T, Y, CMD, SIG, ER, ETA, RD, QD):
+def forced_rhs(t: float, y: Arr, u: Arr, p: Arr, out: Arr) -> None:
+    """Vehicle (10) with the held force ``u = tau`` plus the disturbance at
+    ``t``; ``p = [vehicle, disturbance]`` (a law that sets the force directly)."""
+    q = y[3:7]
+    nu = y[7:13]
+    kinematics(q, nu, out)
+    out[7:13] = body_acceleration(q, nu, u + disturbance(t, p[_DIST:_DIST_END]), p[0:NV])
+
+
+@njit
+def _loop(y, t0, Ts, n_steps, n_sub, law, gains, phi, adaptive, rtol, atol, A, B, C, E,
+          err_exp, p, c, traj, rec_every, T, Y, U, SIG, ER, ETA, RD, QD):
     """Run ``n_steps`` controller samples from state ``y`` (modified in place),
     recording every ``rec_every``-th sample into the preallocated arrays.
-    Returns ``(samples recorded, first non-finite step or -1, accepted steps,
-    rejected steps)``."""
+
+    ``law`` is one of :data:`controller.laws.LAWS`: ``TWISTING`` is the 2-SM
+    law (55)/(76), whose output ``cmd`` drives the actuator (vehicle and
+    actuator integrated together, 19 states, fixed-step or adaptive); the
+    others set the force ``tau = law(sigma)`` directly (13 states, gains
+    ``gains`` and ``phi``, fixed step).  The law's output is held over
+    ``[t_k, t_k+1)`` and recorded in ``U``.  Returns ``(samples recorded,
+    first non-finite step or -1, accepted steps, rejected steps)``."""
     n = y.shape[0]
     K = np.zeros((B.shape[0], n))
     y_new = np.empty(n)
@@ -51,14 +75,19 @@ def _closed_loop(y, t0, Ts, n_steps, n_sub, adaptive, rtol, atol, A, B, C, E, er
         sigma, e_r, eta_t = sliding_vector(
             y[0:3], y[3:7], y[7:13], r_d, r_d_dot, q_d, omega_d, c
         )
-        if k == 0:
-            sigma_prev[:] = sigma  # sigma_{-1} := sigma_0
-        cmd = twisting_law(sigma, sigma_prev, c[0], c[1])
-        sigma_prev[:] = sigma
+        if law == TWISTING:
+            if k == 0:
+                sigma_prev[:] = sigma  # sigma_{-1} := sigma_0
+            u = twisting_law(sigma, sigma_prev, c[_A], c[_B])
+            sigma_prev[:] = sigma
+        elif law == FIRST_ORDER:
+            u = first_order_smc(sigma, gains)
+        else:
+            u = boundary_layer_smc(sigma, gains, phi)
         if k % rec_every == 0 or k == n_steps:
             T[j] = t
             Y[j] = y
-            CMD[j] = cmd
+            U[j] = u
             SIG[j] = sigma
             ER[j] = e_r
             ETA[j] = eta_t
@@ -67,18 +96,47 @@ def _closed_loop(y, t0, Ts, n_steps, n_sub, adaptive, rtol, atol, A, B, C, E, er
             j += 1
         if k == n_steps:
             break
-        if adaptive:
-            h, a_, r_ = rk_adaptive(closed_rhs, t, y, t + Ts, h, rtol, atol, cmd, p,
+        if law != TWISTING:
+            rk_fixed(forced_rhs, t, y, Ts, n_sub, u, p, A, B, C, K, y_new)
+            n_acc += n_sub
+        elif adaptive:
+            h, a_, r_ = rk_adaptive(closed_rhs, t, y, t + Ts, h, rtol, atol, u, p,
                                     A, B, C, E, err_exp, K, y_new)
             n_acc += a_
             n_rej += r_
         else:
-            rk_fixed(closed_rhs, t, y, Ts, n_sub, cmd, p, A, B, C, K, y_new)
+            rk_fixed(closed_rhs, t, y, Ts, n_sub, u, p, A, B, C, K, y_new)
             n_acc += n_sub
         for i in range(n):
             if not np.isfinite(y[i]):
                 return j, k, n_acc, n_rej
     return j, -1, n_acc, n_rej
+
+
+def run_loop(y: Arr, ex: Experiment, law: int, p: Arr, gains: Arr | None = None,
+             phi: float = 1.0) -> tuple[dict[str, Arr], int, int, int, float]:
+    """:func:`_loop` over the experiment ``ex`` from ``y`` (in place): the
+    recorded arrays, the first non-finite step (or -1), accepted and
+    rejected steps, and the wall time of the loop alone."""
+    tab = tableau(ex.integrator)
+    c = ex.controller.packed()
+    traj = ex.trajectory.packed()
+    n_rec = ex.n_steps // ex.record_every + 2
+    rec = {"t": np.zeros(n_rec), "y": np.zeros((n_rec, y.shape[0])), "u": np.zeros((n_rec, 6)),
+           "sigma": np.zeros((n_rec, 6)), "e_r": np.zeros((n_rec, 3)),
+           "eta_tilde": np.zeros(n_rec), "r_d": np.zeros((n_rec, 3)), "q_d": np.zeros((n_rec, 4))}
+    E = tab.E if tab.E is not None else np.zeros(tab.n_stages)
+    err_exp = 1.0 / (tab.error_order + 1) if tab.adaptive else 0.0
+    g = np.zeros(6) if gains is None else gains
+    args = (law, g, phi, tab.adaptive, ex.rtol, ex.atol, tab.A, tab.B, tab.C, E, err_exp,
+            p, c, traj)
+    # a zero-length call first, so that the wall time excludes loading the kernel
+    _loop(y.copy(), 0.0, ex.Ts, 0, ex.substeps, *args, 1, *rec.values())
+    t0 = time.perf_counter()
+    j, bad, n_acc, n_rej = _loop(y, 0.0, ex.Ts, ex.n_steps, ex.substeps, *args,
+                                 ex.record_every, *rec.values())
+    wall = time.perf_counter() - t0
+    return {k: v[:j] for k, v in rec.items()}, bad, n_acc, n_rej, wall
 
 
 @dataclass(eq=False)
@@ -192,41 +250,19 @@ def simulate(exp: str | Experiment = "TEST3", overrides: Mapping[str, Any] | Non
     overrides (see :func:`cosim.reference.experiments.experiment`)."""
     ex = experiment(exp, overrides, **kw)
     vehicle, factors = ex.plant_vehicle()
-    tab = tableau(ex.integrator)
     p = np.concatenate([vehicle.packed(), ex.actuator.packed(), ex.disturbance.packed()])
-    c = ex.controller.packed()
-    traj = ex.trajectory.packed()
-    n_steps = ex.n_steps
-    n_rec = n_steps // ex.record_every + 2
-    T = np.zeros(n_rec)
-    Y = np.zeros((n_rec, 19))
-    CMD, SIG = np.zeros((n_rec, 6)), np.zeros((n_rec, 6))
-    ER, ETA = np.zeros((n_rec, 3)), np.zeros(n_rec)
-    RD, QD = np.zeros((n_rec, 3)), np.zeros((n_rec, 4))
-    E = tab.E if tab.E is not None else np.zeros(tab.n_stages)
-    err_exp = 1.0 / (tab.error_order + 1) if tab.adaptive else 0.0
-    y = initial_state()
-    # a zero-length call first, so that wall_time excludes loading the kernel
-    _closed_loop(y.copy(), 0.0, ex.Ts, 0, ex.substeps, tab.adaptive, ex.rtol, ex.atol,
-                 tab.A, tab.B, tab.C, E, err_exp, p, c, traj, 1,
-                 T, Y, CMD, SIG, ER, ETA, RD, QD)
-    t0 = time.perf_counter()
-    j, bad, n_acc, n_rej = _closed_loop(
-        y, 0.0, ex.Ts, n_steps, ex.substeps, tab.adaptive, ex.rtol, ex.atol,
-        tab.A, tab.B, tab.C, E, err_exp, p, c, traj, ex.record_every,
-        T, Y, CMD, SIG, ER, ETA, RD, QD,
-    )
-    wall = time.perf_counter() - t0
+    rec, bad, n_acc, n_rej, wall = run_loop(initial_state(), ex, TWISTING, p)
     failure = None
     if bad >= 0:
         failure = (f"state became non-finite in step {bad} (t = {bad * ex.Ts:.6g} s); "
                    f"try a smaller Ts or more substeps")
-    Y = Y[:j]
+    Y = rec["y"]
     return SimulationResult(
-        experiment=ex, t=T[:j], r=Y[:, 0:3], quat=Y[:, 3:7], nu=Y[:, 7:13], tau=Y[:, 13:19],
-        cmd=CMD[:j], sigma=SIG[:j], e_r=ER[:j], eta_tilde=ETA[:j], r_d=RD[:j], q_d=QD[:j],
+        experiment=ex, t=rec["t"], r=Y[:, 0:3], quat=Y[:, 3:7], nu=Y[:, 7:13], tau=Y[:, 13:19],
+        cmd=rec["u"], sigma=rec["sigma"], e_r=rec["e_r"], eta_tilde=rec["eta_tilde"],
+        r_d=rec["r_d"], q_d=rec["q_d"],
         wall_time=wall, vehicle=vehicle.as_dict(), perturbation=factors,
-        stats={"steps": n_steps, "accepted": int(n_acc), "rejected": int(n_rej),
+        stats={"steps": ex.n_steps, "accepted": int(n_acc), "rejected": int(n_rej),
                "integrator": ex.integrator, "substeps": ex.substeps},
         failure=failure,
     )
