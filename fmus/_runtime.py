@@ -13,7 +13,7 @@ uses those: all pythonfmu FMUs share one interpreter and ``sys.modules``.
 """
 from __future__ import annotations
 
-import hashlib
+import importlib.util
 import os
 import shutil
 import sys
@@ -23,14 +23,12 @@ PACKAGES = ("plant", "controller")
 
 
 def source_hash(root: Path) -> str:
-    """SHA-256 (first 16 hex digits) over the ``.py`` files of :data:`PACKAGES`
-    under ``root``, names and contents."""
-    h = hashlib.sha256()
-    for pkg in PACKAGES:
-        for f in sorted((root / pkg).glob("*.py")):
-            h.update(f"{pkg}/{f.name}\n".encode())
-            h.update(f.read_bytes())
-    return h.hexdigest()[:16]
+    """``plant.sources.source_hash`` of the packages under ``root``, loaded
+    from its file there (``plant`` is not importable yet)."""
+    spec = importlib.util.spec_from_file_location("_auv2sm_sources", root / "plant" / "sources.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.source_hash(root, PACKAGES)
 
 
 def cache_root() -> Path:

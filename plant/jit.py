@@ -10,10 +10,11 @@ always reachable as ``py_func(f)``.
 """
 from __future__ import annotations
 
-import hashlib
 import os
 from pathlib import Path
 from typing import Any, Callable
+
+from .sources import source_hash
 
 try:
     import numba as _numba
@@ -22,13 +23,9 @@ except ImportError:  # numba is optional: the same functions run uncompiled
 
 HAVE_NUMBA = _numba is not None and not getattr(_numba.config, "DISABLE_JIT", False)
 
-#: packages whose compiled functions call one another across files
-KERNEL_PACKAGES = ("plant", "controller")
-
-
 def kernel_cache_dir() -> str | None:
     """Where the compiled kernels are cached: a folder named by a hash of the
-    sources of :data:`KERNEL_PACKAGES`.
+    sources of :data:`plant.sources.PACKAGES`.
 
     numba checks only the file of the function it loads: a kernel inlining
     ``plant.dynamics`` would load stale machine code after that file changed.
@@ -36,16 +33,11 @@ def kernel_cache_dir() -> str | None:
     (else ``$XDG_CACHE_HOME`` or ``~/.cache``) holds the folders; None (numba's
     own default, beside the sources) if none can be written.
     """
-    root = Path(__file__).resolve().parent.parent
-    h = hashlib.sha256()
-    for pkg in KERNEL_PACKAGES:
-        for f in sorted((root / pkg).glob("*.py")):
-            h.update(f"{pkg}/{f.name}\n".encode())
-            h.update(f.read_bytes())
+    digest = source_hash(Path(__file__).resolve().parent.parent)
     base = os.environ.get("AUV_NUMBA_CACHE") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
         "auv2sm-numba")
-    path = os.path.join(base, h.hexdigest()[:16])
+    path = os.path.join(base, digest)
     try:
         os.makedirs(path, exist_ok=True)
     except OSError:
