@@ -12,7 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from plant.layout import Layout
-from plant.parameters import ParameterError, _array, _scalar
+from plant.parameters import ParameterError, checked_array, checked_scalar
 
 Vec = NDArray[np.float64]
 
@@ -44,7 +44,7 @@ class ControllerParameters:
 
     def __post_init__(self) -> None:
         for name in ("a", "b", "lam", "k", "Kp"):
-            v = _scalar(name, getattr(self, name))
+            v = checked_scalar(name, getattr(self, name))
             if v <= 0:
                 raise ParameterError(f"{name}: gain must be > 0, got {v}")
             object.__setattr__(self, name, v)
@@ -93,16 +93,16 @@ class TrajectoryParameters:
             raise ParameterError(
                 f"profile: {self.profile!r} is unknown (choose one of: {', '.join(PROFILES)})"
             )
-        n = _array("axis", self.axis, (3,))
+        n = checked_array("axis", self.axis, (3,))
         norm = float(np.linalg.norm(n))
         if norm == 0.0:
             raise ParameterError(f"axis: must be a nonzero vector, got {n.tolist()}")
         n = n / norm
         n.flags.writeable = False
         object.__setattr__(self, "axis", n)
-        object.__setattr__(self, "theta", _scalar("theta", self.theta))
-        object.__setattr__(self, "r", _array("r", self.r, (3,)))
-        T = _scalar("T", self.T)
+        object.__setattr__(self, "theta", checked_scalar("theta", self.theta))
+        object.__setattr__(self, "r", checked_array("r", self.r, (3,)))
+        T = checked_scalar("T", self.T)
         if T <= 0:
             raise ParameterError(f"T: profile duration must be > 0, got {T}")
         object.__setattr__(self, "T", T)

@@ -31,7 +31,9 @@ class ParameterError(ValueError):
     """A parameter value that the model cannot be built with."""
 
 
-def _array(name: str, value: Any, shape: tuple[int, ...]) -> Vec:
+def checked_array(name: str, value: Any, shape: tuple[int, ...]) -> Vec:
+    """``value`` as a read-only float array of ``shape`` with finite entries,
+    or a :class:`ParameterError` naming the field ``name``."""
     try:
         a = np.array(value, dtype=float)
     except (TypeError, ValueError) as exc:
@@ -44,7 +46,8 @@ def _array(name: str, value: Any, shape: tuple[int, ...]) -> Vec:
     return a
 
 
-def _scalar(name: str, value: Any) -> float:
+def checked_scalar(name: str, value: Any) -> float:
+    """``value`` as a finite float, or a :class:`ParameterError` naming ``name``."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -71,13 +74,13 @@ class VehicleParameters:
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        set_("M", _array("M", self.M, (6, 6)))
-        set_("DL", _array("DL", self.DL, (6,)))
-        set_("DQ", _array("DQ", self.DQ, (6,)))
-        set_("rG", _array("rG", self.rG, (3,)))
-        set_("rB", _array("rB", self.rB, (3,)))
-        set_("W", _scalar("W", self.W))
-        set_("B", _scalar("B", self.B))
+        set_("M", checked_array("M", self.M, (6, 6)))
+        set_("DL", checked_array("DL", self.DL, (6,)))
+        set_("DQ", checked_array("DQ", self.DQ, (6,)))
+        set_("rG", checked_array("rG", self.rG, (3,)))
+        set_("rB", checked_array("rB", self.rB, (3,)))
+        set_("W", checked_scalar("W", self.W))
+        set_("B", checked_scalar("B", self.B))
         M = self.M
         asym = np.max(np.abs(M - M.T))
         if asym > 1e-9 * np.max(np.abs(M)):
@@ -187,7 +190,7 @@ class ActuatorParameters:
     H: Vec = field(default=(-2.0,) * 6)  # diagonal of H (1/s), all < 0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "H", _array("H", self.H, (6,)))
+        object.__setattr__(self, "H", checked_array("H", self.H, (6,)))
         if np.any(self.H >= 0):
             i = int(np.argmax(self.H))
             raise ParameterError(
@@ -214,8 +217,8 @@ class DisturbanceParameters:
     omega: Vec = field(default=(0.5 * np.pi,) * 3 + (0.4 * np.pi,) * 3)  # (rad/s)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "amplitude", _array("amplitude", self.amplitude, (6,)))
-        object.__setattr__(self, "omega", _array("omega", self.omega, (6,)))
+        object.__setattr__(self, "amplitude", checked_array("amplitude", self.amplitude, (6,)))
+        object.__setattr__(self, "omega", checked_array("omega", self.omega, (6,)))
 
     def packed(self) -> Vec:
         return DISTURBANCE_LAYOUT.pack(amplitude=self.amplitude, omega=self.omega)
