@@ -7,14 +7,11 @@ timer around every FMU call gives the share of wall time spent inside FMUs.
 """
 from __future__ import annotations
 
-import ctypes
 import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from ..fmi import Component, load_component
+from ..fmi import load_component
 from ..master import CallTimer, Execution
 from ..reference.monolithic import simulate
 from ..scenario import apply_overrides, load_scenario
@@ -22,14 +19,9 @@ from ..scenario import apply_overrides, load_scenario
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "TEST3.toml"
 
 
-def _buffers(comp: Component, names: list[str]) -> tuple[Any, Any, np.ndarray, int]:
-    vr = (ctypes.c_uint32 * len(names))(*[comp.variables[n].vr for n in names])
-    vals = (ctypes.c_double * len(names))()
-    return vr, vals, np.ctypeslib.as_array(vals), len(names)
-
-
 def hand_loop(fmu_dir: Path, stop: float, h: float = 2e-4) -> float:
-    """The loop a user would write by hand; returns its wall time (s)."""
+    """The loop a user would write by hand over the raw FMI calls (batched
+    value references, no checks); returns its wall time (s)."""
     names = {"trajectory": "Trajectory", "disturbance": "Disturbance",
              "controller": "SMController", "actuator": "Actuator", "plant": "AUVPlant"}
     c = {k: load_component(k, fmu_dir / f"{v}.fmu") for k, v in names.items()}
@@ -53,38 +45,34 @@ def hand_loop(fmu_dir: Path, stop: float, h: float = 2e-4) -> float:
         comp.enter_initialization()
     for comp in c.values():
         comp.exit_initialization()
-    f = {k: comp.fmu._functions for k, comp in c.items()}
-    inst = {k: comp.fmu.component for k, comp in c.items()}
-    set_, get, step = {}, {}, {}
-    for k in c:
-        set_[k], get[k], step[k] = (f[k]["fmi2SetReal"], f[k]["fmi2GetReal"], f[k]["fmi2DoStep"])
-    bi = {k: _buffers(c[k], ports[k][0]) for k in c if ports[k][0]}
-    bo = {k: _buffers(c[k], ports[k][1]) for k in c}
-    traj, dist, ctrl, act, plant = (bo["trajectory"], bo["disturbance"], bo["controller"],
-                                    bo["actuator"], bo["plant"])
-    ci, ai, pi = bi["controller"], bi["actuator"], bi["plant"]
-    T, D, K, A, P = (inst[k] for k in ("trajectory", "disturbance", "controller", "actuator", "plant"))
+    bi = {k: c[k].buffer(ports[k][0]) for k in c if ports[k][0]}
+    bo = {k: c[k].buffer(ports[k][1]) for k in c}
+    # one batched FMI call each, with its arguments bound once
+    gets = [c[k].raw_reader(bo[k]) for k in ("trajectory", "disturbance", "plant", "actuator")]
+    set_ctrl, get_ctrl = c["controller"].raw_writer(bi["controller"]), c["controller"].raw_reader(bo["controller"])
+    set_act, set_plant = c["actuator"].raw_writer(bi["actuator"]), c["plant"].raw_writer(bi["plant"])
+    steps = [c[k].raw_stepper() for k in ("trajectory", "disturbance", "controller", "actuator",
+                                          "plant")]
+    ci, ai, pi = bi["controller"].values, bi["actuator"].values, bi["plant"].values
+    plant, traj = bo["plant"].values, bo["trajectory"].values
+    ctrl, act, dist = bo["controller"].values, bo["actuator"].values, bo["disturbance"].values
     n = int(round(stop / h))
     t0 = time.perf_counter()
     for k in range(n):
         t = k * h
-        for key, (vr, vals, _, m) in (("trajectory", traj), ("disturbance", dist),
-                                      ("plant", plant), ("actuator", act)):
-            get[key](inst[key], vr, m, vals)
-        ci[2][0:13] = plant[2]
-        ci[2][13:26] = traj[2]
-        set_["controller"](K, ci[0], ci[3], ci[1])
-        get["controller"](K, ctrl[0], ctrl[3], ctrl[1])
-        ai[2][:] = ctrl[2]
-        set_["actuator"](A, ai[0], ai[3], ai[1])
-        pi[2][0:6] = act[2]
-        pi[2][6:12] = dist[2]
-        set_["plant"](P, pi[0], pi[3], pi[1])
-        step["trajectory"](T, t, h, 1)
-        step["disturbance"](D, t, h, 1)
-        step["controller"](K, t, h, 1)
-        step["actuator"](A, t, h, 1)
-        step["plant"](P, t, h, 1)
+        for get in gets:
+            get()
+        ci[0:13] = plant
+        ci[13:26] = traj
+        set_ctrl()
+        get_ctrl()
+        ai[:] = ctrl
+        set_act()
+        pi[0:6] = act
+        pi[6:12] = dist
+        set_plant()
+        for step in steps:
+            step(t, h, 1)
     wall = time.perf_counter() - t0
     for comp in c.values():
         comp.terminate()
