@@ -1,0 +1,108 @@
+"""The master's parts as a user extends them: the one-call API, observers and
+the call hook, and algorithms that plan multi-rate phases."""
+import math
+
+import numpy as np
+import pytest
+
+import cosim
+from cosim.master import CallCounter, Execution, Observer, SimulationError
+
+from conftest import SCENARIOS, scenario
+
+
+def _execution(fmu_dir, extra="", **sets):
+    sc = scenario(fmu_dir, extra, **sets)
+    return Execution(sc.components, sc.connections, sc.settings, sc.events)
+
+
+def test_simulate_runs_a_scenario_file_with_overrides_and_returns_names_and_units(fmu_dir):
+    base = cosim.simulate(SCENARIOS / "TEST3.toml", fmu_dir=fmu_dir, stop=0.2)
+    tuned = cosim.simulate(SCENARIOS / "TEST3.toml", {"controller.a": 1500.0}, fmu_dir=fmu_dir,
+                           stop=0.2)
+    assert base.names[0] == "time" and base.t[-1] == pytest.approx(0.2, abs=1e-12)
+    assert base.unit("plant.r[1]") == "m" and base.unit("actuator.tau[4]") == "N.m"
+    assert base["plant.r"].shape == (len(base.t), 3)
+    # the gain reaches the controller: the command's magnitude is a + b at the first samples
+    assert np.max(np.abs(base["controller.cmd"][1])) == pytest.approx(1200.0 + 1000.0)
+    assert np.max(np.abs(tuned["controller.cmd"][1])) == pytest.approx(1500.0 + 1000.0)
+
+
+def test_simulate_reports_a_fault_with_what_was_computed(fmu_dir):
+    with pytest.raises(SimulationError) as err:
+        cosim.simulate(SCENARIOS / "TEST3.toml", {"plant.solver": "euler", "controller.a": 1e12,
+                                                  "controller.b": 1.0},
+                       fmu_dir=fmu_dir, stop=1.0, step=0.05, output_interval=0.05)
+    assert err.value.result.data.shape[0] >= 1
+    assert "t = " in str(err.value)
+
+
+class Log(Observer):
+    def __init__(self):
+        self.events = []
+
+    def started(self, ex, t):
+        self.events.append(("started", t))
+
+    def step_complete(self, k, t):
+        self.events.append((k, t))
+
+    def ended(self, ex, steps, failure):
+        self.events.append(("ended", steps, failure))
+
+
+def test_an_observer_sees_the_start_every_step_and_the_end(fmu_dir):
+    ex = _execution(fmu_dir, stop=0.01)
+    log = ex.add_observer(Log())
+    ex.run()
+    h = 2e-4
+    assert log.events[0] == ("started", 0.0)
+    assert log.events[-1] == ("ended", 50, None)
+    steps = log.events[1:-1]
+    assert [k for k, _ in steps] == list(range(1, 51))
+    assert max(abs(t - k * h) for k, t in steps) < 1e-15
+
+
+def test_call_counter_sees_every_fmu_call_of_a_step(fmu_dir):
+    """TEST 3 with Jacobi: 5 steps, 4 gets (the outputs of the components
+    without feedthrough), 3 sets (actuator, plant; the trajectory and the
+    disturbance have no inputs) and the controller's set + get: 13 a step,
+    as the benchmark reports."""
+    counts = []
+    for stop in (0.01, 0.02):
+        ex = _execution(fmu_dir, stop=stop)
+        counter = ex.add_observer(CallCounter())
+        ex.run()
+        counts.append((counter.count, dict(counter.by_function)))
+    (c1, f1), (c2, f2) = counts
+    assert c2 - c1 == 13 * 50
+    assert f2["fmi2DoStep"] - f1["fmi2DoStep"] == 5 * 50
+
+
+def test_an_observer_that_raises_a_component_error_stops_the_run_with_its_results(fmu_dir):
+    class Stop(Observer):
+        def step_complete(self, k, t):
+            if k == 20:
+                from cosim.fmi import ComponentError
+                raise ComponentError("stopped by the observer")
+
+    ex = _execution(fmu_dir, stop=0.01, output_interval=2e-4)
+    ex.add_observer(Stop())
+    with pytest.raises(SimulationError, match="stopped by the observer") as err:
+        ex.run()
+    assert err.value.result.data.shape[0] == 21  # t0 and the 20 completed steps
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_multi_rate_phases_repeat_with_the_period_of_the_rates(fmu_dir, algorithm):
+    """Rates 2 (controller) and 3 (trajectory): the plan has lcm = 6 phases;
+    the controller's command changes only at its samples, every 2nd step."""
+    extra = "[components.controller]\nrate = 2\n[components.trajectory]\nrate = 3\n"
+    ex = _execution(fmu_dir, extra, stop=0.012, output_interval=2e-4, algorithm=algorithm)
+    assert ex.algorithm.period == 6
+    res = ex.run()
+    cmd = res["controller.cmd"]
+    changed = [k for k in range(1, len(cmd)) if np.any(cmd[k] != cmd[k - 1])]
+    assert changed and all(k % 2 == 0 for k in changed)
+    assert len(ex.algorithm._phases) == 6
+    assert math.isfinite(res.data.sum())
