@@ -21,7 +21,7 @@ from typing import Any
 
 from ..master import Execution
 from ..scenario import apply_overrides, ensure_project_fmus, load_scenario
-from ..ssp.archive import SSV_NAME, export_ssp, load_ssp
+from ..ssp import SSV_NAME, export_ssp, load_ssp
 
 SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "TEST3.toml"
 

@@ -15,7 +15,8 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ..errors import CosimError
-from ..ssp.archive import SSPError, ssp_document
+from ..ssp.format import SSPError
+from ..ssp.reader import ssp_document
 from ..system.description import Scenario
 from ..system.settings import Event, Settings
 from ..system.structure import ComponentSpec, SystemStructureError

@@ -1,0 +1,231 @@
+"""A scenario's system written as an ``.ssp`` archive that other FMI tools
+load (OMSimulator, libcosim, Ecos, ``fmpy.ssp``); the layout is in
+:mod:`cosim.ssp.format`."""
+from __future__ import annotations
+
+import math
+import zipfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from lxml import etree
+
+from ..fmi import Variable
+from ..system.description import Scenario
+from ..system.settings import Settings
+from ..system.structure import SystemStructureError, expand_connections, expand_values
+from .format import (
+    ANNOTATION_TYPE, COSIM_NS, FMU_MIME, NS, SSD_NAME, SSV_MIME, SSV_NAME, SSPError,
+    _INTERFACE_TO_SSP, _declarations, _q, schema_errors,
+)
+
+
+def _xs_double(x: float) -> str:
+    """``repr`` (the shortest string that reads back as the same double) in
+    XML Schema's spelling of the special values."""
+    if math.isnan(x):
+        return "NaN"
+    if math.isinf(x):
+        return "INF" if x > 0 else "-INF"
+    return repr(float(x))
+
+
+def _type_element(parent: etree._Element, prefix: str, var: Variable,
+                  value: Any | None = None) -> None:
+    """``<ssc:Real unit="m"/>`` for a connector, ``<ssv:Real value=".."/>`` for a parameter."""
+    tag = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean"}.get(var.type, "String")
+    el = etree.SubElement(parent, _q(prefix, tag))
+    if value is not None:
+        if tag == "Real":
+            el.set("value", _xs_double(float(value)))
+        elif tag == "Integer":
+            el.set("value", str(int(value)))
+        elif tag == "Boolean":
+            el.set("value", "true" if bool(value) else "false")
+        else:
+            el.set("value", str(value))
+    if tag == "Real" and var.unit:
+        el.set("unit", var.unit)
+
+
+def _units_element(parent: etree._Element, units: Mapping[str, Any]) -> None:
+    """``<ssc:Unit name=".."><ssc:BaseUnit kg=".." .../></ssc:Unit>`` for each unit."""
+    if not units:
+        return
+    box = etree.SubElement(parent, f"{{{etree.QName(parent).namespace}}}Units")
+    for name, base in sorted(units.items()):
+        u = etree.SubElement(box, _q("ssc", "Unit"), name=name)
+        b = etree.SubElement(u, _q("ssc", "BaseUnit"))
+        for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad"):
+            if getattr(base, k, 0):
+                b.set(k, str(int(getattr(base, k))))
+        if getattr(base, "factor", 1.0) != 1.0:
+            b.set("factor", _xs_double(base.factor))
+        if getattr(base, "offset", 0.0) != 0.0:
+            b.set("offset", _xs_double(base.offset))
+
+
+def _annotation(parent: etree._Element, tag: str, attrs: Mapping[str, str]) -> etree._Element:
+    """``<Annotations><ssc:Annotation type=ANNOTATION_TYPE><cosim:tag .../>`` under ``parent``
+    (``Annotations`` is in the parent's namespace)."""
+    box = etree.SubElement(parent, f"{{{etree.QName(parent).namespace}}}Annotations")
+    ann = etree.SubElement(box, _q("ssc", "Annotation"), type=ANNOTATION_TYPE)
+    return etree.SubElement(ann, _q("cosim", tag), dict(attrs))
+
+
+def _settings_attrs(st: Settings) -> tuple[dict[str, str], dict[str, list[str]]]:
+    scalars, lists = {}, {}
+    for f in fields(Settings):
+        v = getattr(st, f.name)
+        if v is None or f.name in ("start", "stop"):  # DefaultExperiment has them
+            continue
+        if isinstance(v, list):
+            lists[f.name] = [str(x) for x in v]
+        elif isinstance(v, bool):
+            scalars[f.name] = "true" if v else "false"
+        elif isinstance(v, float):
+            scalars[f.name] = _xs_double(v)
+        else:
+            scalars[f.name] = str(v)
+    return scalars, lists
+
+
+@dataclass
+class SystemStructure:
+    """The documents and files of an SSP archive, before they are zipped."""
+
+    ssd: bytes
+    ssv: bytes | None
+    fmus: dict[str, Path] = field(default_factory=dict)  # archive member -> file
+
+
+def system_structure(sc: Scenario, name: str = "system") -> SystemStructure:
+    """The SSD and SSV of a scenario's system (checked against its FMUs:
+    the same checks the master makes before it runs)."""
+    comps = {s.name: _declarations(s.name, s.fmu) for s in sc.components}
+    conns = expand_connections(sc.connections, comps)
+    members: dict[str, Path] = {}
+    source_of: dict[str, str] = {}
+    for s in sc.components:
+        fmu = Path(s.fmu).resolve()
+        known = next((m for m, f in members.items() if f == fmu), None)
+        if known is None:
+            stem, n = fmu.stem, 1
+            known = f"resources/{fmu.name}"
+            while known in members:
+                n += 1
+                known = f"resources/{stem}_{n}{fmu.suffix}"
+            members[known] = fmu
+        source_of[s.name] = known
+
+    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={
+        "ssd": NS["ssd"], "ssc": NS["ssc"], "ssv": NS["ssv"], "cosim": COSIM_NS},
+        version="1.0", name=name, generationTool="auv2sm cosim.ssp")
+    system = etree.SubElement(root, _q("ssd", "System"), name=name)
+    if sc.description:
+        system.set("description", sc.description)
+    params: list[tuple[str, Variable, Any]] = []
+    units: dict[str, Any] = {}
+    for s in sc.components:
+        comp = comps[s.name]
+        for values, what in ((s.parameters, "parameter"), (s.start, "start value")):
+            for n, v in expand_values(comp, values, what).items():
+                params.append((f"{s.name}.{n}", comp.variables[n], v))
+    elements = etree.SubElement(system, _q("ssd", "Elements"))
+    for s in sc.components:
+        comp = comps[s.name]
+        el = etree.SubElement(elements, _q("ssd", "Component"), name=s.name, type=FMU_MIME,
+                              source=source_of[s.name],
+                              implementation=_INTERFACE_TO_SSP.get(s.interface, "any"))
+        box = etree.SubElement(el, _q("ssd", "Connectors"))
+        defs = {u.name: u.baseUnit for u in comp.md.unitDefinitions if u.baseUnit is not None}
+        for v in comp.variables.values():
+            if v.causality not in ("input", "output"):
+                continue
+            c = etree.SubElement(box, _q("ssd", "Connector"), name=v.name, kind=v.causality)
+            if v.description:
+                c.set("description", v.description)
+            _type_element(c, "ssc", v)
+            if v.type == "Real" and v.unit and v.unit in defs:
+                units[v.unit] = defs[v.unit]
+        for _, var, _ in params:
+            if var.type == "Real" and var.unit and var.unit in defs:
+                units.setdefault(var.unit, defs[var.unit])
+        _annotation(el, "Component", {
+            "rate": str(int(s.rate)), "integrator": s.integrator, "substeps": str(int(s.substeps)),
+            **({"feedthrough": "true" if s.feedthrough else "false"}
+               if s.feedthrough is not None else {})})
+    box = etree.SubElement(system, _q("ssd", "Connections"))
+    for c in conns:
+        etree.SubElement(box, _q("ssd", "Connection"), startElement=c.src,
+                         startConnector=c.src_var, endElement=c.dst, endConnector=c.dst_var)
+    # ParameterBindings belongs to TElement, before Elements: move it there
+    ssv = None
+    if params:
+        binding_box = etree.Element(_q("ssd", "ParameterBindings"))
+        etree.SubElement(binding_box, _q("ssd", "ParameterBinding"), type=SSV_MIME,
+                         source=SSV_NAME)
+        system.insert(0, binding_box)
+        ssv = _parameter_set(f"{name} parameters", params, units)
+    _units_element(root, units)
+    scalars, lists = _settings_attrs(sc.settings)
+    exp = etree.SubElement(root, _q("ssd", "DefaultExperiment"),
+                           startTime=_xs_double(sc.settings.start),
+                           stopTime=_xs_double(sc.settings.stop))
+    x = _annotation(exp, "Experiment", scalars)
+    for key, tag, attr in (("record", "Record", "signal"), ("order", "Order", "component")):
+        for v in lists.get(key, []):
+            etree.SubElement(x, _q("cosim", tag), {attr: v})
+    for panel, signal in sc.plot.items():
+        etree.SubElement(x, _q("cosim", "Plot"), panel=panel, signal=signal)
+    for ev in sc.events:
+        etree.SubElement(x, _q("cosim", "Event"), time=_xs_double(ev.time),
+                         component=ev.component, variable=ev.variable,
+                         value=_xs_double(float(ev.value)), action=ev.action, text=ev.text)
+    ssd = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    return SystemStructure(ssd=ssd, ssv=ssv, fmus=members)
+
+
+def _parameter_set(name: str, params: Sequence[tuple[str, Variable, Any]],
+                   units: Mapping[str, Any]) -> bytes:
+    root = etree.Element(_q("ssv", "ParameterSet"), nsmap={"ssv": NS["ssv"], "ssc": NS["ssc"]},
+                         version="1.0", name=name, generationTool="auv2sm cosim.ssp")
+    box = etree.SubElement(root, _q("ssv", "Parameters"))
+    used = {}
+    for pname, var, value in params:
+        p = etree.SubElement(box, _q("ssv", "Parameter"), name=pname)
+        _type_element(p, "ssv", var, value)
+        if var.type == "Real" and var.unit in units:
+            used[var.unit] = units[var.unit]
+    _units_element(root, used)
+    return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+
+
+def export_ssp(sc: Scenario, path: str | Path, name: str | None = None) -> Path:
+    """Write the scenario's system as an SSP 1.0 archive at ``path``; the
+    written SSD and SSV are checked against the schemas first."""
+    out = Path(path)
+    if out.suffix != ".ssp":
+        raise SSPError(f"export to {out}: an SSP archive is named *.ssp")
+    try:
+        st = system_structure(sc, name or (sc.path.stem if sc.path else out.stem))
+    except SystemStructureError as exc:
+        raise SSPError(f"export to {out}: {exc}") from None
+    for member, data, kind in ((SSD_NAME, st.ssd, "ssd"), (SSV_NAME, st.ssv, "ssv")):
+        if data is None:
+            continue
+        errors = schema_errors(etree.ElementTree(etree.fromstring(data)), kind)
+        if errors:
+            raise SSPError(f"export to {out}: the generated {member} is not valid SSP 1.0 "
+                           f"({'; '.join(errors[:3])}); this is a bug in cosim.ssp")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_suffix(".ssp.part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(SSD_NAME, st.ssd)
+        if st.ssv is not None:
+            zf.writestr(SSV_NAME, st.ssv)
+        for member, fmu in st.fmus.items():
+            zf.write(fmu, member, compress_type=zipfile.ZIP_STORED)
+    tmp.replace(out)
+    return out
