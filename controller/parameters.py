@@ -1,6 +1,6 @@
 """Parameter sets of the 2-SM controller and the reference trajectory.
 
-Defaults are the paper's (DESIGN.md section 3); validation happens here, once,
+Defaults are the paper's (docs/design.md section 3); validation happens here, once,
 with a message naming the field and the value.
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 One slave module per FMU (``auv2sm_plant``, ``auv2sm_actuator``,
 ``auv2sm_controller``, ``auv2sm_trajectory``, ``auv2sm_disturbance``): each is
-a thin adapter mapping the port contract of DESIGN.md section 4 onto
+a thin adapter mapping the port contract of docs/design.md section 4 onto
 :mod:`plant` and :mod:`controller`.  :mod:`fmus.build` turns them into
 ``.fmu`` files, :mod:`fmus.benchmark` measures their call cost and
 :mod:`fmus.hostenv` prints what a non-Python host needs to load them.

@@ -5,7 +5,7 @@ Direct feedthrough: ``cmd`` read at ``t_k`` after the inputs are set is
 ``cmd_k = -a sign(sigma_k) - b sign(sigma_k - sigma_{k-1})`` (55), (76) computed
 from those inputs (lazily: on the first read, or at ``doStep`` if nobody read it);
 ``doStep`` only moves the memory ``sigma_{k-1} := sigma_k``.  Before the first
-step ``sigma_{-1} := sigma_0`` (DESIGN.md section 3), as in
+step ``sigma_{-1} := sigma_0`` (docs/design.md section 3), as in
 :mod:`cosim.reference.monolithic`.
 
 ``attitude_reference`` is a String parameter: ``proposed`` (58) or

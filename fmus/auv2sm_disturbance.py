@@ -19,7 +19,7 @@ DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
 
 
 class Disturbance(PortSlave):
-    """Force/torque disturbance source (DESIGN.md section 3, reproducing Fig. 1)."""
+    """Force/torque disturbance source (docs/design.md section 3, reproducing Fig. 1)."""
 
     description = "Force/torque disturbance delta_i(t) = A_i (1 - cos(omega_i t))"
     LAZY = True

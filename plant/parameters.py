@@ -1,6 +1,6 @@
 """Parameter sets of the vehicle, the actuator and the disturbance.
 
-Defaults are the paper's values, eqs. (77)-(82); see DESIGN.md section 3.
+Defaults are the paper's values, eqs. (77)-(82); see docs/design.md section 3.
 Each set validates itself once, where it is built, and raises
 :class:`ParameterError` naming the field and the value; the numerical
 kernels receive them packed into flat float arrays (``packed()``).
@@ -119,7 +119,7 @@ class VehicleParameters:
     def perturbed(self, seed: int, spread: float = 0.3,
                   buoyancy: str = "joint") -> tuple["VehicleParameters", dict[str, Any]]:
         """TEST 4: every plant parameter times a factor uniform in
-        ``[1 - spread, 1 + spread]`` (DESIGN.md section 3).
+        ``[1 - spread, 1 + spread]`` (docs/design.md section 3).
 
         One factor per independent entry of M (symmetric pairs share it; the
         whole M is redrawn until it is positive definite), one per DL_i, DQ_i,
@@ -184,7 +184,7 @@ class ActuatorParameters:
     """Actuator dynamics (18), ``tau_dot = H tau + cmd`` with diagonal ``H``.
 
     The paper prints ``H = 2I``; the only Hurwitz reading is ``H = -2 I``
-    (time constant 0.5 s, DESIGN.md section 3).
+    (time constant 0.5 s, docs/design.md section 3).
     """
 
     H: Vec = field(default=(-2.0,) * 6)  # diagonal of H (1/s), all < 0
@@ -209,7 +209,7 @@ class DisturbanceParameters:
     """Force/torque disturbance ``delta_i(t) = amplitude_i (1 - cos(omega_i t))``.
 
     The paper only plots it (Fig. 1); the defaults reproduce that figure
-    (DESIGN.md section 3, [A]): 25 N at 0.5 pi rad/s on the forces, 40 N m at
+    (docs/design.md section 3, [A]): 25 N at 0.5 pi rad/s on the forces, 40 N m at
     0.4 pi rad/s on the torques.
     """
 

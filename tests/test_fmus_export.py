@@ -132,9 +132,9 @@ def _components(fmus):
 
 
 def _jacobi(c: dict[str, Instance], t_end: float):
-    """The closed loop of DESIGN.md section 4 stepped by Jacobi with the
-    controller's feedthrough resolved first; returns ``y`` and ``tau`` at the
-    sampling instants."""
+    """The closed loop of docs/design.md section 4 stepped by Jacobi
+    (section 5) with the controller's feedthrough resolved first; returns
+    ``y`` and ``tau`` at the sampling instants."""
     P, A, C, T, D = (c[n] for n in build.FMUS)
     for inst in c.values():
         inst.init()

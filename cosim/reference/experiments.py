@@ -106,7 +106,7 @@ _TEST1_TRAJ = TrajectoryParameters(
     profile="constant", axis=(0.0, 0.0, 1.0), theta=1.5 * np.pi, r=(0.0, 0.0, 0.0)
 )
 
-#: The paper's TESTs (DESIGN.md section 3).  TEST3B is the ramp stress
+#: The paper's TESTs (docs/design.md section 3).  TEST3B is the ramp stress
 #: variant B of TEST 3.
 TESTS: dict[str, Experiment] = {
     "TEST1": Experiment(
