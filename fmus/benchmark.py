@@ -77,19 +77,30 @@ def measure(fmu: Path, steps: int) -> dict[str, Any]:
     return result
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m fmus.benchmark", description=__doc__.split("\n\n")[0])
+def build_parser(prog: str = "auv-cosim fmu-benchmark") -> argparse.ArgumentParser:
+    """The command line of :func:`main`; ``prog`` is how the help names it."""
+    parser = argparse.ArgumentParser(
+        prog=prog,
+        description="Call cost of each FMU through fmpy's FMU2Slave: one co-simulation step "
+        "as a master makes it (set all inputs, doStep, get all outputs), in microseconds, "
+        "with fmpy's setReal/getReal and with preallocated ctypes arrays.")
     parser.add_argument("--fmus", type=Path, default=DEFAULT_OUT,
-                        help="folder with the built FMUs (python -m fmus.build)")
-    parser.add_argument("--steps", type=int, default=5000, help="timed steps per FMU")
+                        help="folder with the built FMUs (auv-cosim build-fmus; default: "
+                        "build/fmus)")
+    parser.add_argument("--steps", type=int, default=5000,
+                        help="timed steps per FMU (default 5000)")
     parser.add_argument("--json", type=Path, default=None,
                         help="write the figures here (default: <fmus>/benchmark.json)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim fmu-benchmark") -> int:
+    args = build_parser(prog).parse_args(argv)
     results = {}
     for name in FMUS:
         fmu = args.fmus / f"{name}.fmu"
         if not fmu.is_file():
-            raise SystemExit(f"{fmu} not found: build the FMUs first (python -m fmus.build "
+            raise SystemExit(f"{fmu} not found: build the FMUs first (auv-cosim build-fmus "
                              f"--out {args.fmus})")
         results[name] = r = measure(fmu, args.steps)
         print(f"{name:13s} {r['inputs']:2d} in {r['outputs']:2d} out   set+doStep+get "
@@ -103,4 +114,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(prog="python -m fmus.benchmark"))

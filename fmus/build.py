@@ -4,7 +4,7 @@ For each slave module pythonfmu's builder makes the ``.fmu`` (bundling the
 ``plant`` and ``controller`` packages, the slave support code of this
 package and a ``requirements.txt`` under ``resources/``); then the
 ``modelDescription.xml`` inside is completed with what pythonfmu does not
-write (DESIGN.md section 5): ``UnitDefinitions`` and ``unit=`` on every
+write (docs/design.md section 7): ``UnitDefinitions`` and ``unit=`` on every
 physical variable, exact start values, ``ModelStructure`` with the
 dependencies of every output and the ``InitialUnknowns``, and a
 ``DefaultExperiment`` (0-20 s, step 2e-4 s, the paper's ``Ts``).  On Linux
@@ -199,9 +199,10 @@ def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS)) -> list[P
     return built
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
+    """The command line of :func:`main`; ``prog`` is how the help names it."""
     parser = argparse.ArgumentParser(
-        prog="python -m fmus.build",
+        prog=prog,
         description="Build the AUVPlant, Actuator, SMController, Trajectory and Disturbance "
                     "FMUs (FMI 2.0 co-simulation, pythonfmu) and check each with "
                     "fmpy.validation.validate_fmu.")
@@ -209,7 +210,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help=f"output folder (default: {DEFAULT_OUT.relative_to(ROOT)})")
     parser.add_argument("--only", nargs="+", choices=list(FMUS), default=list(FMUS),
                         metavar="NAME", help=f"build only these ({', '.join(FMUS)})")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim build-fmus") -> int:
+    args = build_parser(prog).parse_args(argv)
     from fmpy.validation import validate_fmu
 
     failed = 0
@@ -223,4 +228,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(prog="python -m fmus.build"))

@@ -2,7 +2,7 @@
 ``python -m fmus.hostenv [--shell]``.
 
 A pythonfmu binary calls the Python C API but does not link libpython
-(DESIGN.md section 5): in a C host (fmusim, OMSimulator, Simulink, Dymola...)
+(docs/design.md section 7): in a C host (fmusim, OMSimulator, Simulink, Dymola...)
 ``dlopen`` fails with ``undefined symbol: _Py_NoneStruct`` unless
 
 - ``LD_PRELOAD`` names this interpreter's shared libpython,
@@ -51,17 +51,24 @@ def host_environment() -> dict[str, str]:
     }
 
 
-def main(argv: Sequence[str] | None = None) -> int:
+def build_parser(prog: str = "auv-cosim hostenv") -> argparse.ArgumentParser:
+    """The command line of :func:`main`; ``prog`` is how the help names it."""
     parser = argparse.ArgumentParser(
-        prog="python -m fmus.hostenv",
-        description="Print the environment a non-Python FMI host needs to load these FMUs.")
+        prog=prog,
+        description="Print the environment a non-Python FMI host (fmusim, OMSimulator, "
+        "Simulink, ...) needs to load these FMUs: LD_PRELOAD (this interpreter's libpython), "
+        "PYTHONHOME and PYTHONPATH (where numpy and numba are).")
     parser.add_argument("--shell", action="store_true",
-                        help="print 'export NAME=value' lines (eval \"$(python -m fmus.hostenv --shell)\")")
-    args = parser.parse_args(argv)
+                        help="print 'export NAME=value' lines (eval \"$(%(prog)s --shell)\")")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim hostenv") -> int:
+    args = build_parser(prog).parse_args(argv)
     for k, v in host_environment().items():
         print(f"export {k}={v!r}" if args.shell else f"{k}={v}")
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(prog="python -m fmus.hostenv"))

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -11,6 +10,7 @@ from plant.parameters import ParameterError
 
 from ..errors import CosimError
 from ..scenario import parse_sets
+from .options import add_progress_option, say_if_kernels_compile, with_progress
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
@@ -19,6 +19,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 
     overrides = parse_sets(args.set)
     ex = experiment(args.test, overrides)  # validates before any work
+    say_if_kernels_compile()
     res = simulate(ex)
     out = Path(args.out or f"results/{ex.name}-reference")
     paths = res.save(out)
@@ -61,12 +62,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
         sets["experiment.stop"] = args.stop
     if args.algorithm is not None:
         sets["experiment.algorithm"] = args.algorithm
-    if args.progress:
-        sets["experiment.progress"] = True
     sc = apply_overrides(sc, sets)
+    sc = with_progress(sc, args.progress)
     name = Path(args.scenario).stem
     out = Path(args.out or f"results/{name}")
     st = sc.settings
+    say_if_kernels_compile()
     ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
                    metadata={"scenario": str(args.scenario), "set": sets})
     print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
@@ -157,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Second-order sliding-mode AUV tracking (Bartolini & Pisano) as FMI "
         "co-simulation components: run scenarios of FMUs, the monolithic reference, "
         "benchmarks, and build the FMUs.",
+        epilog="Scenarios: scenarios/TEST1-4.toml (the paper's TESTs).  Design: docs/design.md.",
     )
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -173,7 +175,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=_cmd_reference)
 
     b = sub.add_parser("benchmark", help="time the monolithic reference and the co-simulation "
-                       "master against a hand-written loop (prints, writes JSON)")
+                       "master against a hand-written loop (prints, writes JSON)",
+                       description="Time TEST 3 (Ts = 0.2 ms, dopri5) with the monolithic "
+                       "reference: in this process, in a fresh process loading the cached "
+                       "kernels, with every integrator, and uncompiled; then (unless "
+                       "--no-cosim) the co-simulation master on the project's FMUs against a "
+                       "hand-written loop making the same FMI calls.  Prints the figures and "
+                       "writes them as JSON.")
     b.add_argument("--t-end", type=float, default=20.0, help="simulated time (s), default 20")
     b.add_argument("--repeat", type=int, default=3, help="timed repetitions (best is kept)")
     b.add_argument("--json", default="results/benchmark.json", help="JSON output file")
@@ -181,7 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="only the monolithic reference (skip the co-simulation part)")
     b.set_defaults(func=_cmd_benchmark)
 
-    ls = sub.add_parser("list", help="list the TESTs")
+    ls = sub.add_parser("list", help="list the TESTs",
+                        description="List the paper's TESTs the reference command runs, with "
+                        "their trajectory and attitude reference.")
     ls.set_defaults(func=_cmd_list)
 
     run = sub.add_parser("run", help="co-simulate a scenario file (TOML)",
@@ -194,10 +204,13 @@ def build_parser() -> argparse.ArgumentParser:
                      "or an experiment setting (experiment.stop=5)")
     run.add_argument("--step", type=float, help="macro step (s)")
     run.add_argument("--stop", type=float, help="stop time (s)")
-    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"])
+    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"],
+                     help="coupling: every component steps on the previous outputs (jacobi) or "
+                     "in order on the newest ones (gauss-seidel); default: the scenario's, "
+                     "else jacobi")
     run.add_argument("--out", help="output folder (default results/<scenario>)")
-    run.add_argument("--no-plots", action="store_true")
-    run.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    run.add_argument("--no-plots", action="store_true", help="skip the PNG panels")
+    add_progress_option(run)
     run.set_defaults(func=_cmd_run)
 
     cmp_ = sub.add_parser("compare", help="overlay the errors and forces of saved runs (PNG)",
@@ -213,8 +226,10 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Print the perturbed plant parameters of TEST 4 for a "
                         "seed as a scenario table, to append to a scenario that extends "
                         "TEST3.toml (see scenarios/TEST4.toml).")
-    pt.add_argument("--seed", type=int, default=0)
-    pt.add_argument("--buoyancy", choices=["joint", "independent"], default="joint")
+    pt.add_argument("--seed", type=int, default=0, help="seed of the perturbation (default 0)")
+    pt.add_argument("--buoyancy", choices=["joint", "independent"], default="joint",
+                    help="joint: weight W and buoyancy B get the same factor; independent: "
+                    "one each (default joint)")
     pt.set_defaults(func=_cmd_perturb)
 
     for name, help_ in _DELEGATED.items():

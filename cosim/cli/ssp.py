@@ -9,39 +9,80 @@ from __future__ import annotations
 
 import argparse
 import sys
+import zipfile
 from pathlib import Path
 from typing import Sequence
+from xml.etree import ElementTree
 
 from ..errors import CosimError
-from ..ssp import export_ssp, load_ssp, validate_ssp
+from .options import add_progress_option, say_if_kernels_compile, with_progress
+from ..ssp import NS, SSD_NAME, export_ssp, load_ssp, validate_ssp
+
+
+#: the help's description: the module docstring without its markup
+DESCRIPTION = """Export a scenario's system as an SSP 1.0 archive, check .ssp / .ssd / .ssv
+files against the SSP 1.0 schemas and their FMUs, run an .ssp, and time this
+master against fmpy's simulate_ssp.
+
+    auv-cosim ssp export scenarios/TEST3.toml TEST3.ssp
+    auv-cosim ssp validate TEST3.ssp
+    auv-cosim ssp run TEST3.ssp --stop 1 --out results/TEST3-ssp
+    auv-cosim ssp benchmark --stop 2 --json results/ssp_benchmark.json
+"""
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="auv-cosim ssp", description=__doc__,
+    p = argparse.ArgumentParser(prog="auv-cosim ssp", description=DESCRIPTION,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
-    e = sub.add_parser("export", help="write a scenario's system as an .ssp archive")
+    e = sub.add_parser("export", help="write a scenario's system as an .ssp archive",
+                       description="Write the system of a scenario file as an SSP 1.0 archive: "
+                       "SystemStructure.ssd (components, connectors, one connection per "
+                       "scalar), a parameter set (.ssv) with the parameter and start values, "
+                       "and the FMUs under resources/.")
     e.add_argument("scenario", help="scenario file (TOML)")
     e.add_argument("ssp", help="archive to write (*.ssp)")
     e.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE",
                    help="override before export, as in 'auv-cosim run'")
     v = sub.add_parser("validate", help="check an .ssp / .ssd / .ssv against the SSP 1.0 schemas "
-                       "and, for an .ssp or .ssd, against its FMUs")
-    v.add_argument("path")
-    r = sub.add_parser("run", help="co-simulate an .ssp archive or an .ssd file")
-    r.add_argument("path")
-    r.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE")
-    r.add_argument("--step", type=float)
-    r.add_argument("--stop", type=float)
-    r.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"])
+                       "and, for an .ssp or .ssd, against its FMUs",
+                       description="Check an .ssp, .ssd or .ssv file against the SSP 1.0 XML "
+                       "schemas and, for an .ssp or .ssd, that its connectors, connections "
+                       "and parameters match the FMUs it names.  Exit status 2 if it does not.")
+    v.add_argument("path", help="the .ssp, .ssd or .ssv file")
+    r = sub.add_parser("run", help="co-simulate an .ssp archive or an .ssd file",
+                       description="Co-simulate the system of an .ssp archive (or an .ssd "
+                       "beside its FMUs) with this master; write result.npz and result.csv.")
+    r.add_argument("path", help="the .ssp archive or .ssd file")
+    r.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE",
+                   help="override, as for a scenario in 'auv-cosim run': a component "
+                   "parameter (controller.a=1500) or an experiment setting (experiment.stop=5)")
+    r.add_argument("--step", type=float, help="macro step (s); default: the .ssd's")
+    r.add_argument("--stop", type=float, help="stop time (s); default: the .ssd's")
+    r.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"],
+                   help="coupling algorithm; default: the .ssd's, else jacobi")
     r.add_argument("--out", help="output folder (default results/<name>)")
+    add_progress_option(r)
     b = sub.add_parser("benchmark", help="time this master against fmpy's simulate_ssp on "
-                       "the exported TEST 3 .ssp (prints, writes JSON)")
+                       "the exported TEST 3 .ssp (prints, writes JSON)",
+                       description="Export TEST 3 as an .ssp and time its co-simulation by this "
+                       "master and by fmpy's simulate_ssp; print the figures, write them as "
+                       "JSON.")
     b.add_argument("--stop", type=float, default=2.0, help="simulated time (s), default 2")
     b.add_argument("--step", type=float, default=2e-4, help="macro step (s), default 2e-4")
-    b.add_argument("--repeat", type=int, default=1)
-    b.add_argument("--json", default="results/ssp_benchmark.json")
+    b.add_argument("--repeat", type=int, default=1,
+                   help="timed repetitions of each (best is kept), default 1")
+    b.add_argument("--json", default="results/ssp_benchmark.json",
+                   help="JSON output file (default results/ssp_benchmark.json)")
     return p
+
+
+def _scalar_connections(ssp: Path) -> int:
+    """Connections in the archive's .ssd: SSP connects scalars, so a vector
+    port connection is written once per element."""
+    with zipfile.ZipFile(ssp) as zf:
+        root = ElementTree.fromstring(zf.read(SSD_NAME))
+    return len(root.findall(".//ssd:Connection", NS))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -55,7 +96,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "export":
             sc = apply_overrides(load_scenario(args.scenario), parse_sets(args.set))
             out = export_ssp(sc, args.ssp)
-            print(f"{out}: {len(sc.components)} components, {len(sc.connections)} connections")
+            print(f"{out}: {len(sc.components)} components, {len(sc.connections)} port "
+                  f"connections, {_scalar_connections(out)} scalar connections in the .ssd")
             return 0
         if args.command == "validate":
             bad = {k: v for k, v in validate_ssp(args.path).items() if v}
@@ -79,6 +121,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             if getattr(args, key) is not None:
                 sets[f"experiment.{key}"] = getattr(args, key)
         sc = apply_overrides(sc, sets)
+        sc = with_progress(sc, args.progress)
+        say_if_kernels_compile()
         out = Path(args.out or f"results/{Path(args.path).stem}")
         ex = Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out,
                        metadata={"ssp": str(args.path), "set": sets})

@@ -18,13 +18,12 @@ cache, before its first run.  The results are collected into
 ``OUT/campaign.parquet``, summarised (distribution of the steady-state
 position error, fraction of runs within the paper's 5e-4 m) and plotted.
 
-Run ``python -m cosim.studies.campaign --help``.
+Run ``auv-cosim campaign --help``.
 """
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 import time
@@ -32,7 +31,7 @@ import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -358,11 +357,18 @@ def build_parser() -> argparse.ArgumentParser:
         description="Monte-Carlo TEST 4: N seeds of the +-30 % plant perturbation in parallel "
         "(local cores or Dask), resumable; results in OUT/campaign.parquet, a summary and plots.")
     sub = p.add_subparsers(dest="command", required=True)
-    r = sub.add_parser("run", help="run (or resume) a campaign")
+    r = sub.add_parser("run", help="run (or resume) a campaign",
+                       description="Run the seeds of a campaign with the monolithic reference, "
+                       "one JSON file per finished run in OUT/runs/.  Run again with the same "
+                       "--out, only the seeds that have no file yet run (with --retry-failed, "
+                       "the failed ones too); --fresh starts over.")
     r.add_argument("--seeds", default="0:32", help="seeds: 0:100, 1,5,9 (default 0:32)")
-    r.add_argument("--test", default="TEST4")
-    r.add_argument("--t-end", type=float, default=20.0)
-    r.add_argument("--Ts", type=float, default=2e-4)
+    r.add_argument("--test", default="TEST4",
+                   help="the TEST each seed perturbs (default TEST4)")
+    r.add_argument("--t-end", type=float, default=20.0,
+                   help="simulated time of each run (s), default 20")
+    r.add_argument("--Ts", type=float, default=2e-4,
+                   help="sampling period of the controller (s), default 2e-4")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override for every run, e.g. controller.a=1500")
     r.add_argument("--workers", type=int, default=None, help="processes (default all cores)")
@@ -370,11 +376,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local'")
     r.add_argument("--retry-failed", action="store_true", help="run failed runs again")
     r.add_argument("--fresh", action="store_true", help="discard earlier results in OUT")
-    r.add_argument("--out", type=Path, default=Path("results/campaign"))
-    b = sub.add_parser("bench", help="speed-up of the local pool (warm and cold)")
-    b.add_argument("--runs", type=int, default=8)
+    r.add_argument("--out", type=Path, default=Path("results/campaign"),
+                   help="campaign folder (default results/campaign)")
+    b = sub.add_parser("bench", help="speed-up of the local pool (warm and cold)",
+                       description="Time the same TEST-4 seeds on local process pools of "
+                       "each size: warm (every worker started and its kernels loaded before "
+                       "the clock starts) and cold (clock from creating the pool).")
+    b.add_argument("--runs", type=int, default=8, help="seeds timed on each pool (default 8)")
     b.add_argument("--workers", default="1,2", help="pool sizes, default 1,2")
-    b.add_argument("--t-end", type=float, default=20.0)
+    b.add_argument("--t-end", type=float, default=20.0,
+                   help="simulated time of each run (s), default 20")
     return p
 
 
@@ -399,10 +410,21 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             shutil.rmtree(args.out)
         camp = Campaign(args.out, specs)
-        n_done = len(specs) - len(camp.pending(args.retry_failed)) if camp.runs_dir.exists() else 0
-        print(f"campaign {args.out}: {len(specs)} runs, {n_done} already done, on "
-              + (f"Dask {args.dask}" if args.dask else f"{args.workers or os.cpu_count()} local "
-                 f"process(es)"), flush=True)
+        finished = camp.done()
+        left = len(camp.pending(args.retry_failed))
+        failed = sum(r.get("status") != "ok" for r in finished.values())
+        where = (f"Dask {args.dask}" if args.dask
+                 else f"{args.workers or os.cpu_count()} local process(es)")
+        print(f"campaign {args.out}: {len(specs)} runs asked, {len(finished)} finished earlier, "
+              f"{left} left" + (f" to run on {where}" if left else ""), flush=True)
+        if failed:
+            print(f"  {failed} of the earlier runs failed: "
+                  + ("they run again (--retry-failed)" if args.retry_failed
+                     else "kept as failed (--retry-failed runs them again)"), flush=True)
+        if not left:
+            print(f"  nothing left to run: the results below are those of the earlier runs in "
+                  f"{camp.runs_dir}; to run them again use --fresh (discards {args.out}) or "
+                  f"another --out folder", flush=True)
         t0 = time.perf_counter()
 
         def progress(row: dict[str, Any]) -> None:
@@ -415,7 +437,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         summ = summarize(rows)
         (args.out / "summary.json").write_text(json.dumps(summ, indent=2))
         plot_campaign(rows, args.out / "steady_error.png")
-        print(f"done in {time.perf_counter() - t0:.1f} s: {summ['ok']} ok, {summ['failed']} failed")
+        print((f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: ")
+              + f"{summ['ok']} ok, {summ['failed']} failed")
         if summ["with_steady_window"]:
             print(f"  steady max|e_r,i|: median {summ['steady_error_median']:.3g} m, 95 % "
                   f"{summ['steady_error_p95']:.3g} m, max {summ['steady_error_max']:.3g} m; "

@@ -1,0 +1,112 @@
+"""The command line's help is its manual's first page: every subcommand and
+sub-subcommand names itself ``auv-cosim ...``, says what it does, every
+option says what it does, and no help text shows reStructuredText markup.
+
+The commands are found by walking the parsers, so a new subcommand is
+checked without being listed here.  A delegated subcommand's parser is the
+one its module's ``main`` actually parses with (caught as it is used), which
+also covers a module that builds its parser inside ``main``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import pytest
+
+from cosim.cli import build_parser, main
+from cosim.cli.main import _DELEGATED
+
+
+class _Caught(Exception):
+    pass
+
+
+def _delegated_parser(name: str) -> argparse.ArgumentParser:
+    """The parser ``auv-cosim <name>`` hands its arguments to."""
+    seen: list[argparse.ArgumentParser] = []
+
+    def spy(self, args=None, namespace=None):
+        seen.append(self)
+        raise _Caught
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(argparse.ArgumentParser, "parse_args", spy)
+    try:
+        main([name])
+    except _Caught:
+        pass
+    finally:
+        mp.undo()
+    assert seen, f"auv-cosim {name}: its main() parsed no arguments"
+    return seen[0]
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    return {name: p for a in parser._actions if isinstance(a, argparse._SubParsersAction)
+            for name, p in a.choices.items()}
+
+
+def _commands() -> list[tuple[tuple[str, ...], argparse.ArgumentParser]]:
+    """Every (argv prefix, parser) of the command line, sub-subcommands included."""
+    out = [((), build_parser())]
+    todo = [((name,), _delegated_parser(name) if name in _DELEGATED else p)
+            for name, p in _subparsers(out[0][1]).items()]
+    while todo:
+        path, p = todo.pop(0)
+        out.append((path, p))
+        todo += [(path + (name,), q) for name, q in _subparsers(p).items()]
+    return out
+
+
+COMMANDS = _commands()
+
+
+def _help(path: tuple[str, ...], capsys) -> str:
+    with pytest.raises(SystemExit) as stop:
+        main([*path, "--help"])
+    assert stop.value.code == 0
+    return capsys.readouterr().out
+
+
+def test_the_walk_finds_the_delegated_and_nested_commands():
+    paths = {p for p, _ in COMMANDS}
+    assert {("build-fmus",), ("hostenv",), ("campaign", "run"), ("ssp", "export")} <= paths
+    assert len(paths) >= 20
+
+
+@pytest.mark.parametrize("path,parser", COMMANDS,
+                         ids=[" ".join(path) or "auv-cosim" for path, _ in COMMANDS])
+def test_help_names_the_command_and_every_option_says_what_it_does(path, parser, capsys):
+    text = _help(path, capsys)
+    usage = " ".join(("usage: auv-cosim",) + path)
+    assert text.startswith(usage + " ") or text.startswith(usage + "\n"), text.splitlines()[0]
+    assert "``" not in text, "reStructuredText markup in the help"
+    assert (parser.description or "").strip(), "no description"
+    silent = [a.option_strings[0] if a.option_strings else a.dest for a in parser._actions
+              if not isinstance(a, (argparse._HelpAction, argparse._SubParsersAction))
+              and not (a.help or "").strip()]
+    assert not silent, f"options without help: {', '.join(silent)}"
+
+
+def test_top_help_says_where_the_scenarios_and_the_design_are(capsys):
+    text = _help((), capsys)
+    assert "scenarios/" in text and "docs/design.md" in text
+
+
+def test_campaign_with_every_run_finished_says_nothing_is_left_and_how_to_start_over(
+        tmp_path, capsys):
+    from cosim.studies.campaign import Campaign, RunSpec
+
+    camp = Campaign(tmp_path, [RunSpec(seed=s, t_end=0.2) for s in (0, 1)])
+    camp.prepare()
+    for s in camp.specs:  # two finished runs, as an earlier invocation leaves them
+        camp.record({"key": s.key, "seed": s.seed, "status": "ok", "steady_error_max": None,
+                     "wall_time": 0.1})
+    rc = main(["campaign", "run", "--seeds", "0:2", "--t-end", "0.2", "--out", str(tmp_path),
+               "--dask", "local"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    assert "2 finished earlier, 0 left" in out
+    assert "nothing left to run" in out and "--fresh" in out and "--out" in out
+    assert json.loads((tmp_path / "summary.json").read_text())["runs"] == 2
