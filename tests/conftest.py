@@ -16,9 +16,9 @@ def random_quat(rng: np.random.Generator) -> np.ndarray:
 
 @pytest.fixture(scope="session")
 def fmu_dir(tmp_path_factory):
-    """The project's five FMUs and the C Actuator FMUs, built once."""
+    """The project's five FMUs and the C FMUs of tests/cfmus, built once."""
+    from cfmus.cbuild import build_c_fmus
     from fmus.build import build
-    from fmus.cbuild import build_c_fmus
 
     d = tmp_path_factory.mktemp("fmus")
     build(d)

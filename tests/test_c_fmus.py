@@ -1,9 +1,10 @@
-"""The plain-C FMUs (fmus/cbuild.py), loaded through fmpy as any third-party
-FMU would be: the actuator of eq. (18), tau_dot = H tau + cmd, as FMI 2.0 and
-FMI 3.0 CS + ME, and the static gain y = k u + c (FMI 2.0 CS)."""
+"""The plain-C FMUs (tests/cfmus/cbuild.py), loaded through fmpy as any
+third-party FMU would be: the actuator of eq. (18), tau_dot = H tau + cmd, as
+FMI 2.0 and FMI 3.0 CS + ME, and the static gain y = k u + c (FMI 2.0 CS)."""
 from __future__ import annotations
 
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import fmpy
 import numpy as np
@@ -13,7 +14,7 @@ from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Model, FMU3Slave
 from fmpy.validation import validate_fmu
 
-from fmus.cbuild import C_DIR, CBuildError, build_c_fmus, compile_shared
+from cfmus.cbuild import C_DIR, C_FMUS, CBuildError, build_c_fmus, compile_shared
 
 CS_FMUS = ["CActuator", "CActuator3"]
 ME_FMUS = ["CActuator", "CActuator3"]
@@ -81,17 +82,48 @@ def open_slave(fmus: dict[str, Path], name: str, tmp_path: Path, values: dict[st
     return slave, vr, set_real, get_real
 
 
-def test_c_sources_compile_without_warnings(tmp_path):
-    for source in ("actuator_fmi2.c", "actuator_fmi3.c", "gain_fmi2.c"):
-        warnings = compile_shared(C_DIR / source, tmp_path / "x.so", ["-Werror", "-std=c99"])
-        assert warnings == "", f"{source}: {warnings}"
+#: the C FMUs build with CFLAGS (-Wall -Wextra); here every warning is an error
+STRICT = ["-Werror", "-std=c99"]
+
+
+@pytest.mark.parametrize("fmu", C_FMUS, ids=lambda f: f.model_identifier)
+def test_c_sources_compile_as_c99_without_warnings(fmu, tmp_path):
+    """Under -Werror a warning fails the compile and compile_shared raises
+    with gcc's message, so any warning fails this test (the next one checks
+    that it does)."""
+    compile_shared([C_DIR / s for s in fmu.sources], tmp_path / "x.so", STRICT)
+
+
+def test_a_warning_fails_the_strict_compile(tmp_path):
+    """-Wextra warns of an unused parameter and -Werror makes it an error, so
+    the test above does fail on a warning."""
+    unused = tmp_path / "unused.c"
+    unused.write_text("int f(int x) { return 0; }\n")
+    with pytest.raises(CBuildError, match=r"compiling unused\.c failed(?s:.*)"
+                                          r"\[-Werror=unused-parameter\]"):
+        compile_shared([unused], tmp_path / "unused.so", STRICT)
+
+
+@pytest.mark.parametrize("fmu", C_FMUS, ids=lambda f: f.model_identifier)
+def test_each_fmu_declares_the_sources_it_is_compiled_from(fmu):
+    """An importer that builds from source compiles what the FMU lists: the
+    modelDescription's SourceFiles (FMI 2.0, per interface) or the
+    buildDescription's SourceFileSet (FMI 3.0)."""
+    if fmu.fmi_major == 2:
+        root = ET.parse(fmu.description).getroot()
+        lists = [[f.get("name") for f in interface.iter("File")]
+                 for interface in root if interface.tag in ("CoSimulation", "ModelExchange")]
+    else:
+        root = ET.parse(fmu.description.with_name("buildDescription.xml")).getroot()
+        lists = [[f.get("name") for f in root.iter("SourceFile")]]
+    assert lists and all(names == list(fmu.sources) for names in lists), lists
 
 
 def test_compile_error_names_command_and_gcc_message(tmp_path):
     bad = tmp_path / "broken.c"
     bad.write_text("int f(void) { return undeclared_name; }\n")
     with pytest.raises(CBuildError, match=r"(?s)compiling broken\.c failed.*gcc .*undeclared_name"):
-        compile_shared(bad, tmp_path / "broken.so")
+        compile_shared([bad], tmp_path / "broken.so")
 
 
 @pytest.mark.parametrize("name", CS_FMUS)

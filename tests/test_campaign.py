@@ -20,7 +20,9 @@ def test_failed_run_is_recorded_with_its_error_and_the_campaign_goes_on(tmp_path
     status = {r["seed"]: r["status"] for r in rows}
     assert status == {0: "ok", 1: "failed", 2: "ok"}
     bad = next(r for r in rows if r["seed"] == 1)
-    assert "controller" in bad["error"] or "a:" in bad["error"]
+    assert bad["error"].startswith("ParameterError: a: ")  # the field
+    assert "got -1.0" in bad["error"]  # its value
+    assert "must be > 0" in bad["error"]  # what it must be instead
     assert summarize(rows)["failed"] == 1
 
 

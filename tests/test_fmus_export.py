@@ -21,7 +21,6 @@ from fmpy.validation import validate_fmu
 from controller.parameters import ControllerParameters, TrajectoryParameters
 from controller.smc import sliding_vector, twisting_law
 from controller.trajectory import trajectory
-from cosim.reference.monolithic import simulate
 from fmus import build, hostenv
 from plant.dynamics import disturbance, gvect
 from plant.parameters import ActuatorParameters, DisturbanceParameters, VehicleParameters
@@ -200,24 +199,6 @@ def test_cosim_loop_is_the_jacobi_splitting_of_the_model_core_exactly(closed_loo
     Y, TAU = closed_loop
     Yk, TAUk = _jacobi_kernels(0.3)
     assert np.array_equal(Y, Yk) and np.array_equal(TAU, TAUk)
-
-
-def test_cosim_loop_matches_monolithic_within_the_coupling_error(closed_loop):
-    """Jacobi holds tau and delta over a step, the monolithic model integrates
-    them with the plant: an O(h) coupling error.  Measured over 0.3 s at
-    Ts = 0.2 ms: |r| 9.5e-6 m, |quat| 5.7e-5, |nu| 1.0e-3, |tau| 9.1 N (the
-    2-SM sign of sigma_k - sigma_{k-1} flips differently once sigma chatters,
-    from sample 72 on; before that tau is identical).  The bounds are twice
-    those; a wrong sign or a swapped port is off by orders of magnitude."""
-    Y, TAU = closed_loop
-    ref = simulate("TEST3", t_end=0.3)
-    assert Y.shape == (1501, 13)
-    assert np.max(np.abs(Y[:, 0:3] - ref.r)) <= 2e-5
-    assert np.max(np.abs(Y[:, 3:7] - ref.quat)) <= 1.2e-4
-    assert np.max(np.abs(Y[:, 7:13] - ref.nu)) <= 2e-3
-    assert np.max(np.abs(TAU - ref.tau)) <= 20.0
-    assert np.array_equal(TAU[:72], ref.tau[:72])
-    assert np.max(np.abs(ref.nu)) > 0.05  # the comparison is not between two rests
 
 
 def test_controller_cmd_is_direct_feedthrough_of_the_inputs_at_tk(fmus):

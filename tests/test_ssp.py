@@ -10,7 +10,7 @@ from lxml import etree
 
 from cosim.master import Execution
 from cosim.scenario import ScenarioError, apply_overrides, load_scenario
-from cosim.ssp.archive import SSD_NAME, SSV_NAME, SSPError, export_ssp, load_ssp, schema_errors, \
+from cosim.ssp import SSD_NAME, SSV_NAME, SSPError, export_ssp, load_ssp, schema_errors, \
     validate_ssp
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
@@ -289,21 +289,37 @@ def test_unknown_parameter_in_the_ssv_names_the_ssv_line(exported, tmp_path):
         load_ssp(bad)
 
 
-@pytest.mark.parametrize("member", ["../evil.txt", "resources/../../evil.txt", "/tmp/evil.txt",
-                                    "..\\evil.txt"])
+#: members that leave the extraction folder: the name (``{abs}`` is a folder
+#: of the test's own), why it is refused, and where the name points, relative
+#: to the temporary folder the archive is extracted under (for the backslash,
+#: where a Windows extractor would write it)
+ESCAPES = {
+    "parent": ("../evil.txt", "it climbs out with '..'", "evil.txt"),
+    "past-root": ("resources/../../../evil.txt", "it climbs out with '..'", "../evil.txt"),
+    "absolute": ("{abs}/evil.txt", "it is an absolute path", "../abs/evil.txt"),
+    "backslash": ("..\\evil.txt", "it climbs out with '..'", "evil.txt"),
+}
+
+
+@pytest.mark.parametrize("case", ESCAPES)
 def test_member_escaping_the_extraction_folder_is_refused_and_nothing_written(
-        exported, tmp_path, monkeypatch, member):
+        exported, tmp_path, monkeypatch, case):
     path, _ = exported
-    bad = _edited(path, tmp_path / "bad.ssp", add=[(member, b"owned")])
+    member, why, lands = ESCAPES[case]
     tmp = tmp_path / "tmp"
+    (tmp_path / "abs").mkdir()
+    member = member.format(abs=tmp_path / "abs")
+    landing = (tmp / lands).resolve()
+    assert landing.is_relative_to(tmp_path)  # the test writes nowhere but its tmp_path
+    bad = _edited(path, tmp_path / "bad.ssp", add=[(member, b"owned")])
     tmp.mkdir()
     monkeypatch.setattr("tempfile.tempdir", str(tmp))
-    before = sorted(p for p in tmp_path.rglob("*"))
-    with pytest.raises(SSPError, match=r"archive member " + re.escape(repr(member))
-                       + r" would be written outside the extraction folder"):
+    before = sorted(tmp_path.rglob("*"))
+    with pytest.raises(SSPError, match=re.escape(f"archive member {member!r} would be written "
+                                                 f"outside the extraction folder ({why})")):
         load_ssp(bad)
-    assert sorted(p for p in tmp_path.rglob("*")) == before  # not even the temporary folder
-    assert not Path("/tmp/evil.txt").exists()
+    assert not landing.exists()
+    assert sorted(tmp_path.rglob("*")) == before  # not even the temporary folder
 
 
 def test_symbolic_link_member_is_refused(exported, tmp_path):

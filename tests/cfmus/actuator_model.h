@@ -1,5 +1,5 @@
 /*
- * Actuator dynamics of DESIGN.md eq. (18), shared by the FMI 2.0 and the
+ * Actuator dynamics of docs/design.md eq. (18), shared by the FMI 2.0 and the
  * FMI 3.0 FMU so that the model is written once:
  *
  *     tau_dot = H tau + cmd,    H = diag(H[1..6]) Hurwitz (H[i] < 0).

@@ -3,8 +3,8 @@
   fmiVersion="3.0"
   modelName="CActuator3"
   instantiationToken="{9e3c2a41-7d85-4b0f-a6e2-1c58f0d93b74}"
-  description="AUV actuator dynamics tau_dot = H tau + cmd, H diagonal Hurwitz (DESIGN.md eq. 18), in plain C"
-  generationTool="fmus/cbuild.py"
+  description="AUV actuator dynamics tau_dot = H tau + cmd, H diagonal Hurwitz (docs/design.md eq. 18), in plain C"
+  generationTool="tests/cfmus/cbuild.py"
   variableNamingConvention="structured">
 
   <ModelExchange

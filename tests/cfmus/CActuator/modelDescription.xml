@@ -3,8 +3,8 @@
   fmiVersion="2.0"
   modelName="CActuator"
   guid="{5b0b7d0e-3c1a-4f6e-9a57-2f1d6c0a8e21}"
-  description="AUV actuator dynamics tau_dot = H tau + cmd, H diagonal Hurwitz (DESIGN.md eq. 18), in plain C"
-  generationTool="fmus/cbuild.py"
+  description="AUV actuator dynamics tau_dot = H tau + cmd, H diagonal Hurwitz (docs/design.md eq. 18), in plain C"
+  generationTool="tests/cfmus/cbuild.py"
   variableNamingConvention="structured"
   numberOfEventIndicators="0">
 
@@ -16,6 +16,7 @@
     providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="actuator_fmi2.c"/>
+      <File name="fmi2_common.c"/>
     </SourceFiles>
   </ModelExchange>
 
@@ -27,6 +28,7 @@
     providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="actuator_fmi2.c"/>
+      <File name="fmi2_common.c"/>
     </SourceFiles>
   </CoSimulation>
 

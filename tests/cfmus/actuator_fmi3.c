@@ -1,5 +1,5 @@
 /*
- * CActuator3: the actuator of DESIGN.md eq. (18) as an FMI 3.0 FMU for
+ * CActuator3: the actuator of docs/design.md eq. (18) as an FMI 3.0 FMU for
  * both Co-Simulation and Model Exchange, in plain C.  Same model, variable
  * names and value references as the FMI 2.0 CActuator, so a connection
  * written for one works for the other:
@@ -23,8 +23,8 @@
 #include "fmi3Functions.h"
 #include "actuator_model.h"
 
-/* Must equal instantiationToken in modelDescription.xml; fmus/cbuild.py
- * checks that it does before compiling. */
+/* Must equal instantiationToken in modelDescription.xml; cbuild.py checks
+ * that it does before compiling. */
 #define INSTANTIATION_TOKEN "{9e3c2a41-7d85-4b0f-a6e2-1c58f0d93b74}"
 
 typedef enum {

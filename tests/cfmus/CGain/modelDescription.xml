@@ -4,7 +4,7 @@
   modelName="CGain"
   guid="{c4f1a8e2-5d37-4b69-8e0a-7b2d9f6c1e53}"
   description="Static gain y = k u + c with direct feedthrough, in plain C"
-  generationTool="fmus/cbuild.py"
+  generationTool="tests/cfmus/cbuild.py"
   variableNamingConvention="flat"
   numberOfEventIndicators="0">
 
@@ -16,6 +16,7 @@
     providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="gain_fmi2.c"/>
+      <File name="fmi2_common.c"/>
     </SourceFiles>
   </CoSimulation>
 
