@@ -1,3 +1,4 @@
+import re
 from pathlib import Path
 
 import numpy as np
@@ -45,3 +46,37 @@ def run(fmu_dir, extra="", base="TEST3.toml", out_dir=None, **sets):
 
     sc = scenario(fmu_dir, extra, base, **sets)
     return Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir).run()
+
+
+# -- what the plots show ---------------------------------------------------------------
+
+PANELS = ("attitude", "velocities", "quaternion", "position_error", "forces", "sliding_vector")
+
+
+@pytest.fixture
+def written_figures(monkeypatch):
+    """Every figure saved during the test, by file name: the figures as they
+    were written, to check what the PNGs show."""
+    from matplotlib.figure import Figure
+
+    seen: dict = {}
+    savefig = Figure.savefig
+
+    def spy(self, fname, *args, **kwargs):
+        seen[Path(fname).name] = self
+        return savefig(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", spy)
+    return seen
+
+
+def assert_readable(fig) -> None:
+    """Every axes has a y label with its unit in parentheses, x label t (s)
+    or a unit, and y limits that hold the plotted data."""
+    from cosim.studies.plots import figure_summary
+
+    for ax in figure_summary(fig)["axes"]:
+        assert re.search(r"\(.+\)$", ax["ylabel"]), ax["ylabel"]
+        assert re.search(r"\(.+\)$", ax["xlabel"]) or not ax["xlabel"], ax["xlabel"]
+        lo, hi = ax["data_range"]
+        assert ax["ylim"][0] <= lo and hi <= ax["ylim"][1], (ax["ylabel"], ax["ylim"], lo, hi)

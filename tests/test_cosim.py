@@ -1,4 +1,5 @@
-"""The co-simulation master: scenarios, algorithms, events, faults, swaps."""
+"""The co-simulation master: scenarios, algorithms, events, faults, swaps of
+third-party (C) FMUs, algebraic loops."""
 import math
 
 import numpy as np
@@ -6,13 +7,16 @@ import pytest
 
 from cosim.cli import main as cli
 from cosim.fmi import ComponentError
+from cosim.fmi.fmi2 import FMI2CoSimulation, FMI2ModelExchange
+from cosim.fmi.fmi3 import FMI3CoSimulation, FMI3ModelExchange
 from cosim.master import Execution, SimulationError
 from cosim.system import AlgebraicLoopError
 from cosim.reference.monolithic import simulate
 from cosim.scenario import ScenarioError, load_scenario
 from cosim.system import SystemStructureError
 
-from conftest import SCENARIOS, run, scenario
+from conftest import PANELS, assert_readable, SCENARIOS, run, scenario
+from cosim.studies.plots import figure_summary
 
 
 def steady(res, t_from=10.0):
@@ -24,17 +28,25 @@ def steady(res, t_from=10.0):
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
 def test_test3_through_the_fmus_matches_the_monolithic_reference(fmu_dir, algorithm):
-    """Short horizon: the differences are the coupling error of holding tau
-    and delta over a macro step (measured 9.5e-6 m in r, 5.7e-5 in quat for
-    Jacobi over 0.3 s), bounded at about twice that."""
+    """Co-simulation holds tau and delta over a macro step, the monolithic
+    model integrates them with the plant: an O(h) coupling error.  Measured
+    over 0.3 s at Ts = 0.2 ms, Jacobi (Gauss-Seidel): |r| 9.5e-6 (5.5e-6) m,
+    |quat| 5.7e-5 (3.9e-5), |nu| 1.0e-3 (9.2e-4), |tau| 9.1 (7.1) N, tau
+    identical for the first 73 (192) rows, until the 2-SM sign of
+    sigma_k - sigma_{k-1} flips differently once sigma chatters.  The bounds
+    are about twice the Jacobi figures; a wrong sign or a swapped port is off
+    by orders of magnitude."""
     res = run(fmu_dir, stop=0.3, output_interval=2e-4, algorithm=algorithm)
     ref = simulate("TEST3", t_end=0.3)
-    assert np.array_equal(res.t, ref.t)
+    assert np.array_equal(res.t, ref.t) and len(res.t) == 1501
     assert np.max(np.abs(res["plant.r"] - ref.r)) < 2e-5
     assert np.max(np.abs(res["plant.quat"] - ref.quat)) < 1.2e-4
     assert np.max(np.abs(res["plant.nu"] - ref.nu)) < 2e-3
+    assert np.max(np.abs(res["actuator.tau"] - ref.tau)) < 20.0
+    assert np.array_equal(res["actuator.tau"][:73], ref.tau[:73])
     # the first samples coincide: the loop is wired the right way round
     assert np.max(np.abs(res["controller.cmd"][:3] - ref.cmd[:3])) == 0.0
+    assert np.max(np.abs(ref.nu)) > 0.05  # the comparison is not between two rests
 
 
 def test_test1_and_test2_through_the_fmus_turn_the_long_and_the_short_way(fmu_dir):
@@ -56,36 +68,36 @@ def test_test3_and_test4_through_the_fmus_keep_the_steady_state_bounds(fmu_dir, 
     assert pos < 5e-4 and eta < 1e-3
 
 
-@pytest.mark.parametrize("fmu, interface", [
-    ("CActuator.fmu", "co-simulation"),
-    ("CActuator.fmu", "model-exchange"),
-    ("CActuator3.fmu", "co-simulation"),
+@pytest.fixture(scope="module")
+def test3_short(fmu_dir):
+    """TEST 3 over 0.3 s with the pythonfmu Actuator, recorded at every step."""
+    return run(fmu_dir, stop=0.3, output_interval=2e-4)
+
+
+@pytest.mark.parametrize("fmu, interface, component", [
+    ("CActuator.fmu", "co-simulation", FMI2CoSimulation),
+    ("CActuator.fmu", "model-exchange", FMI2ModelExchange),
+    ("CActuator3.fmu", "co-simulation", FMI3CoSimulation),
+    ("CActuator3.fmu", "model-exchange", FMI3ModelExchange),
 ])
-def test_third_party_actuator_fmus_swap_in(fmu_dir, fmu, interface):
+def test_third_party_actuator_fmus_swap_in(fmu_dir, test3_short, fmu, interface, component):
     """The C actuators integrate exactly (co-simulation) or with the master's
     dopri5 (model exchange); the pythonfmu one with dopri5.  Over 0.3 s no
     switching instant of the 2-SM law moves, so the runs differ only by
     rounding and ODE5's truncation (|H h|^6 / 720 relative): bounds of
     1e-9 N on tau and 1e-12 on the vehicle state would catch a wrong port,
-    unit or sign at once."""
+    unit, sign, state or derivative at once."""
     extra = (f'[components.actuator]\nfmu = "{fmu_dir / fmu}"\ninterface = "{interface}"\n'
              'integrator = "dopri5"\n')
-    base = run(fmu_dir, stop=0.3, output_interval=2e-4)
-    res = run(fmu_dir, extra, stop=0.3, output_interval=2e-4)
+    sc = scenario(fmu_dir, extra, stop=0.3, output_interval=2e-4)
+    execution = Execution(sc.components, sc.connections, sc.settings)
+    assert type(execution.comps["actuator"]) is component
+    res, base = execution.run(), test3_short
+    assert np.array_equal(res.t, base.t) and len(res.t) == 1501
     assert np.max(np.abs(res["actuator.tau"] - base["actuator.tau"])) < 1e-9
     assert np.max(np.abs(res["plant.r"] - base["plant.r"])) < 1e-12
     assert np.max(np.abs(res["plant.nu"] - base["plant.nu"])) < 1e-12
     assert np.max(np.abs(base["actuator.tau"][-1])) > 10.0  # the actuator did work
-
-
-@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
-def test_fast_and_generic_loops_step_alike(fmu_dir, algorithm):
-    """An event hands the stepping from the fast loop to the generic one; a
-    no-op event at 0.1 s must leave the run bit-identical."""
-    base = run(fmu_dir, stop=0.2, output_interval=2e-4, algorithm=algorithm)
-    extra = '[[events]]\ntime = 0.1\nadd = { "plant.tau[1]" = 0.0 }\n'
-    res = run(fmu_dir, extra, stop=0.2, output_interval=2e-4, algorithm=algorithm)
-    assert np.array_equal(res.data, base.data)
 
 
 def test_timed_event_adds_a_thruster_bias_from_its_time_on(fmu_dir):
@@ -144,7 +156,7 @@ def test_unknown_setting_and_component_key_name_the_line(fmu_dir, tmp_path):
 
 
 def test_algebraic_loop_is_reported_by_its_variables(fmu_dir):
-    extra = (f'[components.controller2]\nfmu = "SMController"\n')
+    extra = '[components.controller2]\nfmu = "SMController"\n'
     sc = scenario(fmu_dir, extra)
     conns = [c for c in sc.connections if not c.startswith("plant.r ")]
     conns += ["controller.e_r[1] -> controller2.r[1]", "controller2.e_r[1] -> controller.r[1]",
@@ -185,6 +197,19 @@ def test_fmu_error_during_the_run_stops_with_component_time_and_log(fmu_dir, tmp
     assert len((tmp_path / "result.csv").read_text().splitlines()) == 52
 
 
+def test_fmi3_model_exchange_fault_names_the_fmi3_function_time_and_input(fmu_dir, tmp_path):
+    extra = (f'[components.actuator]\nfmu = "{fmu_dir / "CActuator3.fmu"}"\n'
+             'interface = "model-exchange"\nintegrator = "dopri5"\n'
+             '[[events]]\ntime = 0.01\nset = { "actuator.cmd[4]" = nan }\n')
+    with pytest.raises(SimulationError) as err:
+        run(fmu_dir, extra, stop=0.1, output_interval=2e-4, out_dir=tmp_path)
+    msg = str(err.value)
+    assert "input cmd[4] = nan is not finite" in msg  # the FMU's own message, from its log
+    assert len(err.value.result.t) == 51 and err.value.result.t[-1] == pytest.approx(0.01)
+    assert ("component actuator: fmi3GetContinuousStateDerivatives returned error at "
+            "t = 0.01 s") in msg
+
+
 def test_non_finite_exchanged_signal_stops_naming_signal_and_time(fmu_dir, tmp_path):
     """A ramp r_d = r t with r = 1.79e308 m/s: the controller's reference
     velocity r_d_dot + lambda (r_d - r) = r (1 + 2 t) overflows once
@@ -199,18 +224,32 @@ def test_non_finite_exchanged_signal_stops_naming_signal_and_time(fmu_dir, tmp_p
     assert data[-1, 0] == pytest.approx(0.002)
 
 
-def test_cli_run_writes_results_and_plots_and_fails_plainly(fmu_dir, tmp_path, monkeypatch, capsys):
+def test_cli_run_writes_results_and_plots_and_fails_plainly(fmu_dir, tmp_path, monkeypatch, capsys,
+                                                           written_figures):
     monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
     out = tmp_path / "ok"
     assert cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.5", "--out", str(out)]) == 0
-    for name in ("attitude", "velocities", "quaternion", "position_error", "forces"):
-        assert (out / f"{name}.png").stat().st_size > 10_000
+    assert sorted(written_figures) == sorted(f"{n}.png" for n in PANELS)
+    for name, fig in written_figures.items():
+        assert (out / name).stat().st_size > 10_000
+        assert_readable(fig)
+    res = np.load(out / "result.npz")
+    sigma = res["data"][:, [list(res["names"]).index(f"controller.sigma[{i}]") for i in (1, 2, 3)]]
+    lin = written_figures["sliding_vector.png"].axes[0].get_lines()
+    assert np.column_stack([line.get_ydata() for line in lin[:3]]) == pytest.approx(sigma)
     ref = tmp_path / "ref"
     assert cli(["reference", "TEST3", "--set", "t_end=0.5", "--out", str(ref), "--no-plots"]) == 0
     png = tmp_path / "cmp.png"
+    written_figures.clear()
     assert cli(["compare", str(out), str(ref), "--labels", "cosim", "monolithic",
                 "--out", str(png)]) == 0
     assert png.stat().st_size > 10_000
+    cmp = figure_summary(written_figures["cmp.png"])
+    assert cmp["axes"][0]["title"] == "cosim vs monolithic: tracking errors and force"
+    assert cmp["axes"][0]["legend"] == ["cosim", "monolithic"]
+    assert [a["yscale"] for a in cmp["axes"]] == ["log", "log", "linear"]
+    assert [a["lines"] for a in cmp["axes"]] == [2, 2, 2]
+    assert_readable(written_figures["cmp.png"])
     bad = tmp_path / "bad"
     rc = cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.1", "--set", "controller.b=1300",
               "--out", str(bad)])
@@ -279,6 +318,35 @@ def test_rate_must_divide_the_run(fmu_dir):
         Execution(sc.components, sc.connections, sc.settings)
 
 
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_an_event_that_changes_nothing_leaves_the_run_bit_identical(fmu_dir, algorithm):
+    """An event re-plans the algorithm and puts an override on the input it
+    biases; adding 0.0 to plant.tau[1] changes no number, so every recorded
+    value must equal the run without the event, bit for bit.  (Adding 1e-9 N
+    instead changes plant.nu, by up to 2e-13 m/s, in all 150 rows after the
+    event.)"""
+    base = run(fmu_dir, stop=0.05, output_interval=2e-4, algorithm=algorithm)
+    extra = '[[events]]\ntime = 0.02\nadd = { "plant.tau[1]" = 0.0 }\n'
+    res = run(fmu_dir, extra, stop=0.05, output_interval=2e-4, algorithm=algorithm)
+    assert res.data.shape == base.data.shape == (251, base.data.shape[1])
+    assert np.array_equal(res.data, base.data)
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_multirate_with_every_rate_declared_1_is_the_single_rate_run(fmu_dir, algorithm):
+    """rate = 1 for each of the five components is what the master does when
+    no rate is given: the same plan, the same numbers bit for bit.  (An
+    actuator at rate 5 instead changes 249 of the 251 rows.)"""
+    base = run(fmu_dir, stop=0.05, output_interval=2e-4, algorithm=algorithm)
+    extra = "".join(f"[components.{name}]\nrate = 1\n"
+                    for name in ("trajectory", "disturbance", "controller", "actuator", "plant"))
+    sc = scenario(fmu_dir, extra, stop=0.05, output_interval=2e-4, algorithm=algorithm)
+    assert [c.rate for c in sc.components] == [1] * 5
+    res = Execution(sc.components, sc.connections, sc.settings, sc.events).run()
+    assert res.data.shape == base.data.shape == (251, base.data.shape[1])
+    assert np.array_equal(res.data, base.data)
+
+
 def test_recorded_inputs_are_the_values_at_the_row_time(fmu_dir):
     text = '[experiment]\nrecord = ["actuator.tau", "plant.tau"]\n'
     res = run(fmu_dir, text, stop=0.05, output_interval=2e-4)
@@ -308,3 +376,80 @@ def test_a_failure_reports_the_steps_done(fmu_dir):
     with pytest.raises(SimulationError) as err:
         run(fmu_dir, extra, stop=0.1, output_interval=2e-4)
     assert err.value.result.stats["steps"] == 50
+
+
+# -- algebraic loops of direct-feedthrough gains (CGain, y = k u + c) ------------------
+
+
+def gain_ring(fmu_dir, k1: float, c1: float, k2: float, c2: float, loops: str = "iterate",
+              tolerance: float = 1e-10, max_iterations: int = 50) -> Execution:
+    """Two gains in a ring, g1.y -> g2.u and g2.y -> g1.u: an algebraic loop."""
+    text = f"""
+connections = ["g1.y -> g2.u", "g2.y -> g1.u"]
+
+[experiment]
+stop = 0.01
+step = 0.001
+algebraic_loops = "{loops}"
+loop_tolerance = {tolerance!r}
+loop_max_iterations = {max_iterations}
+record = ["g1.y", "g2.y"]
+
+[components.g1]
+fmu = "{fmu_dir / 'CGain.fmu'}"
+parameters = {{ k = {k1!r}, c = {c1!r} }}
+
+[components.g2]
+fmu = "{fmu_dir / 'CGain.fmu'}"
+parameters = {{ k = {k2!r}, c = {c2!r} }}
+"""
+    sc = load_scenario(text=text)
+    return Execution(sc.components, sc.connections, sc.settings)
+
+
+def test_gain_ring_is_refused_as_an_algebraic_loop_naming_both_outputs(fmu_dir):
+    with pytest.raises(AlgebraicLoopError, match=r'algebraic_loops = "iterate"') as err:
+        gain_ring(fmu_dir, 0.5, 1.0, -0.8, 2.0, loops="error")
+    assert [sorted(loop) for loop in err.value.loops] == [["g1.y", "g2.y"]]
+    assert "g1.y -> g2.y -> g1.y" in str(err.value)
+
+
+@pytest.mark.parametrize("tolerance", [1e-4, 1e-12])
+def test_contracting_gain_ring_is_solved_to_its_fixed_point(fmu_dir, tolerance):
+    """y1 = k1 y2 + c1, y2 = k2 y1 + c2 with k1 k2 = -0.4: the fixed point is
+    y1* = (c1 + k1 c2) / (1 - k1 k2) = 10/7, y2* = k2 y1* + c2 = 6/7.  A
+    Gauss-Seidel sweep multiplies the error by rho = k1 k2, so once a sweep
+    moves the outputs by at most tol (1 + max |y|), the master's stopping
+    rule, the error left is at most |rho| / (1 - |rho|) times that."""
+    k1, c1, k2, c2 = 0.5, 1.0, -0.8, 2.0
+    rho = k1 * k2
+    y1_star = (c1 + k1 * c2) / (1 - k1 * k2)
+    y2_star = k2 * y1_star + c2
+    res = gain_ring(fmu_dir, k1, c1, k2, c2, tolerance=tolerance).run()
+    assert len(res.t) == 11
+    bound = abs(rho) / (1 - abs(rho)) * tolerance * (1 + max(abs(y1_star), abs(y2_star)))
+    bound += 4 * np.finfo(float).eps * max(abs(y1_star), abs(y2_star))  # rounding
+    assert np.max(np.abs(res["g1.y"] - y1_star)) <= bound
+    assert np.max(np.abs(res["g2.y"] - y2_star)) <= bound
+    # the outputs satisfy both gain equations, not only the closed form
+    assert np.max(np.abs(res["g1.y"] - (k1 * res["g2.y"] + c1))) <= 2 * bound
+
+
+def test_loose_loop_tolerance_stops_the_iteration_early(fmu_dir):
+    """At t = 0 the loop starts from y = 0, and the error shrinks by 0.4 a
+    sweep: rounding is about 40 sweeps away.  With tol = 1e-4 the master
+    stops at the first sweep that moves y by less than 2.4e-4 and leaves an
+    error of order 1e-5 (measured 7.2e-6), so the bound of the test above is
+    met by stopping on the tolerance, not by iterating to rounding."""
+    k1, c1, k2, c2 = 0.5, 1.0, -0.8, 2.0
+    y1_star = (c1 + k1 * c2) / (1 - k1 * k2)
+    res = gain_ring(fmu_dir, k1, c1, k2, c2, tolerance=1e-4).run()
+    assert abs(res["g1.y"][0] - y1_star) > 1e-9
+
+
+def test_expanding_gain_ring_fails_saying_the_loop_did_not_converge(fmu_dir):
+    """k1 k2 = -3: every sweep triples the distance to the fixed point."""
+    with pytest.raises(SimulationError,
+                       match=r"algebraic loop over g1, g2 did not converge in 20 fixed-point "
+                             r"iterations"):
+        gain_ring(fmu_dir, 2.0, 1.0, -1.5, 2.0, max_iterations=20).run()

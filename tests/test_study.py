@@ -8,6 +8,7 @@ from cosim.studies.metrics import (
     Signals, reaching_time, rotation_angle, run_metrics, total_variation, window_stats,
     write_table,
 )
+from cosim.studies.plots import figure_summary
 from cosim.studies.study import EXPECTED_ORDER, observed_order, orders_by, plant_order_study, \
     splitting_study
 
@@ -64,6 +65,99 @@ def test_metrics_table_has_every_metric_and_writes_csv_and_markdown(tmp_path):
 def test_observed_order_recovers_a_known_slope():
     h = np.array([0.1, 0.05, 0.025])
     assert observed_order(h, 3.0 * h ** 4) == pytest.approx(4.0, abs=1e-12)
+
+
+def test_observed_order_leaves_out_the_errors_at_the_floor():
+    h = np.array([4e-4, 2e-4, 1e-4])
+    err = np.array([1.6e-5, 4e-6, 3e-13])  # second order, then round-off
+    assert observed_order(h, err, floor=1e-11) == pytest.approx(2.0, abs=1e-12)
+    assert observed_order(h, err) > 4.0
+    assert math.isnan(observed_order(h, [1e-6, 5e-12, 4e-12], floor=1e-11))
+
+
+def test_closed_loop_monolithic_dopri5_repeats_the_references_steps_and_gets_no_order(fmu_dir):
+    """The adaptive reference takes one Dormand-Prince step per sample at
+    these steps, so monolithic dopri5 differs from it by round-off only (below
+    the floor, no order), while Euler converges at first order."""
+    from cosim.studies.study import ERROR_FLOOR, ROOT, closed_loop_orders, closed_loop_study, \
+        describe_order, sweep_cases
+
+    cases = sweep_cases((8e-4, 4e-4), ("euler", "dopri5"), (1,), (), cosim=False)
+    rows = closed_loop_study(ROOT / "scenarios" / "TEST3.toml", "TEST3", fmu_dir, cases,
+                             t_end=2.0, output_interval=8e-4)
+    assert all(r["ref_rejected_steps"] == 0 for r in rows)
+    fits = closed_loop_orders(rows)
+    euler, dopri5 = fits["monolithic euler x1"], fits["monolithic dopri5 x1"]
+    assert abs(euler["order"] - 1.0) < 0.1 and euler["above_floor"] == 2
+    assert not euler["same_steps_as_reference"]
+    assert dopri5["order"] is None and dopri5["error_max"] < ERROR_FLOOR / 10
+    assert dopri5["same_steps_as_reference"]
+    line = describe_order("monolithic dopri5 x1", dopri5, ERROR_FLOOR)
+    assert "no order" in line and "round-off" in line
+
+
+def _sweep_rows():
+    """Rows of a 12-series closed-loop sweep: errors ~ h per series, the
+    monolithic rk4 and dopri5 ones at the round-off level."""
+    rows = []
+    for i, solver in enumerate(("euler", "heun", "rk4", "dopri5")):
+        for mode, alg in (("co-simulation", "jacobi"), ("co-simulation", "gauss-seidel"),
+                          ("monolithic", "-")):
+            for h in (8e-4, 4e-4, 2e-4):
+                small = mode == "monolithic" and i >= 2
+                rows.append({"mode": mode, "algorithm": alg, "solver": solver, "substeps": 1,
+                             "h": h, "failure": None, "steps": round(2.0 / h),
+                             "wall_time": 1e-4 / h,
+                             "ref_position_error_max": (3e-14 if small else 0.05 * h) * (i + 1)})
+    return rows
+
+
+def test_closed_loop_plots_give_every_series_its_own_style_and_keep_the_legend_off_the_data(
+        tmp_path):
+    from cosim.studies.study import closed_loop_styles, plot_orders, plot_work_precision, \
+        series_label
+
+    rows = _sweep_rows()
+    styles = closed_loop_styles(rows)
+    assert len(styles) == 12
+    assert len({(s["color"], s["ls"], s["marker"]) for s in styles.values()}) == 12
+    groups = {}
+    for r in rows:
+        xs, ys = groups.setdefault(series_label(r), ([], []))
+        xs.append(r["h"])
+        ys.append(r["ref_position_error_max"])
+    fig = plot_orders(groups, tmp_path / "order.png", "Closed loop", ylabel="max |r - r_ref| (m)",
+                      floor=1e-11, styles=styles)
+    summ = figure_summary(fig)
+    (ax,) = summ["axes"]
+    assert ax["legend"] == []  # the legend is the figure's, outside the axes
+    assert len(summ["legend"]) == 13  # 12 series and the floor
+    assert "jacobi euler x1: order 1.00" in summ["legend"]
+    assert "monolithic rk4 x1: no order (0 of 3 above floor)" in summ["legend"]
+    assert ax["xscale"] == ax["yscale"] == "log"
+    assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["2e-4", "4e-4", "8e-4"]
+    assert all(not t.get_text() for t in fig.axes[0].get_xticklabels(minor=True))
+    wp = figure_summary(plot_work_precision(rows, tmp_path / "wp.png", "Work-precision",
+                                            floor=1e-11))
+    assert len(wp["legend"]) == 13 and [a["legend"] for a in wp["axes"]] == [[], []]
+    assert all(a["ylabel"].endswith("(m)") for a in wp["axes"])
+    assert (tmp_path / "order.png").stat().st_size > 10_000
+    assert (tmp_path / "wp.png").stat().st_size > 10_000
+
+
+def test_open_loop_order_plot_labels_the_steps_and_the_units(tmp_path):
+    from cosim.studies.study import plot_orders
+
+    h = [0.04, 0.02, 0.01, 0.005, 0.0025]
+    groups = {"jacobi": (h, [0.04 * x for x in h]), "gauss-seidel": (h, [0.039 * x for x in h])}
+    fig = plot_orders(groups, tmp_path / "s.png", "Splitting")
+    ax = fig.axes[0]
+    steps = ["2.5e-3", "5e-3", "1e-2", "2e-2", "4e-2"]
+    assert [t.get_text() for t in ax.get_xticklabels()] == steps
+    assert all(not t.get_text() for t in ax.get_xticklabels(minor=True))
+    assert "(m)" in ax.get_ylabel() and "(m/s, rad/s)" in ax.get_ylabel()
+    markers = [line.get_marker() for line in ax.get_lines()]
+    assert len(set(markers)) == 2
 
 
 def test_plant_fmu_solvers_converge_at_their_orders(fmu_dir):

@@ -14,7 +14,7 @@ Each law runs with the paper's disturbance and without it, recorded at every
   and without the disturbance (``delta`` up to 50 N, 80 N m), also per newton
   of disturbance force; for the boundary layer it is ``O(phi |delta| / K)``.
 
-Run ``python -m cosim.controllers --help``.
+Run ``auv-cosim compare-laws --help``.
 """
 from __future__ import annotations
 
@@ -69,10 +69,11 @@ def compare_laws(test: str = "TEST3", t_end: float = 20.0, Ts: float = 2e-4,
     return rows, results
 
 
-def plot_forces(results: dict[str, Any], path: Path, window: tuple[float, float] = (12.0, 12.05)
-                ) -> Path:
+def plot_forces(results: dict[str, Any], path: Path, window: tuple[float, float] = (12.0, 12.05),
+                test: str = "TEST3") -> Any:
     """``tau_1`` of each law over a short steady window: the 2-SM force is
-    continuous, the first-order one switches every sample."""
+    continuous, the first-order one switches every sample.  Writes ``path``
+    and returns the figure."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -85,11 +86,11 @@ def plot_forces(results: dict[str, Any], path: Path, window: tuple[float, float]
         a.set_ylabel(f"{law}\ntau_1 (N)")
         a.grid(True, alpha=0.3)
     np.atleast_1d(ax)[-1].set_xlabel("t (s)")
-    np.atleast_1d(ax)[0].set_title("Surge force in the steady state, TEST 3")
+    np.atleast_1d(ax)[0].set_title(f"Surge force in the steady state, {test}")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return path
+    return fig
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -97,10 +98,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="auv-cosim compare-laws",
         description="Compare the 2-SM law with a first-order and a boundary-layer SMC on a "
         "TEST (monolithic): accuracy, force continuity, chattering, disturbance rejection.")
-    p.add_argument("--test", default="TEST3")
-    p.add_argument("--t-end", type=float, default=20.0)
-    p.add_argument("--Ts", type=float, default=2e-4)
-    p.add_argument("--out", type=Path, default=Path("results/controllers"))
+    p.add_argument("--test", default="TEST3",
+                   help="the TEST every law runs, with and without its disturbance "
+                   "(default TEST3)")
+    p.add_argument("--t-end", type=float, default=20.0,
+                   help="simulated time of each run (s), default 20; the steady window is "
+                   "10 s to the end")
+    p.add_argument("--Ts", type=float, default=2e-4,
+                   help="sampling period of every law (s), default 2e-4")
+    p.add_argument("--out", type=Path, default=Path("results/controllers"),
+                   help="output folder of the tables and the force plot "
+                   "(default results/controllers)")
     args = p.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     rows, results = compare_laws(args.test, args.t_end, args.Ts)
@@ -109,7 +117,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 note="Windows: transient 0-5 s, steady 10-20 s; recorded every Ts.  "
                 "disturbance_response = max over 10-20 s of |e_r(with) - e_r(without disturbance)| (m); "
                 "per newton: divided by the peak disturbance force.")
-    plot_forces(results, args.out / "forces.png")
+    plot_forces(results, args.out / "forces.png", test=args.test)
     for r in rows:
         print(f"{r['law']:15s} dist {r['disturbance']:3s}: steady |e_r| {r['pos_peak_steady']:.3g} m, "
               f"att {r['att_peak_steady']:.3g} rad, sup|sigma| {r['sliding_accuracy_steady']:.3g}, "

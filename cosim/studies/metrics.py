@@ -43,14 +43,18 @@ from ..errors import CosimError
 
 Arr = NDArray[np.float64]
 
-#: co-simulation signal names of the quantities the metrics need
+#: co-simulation signal names of a run's quantities (this project's port names),
+#: for the metrics and the plots of :mod:`cosim.studies.plots`
 COSIM_SIGNALS = {
     "r": "plant.r", "quat": "plant.quat", "nu": "plant.nu", "tau": "actuator.tau",
     "sigma": "controller.sigma", "e_r": "controller.e_r", "eta_tilde": "controller.eta_tilde",
+    "r_d": "trajectory.r_d", "q_d": "trajectory.q_d",
 }
 
 TRANSIENT = (0.0, 5.0)
 STEADY = (10.0, 20.0)
+#: band of the reaching time: ``max_i |sigma_i|`` below it (m/s, rad/s)
+SIGMA_TOL = 1e-3
 
 
 class MetricsError(CosimError):
@@ -172,7 +176,7 @@ def reference_error(sig: Signals, ref: Signals) -> dict[str, float]:
     return out
 
 
-def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = 1e-3,
+def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = SIGMA_TOL,
                 transient: tuple[float, float] = TRANSIENT,
                 steady: tuple[float, float] = STEADY,
                 names: Mapping[str, str] | None = None) -> dict[str, Any]:

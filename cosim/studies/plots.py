@@ -1,8 +1,11 @@
-"""The paper's figure panels for a run, and an overlay of two runs (PNG).
+"""The paper's figure panels for a run, and an overlay of runs (PNG).
 
 Works on any result with the attributes of
 :class:`cosim.reference.monolithic.SimulationResult` (``t, r, quat, nu, tau, e_r,
-eta_tilde, r_d, q_d``).
+eta_tilde, r_d, q_d`` and, if recorded, ``sigma``).  Each ``*_figure`` function
+builds a figure and returns it; :func:`plot_result` and :func:`plot_comparison`
+write them as PNG.  :func:`figure_summary` says what a figure shows (titles,
+labels, scales, limits, legends), for checks that a plot is the right one.
 """
 from __future__ import annotations
 
@@ -14,22 +17,26 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
 from controller.references import attitude_error_angle  # noqa: E402
 from plant.quaternion import euler_from_quat  # noqa: E402
 
 from ..errors import CosimError  # noqa: E402
+from .campaign import TOLERANCE as POSITION_BOUND  # noqa: E402
+from .metrics import COSIM_SIGNALS, SIGMA_TOL, reaching_time  # noqa: E402
+
+#: the TESTs' steady attitude bound, ``1 - |eta~| <= 1e-3``, as an angle (rad)
+ATTITUDE_BOUND = 2.0 * np.arccos(1.0 - 1e-3)
+
+#: signals a run may lack and still be plotted (its sliding-vector figure is then left out)
+OPTIONAL = ("sigma",)
+
 
 class PaperSignals:
     """The signals the paper's panels need, taken from a co-simulation result
-    by name (defaults: this project's port names; a scenario's ``[plot]``
-    table maps other names)."""
-
-    DEFAULTS = {
-        "r": "plant.r", "quat": "plant.quat", "nu": "plant.nu", "tau": "actuator.tau",
-        "e_r": "controller.e_r", "eta_tilde": "controller.eta_tilde",
-        "r_d": "trajectory.r_d", "q_d": "trajectory.q_d",
-    }
+    by name (defaults: :data:`cosim.studies.metrics.COSIM_SIGNALS`; a
+    scenario's ``[plot]`` table maps other names)."""
 
     def __init__(self) -> None:
         self.missing: list[str] = []
@@ -37,13 +44,14 @@ class PaperSignals:
     @classmethod
     def from_result(cls, res: Any, mapping: dict[str, str] | None = None) -> "PaperSignals":
         self = cls()
-        names = {**cls.DEFAULTS, **(mapping or {})}
         self.t = res.t
-        for attr, sig in names.items():
+        for attr, sig in {**COSIM_SIGNALS, **(mapping or {})}.items():
             try:
                 setattr(self, attr, res[sig])
             except KeyError:
-                self.missing.append(sig)
+                setattr(self, attr, None)
+                if attr not in OPTIONAL:
+                    self.missing.append(sig)
         return self
 
 
@@ -61,12 +69,15 @@ def load_run(path: str | Path) -> Any:
 
         res = CosimResult(names=list(d["names"]), units=list(d["units"]), data=d["data"])
         sig = PaperSignals.from_result(res)
-        if sig.missing:
-            raise CosimError(f"{p}: not recorded: {', '.join(sig.missing)}")
-        return sig
-    sig = PaperSignals()
-    for k in ("t", "r", "quat", "nu", "tau", "e_r", "eta_tilde", "r_d", "q_d"):
-        setattr(sig, k, d[k])
+    else:
+        sig = PaperSignals()
+        sig.t = d["t"]
+        for k in COSIM_SIGNALS:
+            setattr(sig, k, d[k] if k in d else None)
+            if k not in d and k not in OPTIONAL:
+                sig.missing.append(k)
+    if sig.missing:
+        raise CosimError(f"{p}: not recorded: {', '.join(sig.missing)}")
     return sig
 
 
@@ -77,17 +88,52 @@ def _euler_deg(quat: np.ndarray) -> np.ndarray:
     return np.rad2deg(np.unwrap(euler_from_quat(quat), axis=0))
 
 
-def _save(fig: Any, path: Path) -> Path:
-    fig.tight_layout()
+def desired_near_actual(actual_deg: np.ndarray, desired_deg: np.ndarray) -> np.ndarray:
+    """``desired`` shifted, sample by sample, by the multiple of 360 deg that
+    puts it nearest ``actual``: the same angle, drawn so that the gap reads as
+    the rotation left, not as a full turn.  A sample where the shift changes is
+    NaN, so that a 360 deg jump is not drawn as a motion."""
+    k = np.round((actual_deg - desired_deg) / 360.0)
+    out = desired_deg + 360.0 * k
+    jump = np.zeros(out.shape, bool)
+    jump[1:] = np.diff(k, axis=0) != 0
+    out[jump] = np.nan
+    return out
+
+
+def sci_notation(x: float) -> str:
+    """``5e-4`` rather than ``0.0005`` or ``5e-04``."""
+    m, e = f"{x:.1e}".split("e")
+    return f"{m.rstrip('0').rstrip('.')}e{int(e)}"
+
+
+def _save(fig: Figure, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
+def _window(t: np.ndarray, t_from: float) -> tuple[np.ndarray, str]:
+    """The samples at ``t >= t_from`` and a caption; the whole run if fewer than two."""
+    w = t >= t_from - 1e-9
+    if w.sum() >= 2:
+        return w, f"steady window t >= {t_from:g} s"
+    return np.ones(len(t), bool), f"whole run (none at t >= {t_from:g} s)"
+
+
+def _log_limits(ax: Any, values: Sequence[np.ndarray], bound: float | None = None) -> None:
+    """y limits of a log axis holding the positive ``values`` and ``bound``."""
+    pos = np.concatenate([v[np.isfinite(v) & (v > 0)] for v in values] + [np.array([])])
+    if bound is not None:
+        pos = np.append(pos, bound)
+    if pos.size:
+        ax.set_ylim(pos.min() / 3.0, pos.max() * 3.0)
+
+
 def _three_by_two(t: np.ndarray, x: np.ndarray, labels: Sequence[str],
-                  ylabels: Sequence[str], title: str, path: Path) -> Path:
+                  ylabels: Sequence[str], title: str) -> Figure:
     """Columns 1-3 of ``x`` above, 4-6 below (linear / angular)."""
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
     for row in range(2):
         for i in range(3):
             ax[row].plot(t, x[:, 3 * row + i], label=labels[3 * row + i])
@@ -96,7 +142,132 @@ def _three_by_two(t: np.ndarray, x: np.ndarray, labels: Sequence[str],
         ax[row].grid(True, alpha=0.3)
     ax[0].set_title(title)
     ax[-1].set_xlabel("t (s)")
-    return _save(fig, path)
+    return fig
+
+
+def attitude_figure(res: Any, title: str) -> Figure:
+    """zyx Euler angles, actual and desired; the desired angles are drawn
+    within 180 deg of the actual ones (:func:`desired_near_actual`)."""
+    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True, layout="constrained")
+    t = res.t
+    e = _euler_deg(res.quat)
+    ed = desired_near_actual(e, _euler_deg(res.q_d))
+    for i in range(3):
+        ax[i].plot(t, e[:, i], label="actual")
+        ax[i].plot(t, ed[:, i], "--", label="desired (mod 360 deg, nearest the actual)")
+        ax[i].set_ylabel(f"{_ANGLES[i]} (deg)")
+        ax[i].grid(True, alpha=0.3)
+    ax[0].legend()
+    ax[0].set_title(f"{title}: attitude (zyx Euler angles)")
+    ax[-1].set_xlabel("t (s)")
+    return fig
+
+
+def quaternion_figure(res: Any, title: str) -> Figure:
+    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+    for i, n in enumerate(("$\\eta$", "$\\epsilon_1$", "$\\epsilon_2$", "$\\epsilon_3$")):
+        ax[0].plot(res.t, res.quat[:, i], label=n)
+    ax[0].set_ylabel("quaternion (1)")
+    ax[0].legend(ncol=4)
+    ax[0].set_title(f"{title}: attitude quaternion and error $\\tilde\\eta$")
+    ax[1].plot(res.t, np.reshape(res.eta_tilde, -1))
+    ax[1].set_ylabel("$\\tilde\\eta$ (1)")
+    for a in ax:
+        a.grid(True, alpha=0.3)
+    ax[-1].set_xlabel("t (s)")
+    return fig
+
+
+def position_error_figure(res: Any, title: str, steady_from: float = 10.0) -> Figure:
+    """The components of ``e_r`` over the run; ``|e_r|`` and the attitude
+    error angle ``2 acos|eta~|`` on log axes in the steady window, against the
+    paper's position accuracy and the TESTs' attitude bound."""
+    t = res.t
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8.5), layout="constrained")
+    for i, n in enumerate("xyz"):
+        ax[0].plot(t, res.e_r[:, i], label=f"$e_{n}$")
+    ax[0].set_ylabel("position error (m)")
+    ax[0].ticklabel_format(axis="y", style="sci", scilimits=(-2, 3), useMathText=True)
+    ax[0].legend(ncol=3)
+    ax[0].set_title(f"{title}: position error $e_r = r - r_d$")
+
+    w, caption = _window(t, steady_from)
+    pos = np.linalg.norm(res.e_r[w], axis=1)
+    att = attitude_error_angle(np.reshape(res.eta_tilde, -1)[w])
+    ax[1].semilogy(t[w], pos, color="C0", label=f"$|e_r|$, largest {pos.max():.2g} m")
+    ax[1].axhline(POSITION_BOUND, color="k", ls="--", lw=1,
+                  label=f"{sci_notation(POSITION_BOUND)} m: the paper's steady accuracy "
+                  "(Fig. 6 zoom)")
+    ax[1].set_ylabel("$|e_r|$ (m)")
+    ax[1].set_title(f"{caption}, log scale")
+    _log_limits(ax[1], [pos], POSITION_BOUND)
+    ax[2].semilogy(t[w], att, color="C3",
+                   label=f"$\\tilde\\theta = 2\\,\\arccos|\\tilde\\eta|$, "
+                   f"largest {att.max():.2g} rad")
+    ax[2].axhline(ATTITUDE_BOUND, color="k", ls="--", lw=1,
+                  label=f"{ATTITUDE_BOUND:.3g} rad ($1 - |\\tilde\\eta| = 10^{{-3}}$): "
+                  "the TESTs' steady bound")
+    ax[2].set_ylabel("attitude error $\\tilde\\theta$ (rad)")
+    _log_limits(ax[2], [att], ATTITUDE_BOUND)
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+        a.set_xlabel("t (s)")
+    for a in ax[1:]:
+        a.legend(loc="center right", fontsize=8)
+    return fig
+
+
+def sliding_vector_figure(res: Any, title: str, steady_from: float = 10.0) -> Figure:
+    """The sliding vector (48), ``sigma = nu - nu_r``: its linear and angular
+    components over the run with the reaching time, and their magnitudes on a
+    log axis in the steady window (the 2-SM estimate: ``O(Ts^2)``)."""
+    t, s = res.t, np.asarray(res.sigma, float)
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8.5), layout="constrained")
+    names = [f"$\\sigma_{i}$" for i in range(1, 7)]
+    for row, unit in ((0, "m/s"), (1, "rad/s")):
+        for i in range(3):
+            ax[row].plot(t, s[:, 3 * row + i], label=names[3 * row + i])
+        ax[row].set_ylabel(f"{'linear' if row == 0 else 'angular'} $\\sigma$ ({unit})")
+    t_r = reaching_time(t, s, SIGMA_TOL)
+    if np.isfinite(t_r):
+        for a in ax[:2]:
+            a.axvline(t_r, color="k", ls=":", lw=1,
+                      label=f"$t_r$ = {t_r:.3g} s: max$_i|\\sigma_i|$ < {SIGMA_TOL:g} from here on")
+    for a in ax[:2]:
+        a.legend(ncol=2, fontsize=8)
+    ax[0].set_title(f"{title}: sliding vector $\\sigma = \\nu - \\nu_r$, eq. (48)")
+
+    w, caption = _window(t, steady_from)
+    lin, ang = np.linalg.norm(s[w, :3], axis=1), np.linalg.norm(s[w, 3:], axis=1)
+    ax[2].semilogy(t[w], lin, label=f"$|\\sigma_{{1:3}}|$ (m/s), largest {lin.max():.2g}")
+    ax[2].semilogy(t[w], ang, label=f"$|\\sigma_{{4:6}}|$ (rad/s), largest {ang.max():.2g}")
+    ax[2].set_ylabel("$|\\sigma|$ (m/s, rad/s)")
+    ax[2].set_title(f"{caption}, log scale: the 2-SM band is $O(T_s^2)$")
+    _log_limits(ax[2], [lin, ang])
+    ax[2].legend(fontsize=8)
+    for a in ax:
+        a.grid(True, which="both", alpha=0.3)
+        a.set_xlabel("t (s)")
+    return fig
+
+
+def paper_figures(res: Any, title: str, steady_from: float = 10.0) -> dict[str, Figure]:
+    """The figures of one run by file name (without ``.png``); the
+    sliding-vector one only if ``sigma`` was recorded."""
+    figs = {
+        "attitude": attitude_figure(res, title),
+        "velocities": _three_by_two(res.t, res.nu, ("u", "v", "w", "p", "q", "r"),
+                                    ("linear (m/s)", "angular (rad/s)"),
+                                    f"{title}: body velocities"),
+        "quaternion": quaternion_figure(res, title),
+        "position_error": position_error_figure(res, title, steady_from),
+        "forces": _three_by_two(res.t, res.tau, [f"$\\tau_{i}$" for i in range(1, 7)],
+                                ("force (N)", "torque (N m)"),
+                                f"{title}: actuator forces and torques"),
+    }
+    if getattr(res, "sigma", None) is not None:
+        figs["sliding_vector"] = sliding_vector_figure(res, title, steady_from)
+    return figs
 
 
 def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
@@ -105,76 +276,63 @@ def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     title = title or getattr(getattr(res, "experiment", None), "name", "run")
-    t = res.t
-    paths = []
-
-    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
-    e, ed = _euler_deg(res.quat), _euler_deg(res.q_d)
-    for i in range(3):
-        ax[i].plot(t, e[:, i], label="actual")
-        ax[i].plot(t, ed[:, i], "--", label="desired")
-        ax[i].set_ylabel(f"{_ANGLES[i]} (deg)")
-        ax[i].grid(True, alpha=0.3)
-    ax[0].legend()
-    ax[0].set_title(f"{title}: attitude (zyx Euler angles)")
-    ax[-1].set_xlabel("t (s)")
-    paths.append(_save(fig, out / "attitude.png"))
-
-    paths.append(_three_by_two(t, res.nu, ("u", "v", "w", "p", "q", "r"),
-                               ("linear (m/s)", "angular (rad/s)"),
-                               f"{title}: body velocities", out / "velocities.png"))
-
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    for i, n in enumerate(("$\\eta$", "$\\epsilon_1$", "$\\epsilon_2$", "$\\epsilon_3$")):
-        ax[0].plot(t, res.quat[:, i], label=n)
-    ax[0].set_ylabel("quaternion")
-    ax[0].legend(ncol=4)
-    ax[0].set_title(f"{title}: attitude quaternion and error $\\tilde\\eta$")
-    ax[1].plot(t, res.eta_tilde)
-    ax[1].set_ylabel("$\\tilde\\eta$")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-    ax[-1].set_xlabel("t (s)")
-    paths.append(_save(fig, out / "quaternion.png"))
-
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6))
-    for i, n in enumerate("xyz"):
-        ax[0].plot(t, res.e_r[:, i], label=f"$e_{n}$")
-    ax[0].set_ylabel("position error (m)")
-    ax[0].legend(ncol=3)
-    ax[0].set_title(f"{title}: position error $r - r_d$")
-    w = t >= steady_from
-    if w.any():
-        for i, n in enumerate("xyz"):
-            ax[1].plot(t[w], res.e_r[w, i], label=f"$e_{n}$")
-        ax[1].axhline(5e-4, color="k", lw=0.8, ls=":")
-        ax[1].axhline(-5e-4, color="k", lw=0.8, ls=":")
-        ax[1].set_ylabel(f"zoom, t >= {steady_from:g} s (m)")
-    for a in ax:
-        a.grid(True, alpha=0.3)
-        a.set_xlabel("t (s)")
-    paths.append(_save(fig, out / "position_error.png"))
-
-    paths.append(_three_by_two(t, res.tau, [f"$\\tau_{i}$" for i in range(1, 7)],
-                               ("force (N)", "torque (N m)"),
-                               f"{title}: actuator forces and torques", out / "forces.png"))
-    return paths
+    return [_save(fig, out / f"{name}.png")
+            for name, fig in paper_figures(res, title, steady_from).items()]
 
 
-def plot_comparison(runs: Sequence[Any], labels: Sequence[str], path: str | Path) -> Path:
-    """Overlay of position error, attitude error angle and forces of runs."""
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-    for res, label in zip(runs, labels):
-        ax[0].plot(res.t, np.linalg.norm(res.e_r, axis=1), label=label)
-        ax[1].plot(res.t, np.rad2deg(attitude_error_angle(res.eta_tilde)), label=label)
-        ax[2].plot(res.t, np.linalg.norm(res.tau[:, :3], axis=1), label=label)
-    ax[0].set_ylabel("|r - r_d| (m)")
+_RUN_STYLES = ("-", "--", ":", "-.")
+
+
+def comparison_figure(runs: Sequence[Any], labels: Sequence[str],
+                      title: str | None = None) -> Figure:
+    """Overlay of position error, attitude error angle and force of runs;
+    each run has its own colour and line style, so that runs that coincide
+    stay visible."""
+    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True, layout="constrained")
+    for k, (res, label) in enumerate(zip(runs, labels)):
+        style = dict(color=f"C{k % 10}", ls=_RUN_STYLES[k % len(_RUN_STYLES)], label=label)
+        ax[0].plot(res.t, np.linalg.norm(res.e_r, axis=1), **style)
+        ax[1].plot(res.t, attitude_error_angle(np.reshape(res.eta_tilde, -1)), **style)
+        ax[2].plot(res.t, np.linalg.norm(res.tau[:, :3], axis=1), **style)
+    ax[0].set_ylabel("$|r - r_d|$ (m)")
     ax[0].set_yscale("log")
-    ax[1].set_ylabel("attitude error (deg)")
+    ax[1].set_ylabel("attitude error $2\\,\\arccos|\\tilde\\eta|$ (rad)")
     ax[1].set_yscale("log")
-    ax[2].set_ylabel("|force| (N)")
+    ax[2].set_ylabel("force $|\\tau_{1:3}|$ (N)")
     ax[2].set_xlabel("t (s)")
+    ax[0].set_title(title or f"{' vs '.join(labels)}: tracking errors and force")
     for a in ax:
-        a.grid(True, alpha=0.3)
-        a.legend()
-    return _save(fig, Path(path))
+        a.grid(True, which="both", alpha=0.3)
+    ax[0].legend()
+    return fig
+
+
+def plot_comparison(runs: Sequence[Any], labels: Sequence[str], path: str | Path,
+                    title: str | None = None) -> Path:
+    """Write :func:`comparison_figure` to ``path``."""
+    return _save(comparison_figure(runs, labels, title), Path(path))
+
+
+def figure_summary(fig: Figure) -> dict[str, Any]:
+    """What ``fig`` shows: its title and legends and, per axes, the title,
+    axis labels, scales, y limits, the number of lines, the legend's entries
+    and the range of the plotted y data (positive values only on a log axis)."""
+    axes = []
+    for a in fig.axes:
+        ys = []
+        for line in a.get_lines():
+            y = np.asarray(line.get_ydata(), float)
+            y = y[np.isfinite(y)]
+            ys.append(y[y > 0] if a.get_yscale() == "log" else y)
+        data = np.concatenate(ys) if ys else np.array([])
+        legend = a.get_legend()
+        axes.append({
+            "title": a.get_title(), "xlabel": a.get_xlabel(), "ylabel": a.get_ylabel(),
+            "xscale": a.get_xscale(), "yscale": a.get_yscale(), "ylim": a.get_ylim(),
+            "lines": len(ys),
+            "legend": [x.get_text() for x in legend.get_texts()] if legend else [],
+            "data_range": (float(data.min()), float(data.max())) if data.size else None,
+        })
+    return {"title": fig.get_suptitle(),
+            "legend": [x.get_text() for lg in fig.legends for x in lg.get_texts()],
+            "axes": axes}

@@ -22,8 +22,19 @@ Four studies, each a table (CSV + Markdown) and PNG plots in one folder:
 - ``sliding``: sliding accuracy ``sup |sigma|`` in the steady window against
   ``Ts`` (monolithic, TEST 3); the 2-SM estimate is ``O(Ts^2)``.
 
-The controller comparison is :mod:`cosim.controllers`.  Run
-``python -m cosim.studies.study --help``.
+The orders are least-squares slopes of ``log error`` against ``log h``.  In
+the closed loop they are fitted on the errors above :data:`ERROR_FLOOR` only:
+below it the difference from the reference is round-off (the monolithic
+dopri5 run takes the same Dormand-Prince steps as its adaptive reference, so
+its difference is round-off at every ``h`` and grows as ``h`` shrinks).  A
+solver whose error changes the switching law's sign decisions (Euler, Heun
+and every co-simulation at these steps) runs a chattering trajectory of its
+own: its difference from the reference includes that of two sliding motions,
+of the size of the tracking accuracy, and its observed order is not the
+solver's alone.
+
+The controller comparison is :mod:`cosim.studies.controllers`.  Run
+``auv-cosim study --help``.
 """
 from __future__ import annotations
 
@@ -73,11 +84,12 @@ class StudyError(CosimError):
 # -- helpers ---------------------------------------------------------------
 
 
-def observed_order(h: Sequence[float], err: Sequence[float]) -> float:
-    """Least-squares slope ``p`` of ``log err = p log h + c``; NaN with fewer
-    than two positive finite errors."""
+def observed_order(h: Sequence[float], err: Sequence[float], floor: float = 0.0) -> float:
+    """Least-squares slope ``p`` of ``log err = p log h + c`` over the finite
+    errors above ``floor`` (an error at the floor measures the floor, not the
+    method); NaN with fewer than two of them."""
     h_a, e_a = np.asarray(h, float), np.asarray(err, float)
-    ok = np.isfinite(e_a) & (e_a > 0) & np.isfinite(h_a) & (h_a > 0)
+    ok = np.isfinite(e_a) & (e_a > max(floor, 0.0)) & np.isfinite(h_a) & (h_a > 0)
     if ok.sum() < 2:
         return math.nan
     return float(np.polyfit(np.log(h_a[ok]), np.log(e_a[ok]), 1)[0])
@@ -272,7 +284,8 @@ def closed_loop_study(scenario: Path, test: str, fmu_dir: Path | None, cases: Se
             except SimulationError as exc:
                 res, failure = exc.result, str(exc)
         row = {"mode": c.mode, "h": c.h, "solver": c.solver, "substeps": c.substeps,
-               "algorithm": c.algorithm, "failure": failure}
+               "algorithm": c.algorithm, "failure": failure,
+               "ref_rejected_steps": refs[c.h].stats.get("rejected")}
         if failure is None:
             row.update(run_metrics(res, refs[c.h]))
         rows.append(row)
@@ -281,6 +294,57 @@ def closed_loop_study(scenario: Path, test: str, fmu_dir: Path | None, cases: Se
             progress(f"{c.mode:13s} h={c.h:.3g} {c.solver:6s} x{c.substeps} {c.algorithm:12s} "
                      f"error {err:.3g} m, {row.get('wall_time', math.nan):.2f} s")
     return rows
+
+
+#: closed-loop errors (m) at or below this are round-off, not a solver's
+#: truncation error: over TEST 3's 20 s, the monolithic dopri5 run (the same
+#: Dormand-Prince steps as the adaptive reference, which rejects none at these
+#: steps) differs from the reference by 0.7e-12 to 5.5e-12 m, growing as h shrinks
+ERROR_FLOOR = 1e-11
+
+
+def same_steps_as_reference(rs: Sequence[Mapping[str, Any]]) -> bool:
+    """Whether a monolithic series repeats its reference's steps: dopri5 with
+    one substep, and a reference that took exactly one Dormand-Prince step per
+    sample (rejected none), so that only round-off separates the two."""
+    return all(r["mode"] == "monolithic" and r["solver"] == "dopri5" and r["substeps"] == 1
+               and r.get("ref_rejected_steps") == 0 for r in rs)
+
+
+def closed_loop_orders(rows: Sequence[Mapping[str, Any]], floor: float = ERROR_FLOOR
+                       ) -> dict[str, dict[str, Any]]:
+    """Per closed-loop series (:func:`series_label`): the order of
+    ``max_t |r - r_ref|`` in ``h`` fitted on the errors above ``floor``
+    (``None`` with fewer than two), how many points that is, the range of the
+    errors and whether the series repeats the reference's steps."""
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        if r.get("failure") is None and r.get("ref_position_error_max") is not None:
+            groups.setdefault(series_label(r), []).append(r)
+    out = {}
+    for label, rs in groups.items():
+        h = [r["h"] for r in rs]
+        e = [r["ref_position_error_max"] for r in rs]
+        p = observed_order(h, e, floor)
+        out[label] = {"order": p if math.isfinite(p) else None, "points": len(rs),
+                      "above_floor": sum(x > floor for x in e), "error_min": min(e),
+                      "error_max": max(e), "same_steps_as_reference": same_steps_as_reference(rs)}
+    return out
+
+
+def describe_order(label: str, fit: Mapping[str, Any], floor: float) -> str:
+    """One line of the study's output for :func:`closed_loop_orders`."""
+    span = f"errors {fit['error_min']:.2g} to {fit['error_max']:.2g} m"
+    if fit["order"] is not None:
+        text = (f"{label}: order {fit['order']:.2f} "
+                f"({fit['above_floor']} of {fit['points']} points, {span})")
+    else:
+        text = (f"{label}: no order, {fit['above_floor']} of {fit['points']} points above "
+                f"the floor {floor:g} m ({span})")
+    if fit["same_steps_as_reference"]:
+        text += ("; the adaptive reference took one Dormand-Prince step per sample, the same "
+                 "steps as this run, so the difference is round-off")
+    return text
 
 
 # -- sliding accuracy vs Ts ------------------------------------------------
@@ -312,80 +376,159 @@ def _plt() -> Any:
     return plt
 
 
+#: the final-state error of the open-loop studies mixes the units of the state
+STATE_ERROR_LABEL = ("max$_i\\,|x_i(T) - x_{\\mathrm{ref},i}(T)|$\n"
+                     "($x = r$ (m), $q$ (1), $\\nu$ (m/s, rad/s))")
+_MARKERS = "osD^vP*X<>"
+#: line style and marker of a closed-loop series by coupling (or monolithic)
+_COUPLING_STYLE = {"jacobi": ("-", "o"), "gauss-seidel": ("--", "s"), "monolithic": (":", "^")}
+
+
+def _step_ticks(axis: Any, values: Iterable[float]) -> None:
+    """Label a log axis at the steps used (few of them) and never at minor
+    ticks, whose labels (3e-3, 4e-3, ...) run into each other."""
+    from matplotlib.ticker import NullFormatter
+
+    from .plots import sci_notation
+
+    vals = sorted(set(float(v) for v in values))
+    if 1 < len(vals) <= 8:
+        axis.set_ticks(vals, [sci_notation(v) if v < 1 else f"{v:g}" for v in vals])
+    axis.set_minor_formatter(NullFormatter())
+
+
+def _default_styles(labels: Iterable[str]) -> dict[str, dict[str, Any]]:
+    """A colour, a marker and a line style of its own for each label, the
+    markers shrinking from one label to the next (lines that coincide stay
+    visible)."""
+    return {k: {"color": f"C{i % 10}", "marker": _MARKERS[i % len(_MARKERS)],
+                "ls": ("-", "--", "-.", ":")[i % 4], "ms": max(3.0, 8.5 - 1.5 * i)}
+            for i, k in enumerate(labels)}
+
+
+def closed_loop_styles(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Styles of the closed-loop series (:func:`series_label`): the colour
+    says the plant solver and substeps, the line style and marker the
+    coupling (Jacobi, Gauss-Seidel, monolithic).  Markers shrink from one
+    solver to the next, so that series that coincide stay visible as rings."""
+    solvers = list(dict.fromkeys((r["solver"], r["substeps"]) for r in rows))
+    styles = {}
+    for r in rows:
+        k = solvers.index((r["solver"], r["substeps"]))
+        ls, marker = _COUPLING_STYLE["monolithic" if r["mode"] == "monolithic" else r["algorithm"]]
+        styles[series_label(r)] = {"color": f"C{k % 10}", "ls": ls, "marker": marker,
+                                   "ms": max(3.0, 9.0 - 1.5 * k)}
+    return styles
+
+
 def plot_orders(groups: Mapping[str, tuple[Sequence[float], Sequence[float]]], path: Path,
-                title: str, xlabel: str = "step h (s)", ylabel: str = "error") -> Path:
-    """Error vs step on log-log axes, one line per group, the fitted order
-    in the legend."""
+                title: str, xlabel: str = "step h (s)", ylabel: str = STATE_ERROR_LABEL,
+                floor: float = 0.0, styles: Mapping[str, Mapping[str, Any]] | None = None
+                ) -> Any:
+    """Error vs step on log-log axes, one line per group, the order fitted on
+    the errors above ``floor`` in the legend (outside the axes); points at or
+    below the floor are hollow and the floor is drawn.  Writes ``path`` and
+    returns the figure."""
+    from .plots import sci_notation
+
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    styles = styles or _default_styles(groups)
+    few = len(groups) <= 4  # a legend of a few lines fits below the axes, a long one beside
+    fig, ax = plt.subplots(figsize=(8.0, 5.2) if few else (11.0, 5.0), layout="constrained")
     for label, (h, e) in groups.items():
-        p = observed_order(h, e)
-        ax.loglog(h, e, "o-", label=f"{label}: order {p:.2f}")
+        h_a, e_a = np.asarray(h, float), np.asarray(e, float)
+        order = np.argsort(h_a)
+        h_a, e_a = h_a[order], e_a[order]
+        p = observed_order(h_a, e_a, floor)
+        above = int(np.sum(e_a > floor))
+        fit = (f"order {p:.2f}" if math.isfinite(p)
+               else f"no order ({above} of {len(e_a)} above floor)")
+        st = dict(styles[label])
+        low = e_a <= floor
+        ax.loglog(h_a, e_a, label=f"{label}: {fit}", markevery=list(np.flatnonzero(~low)), **st)
+        if low.any():
+            ax.loglog(h_a[low], e_a[low], ls="none", marker=st.get("marker", "o"),
+                      ms=st.get("ms", 6.0), mfc="white", mec=st["color"])
+    if floor > 0:
+        ax.axhline(floor, color="0.4", lw=1, ls="-.",
+                   label=f"round-off floor {sci_notation(floor)}: not fitted")
+    _step_ticks(ax.xaxis, [x for h, _ in groups.values() for x in h])
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
+    fig.legend(loc="outside lower center" if few else "outside right upper", ncol=2 if few else 1,
+               fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return path
+    return fig
 
 
-def _label(r: Mapping[str, Any]) -> str:
+def series_label(r: Mapping[str, Any]) -> str:
+    """``jacobi rk4 x1``, ``monolithic rk4 x1``: a closed-loop series."""
     if r["mode"] == "monolithic":
         return f"monolithic {r['solver']} x{r['substeps']}"
     return f"{r['algorithm']} {r['solver']} x{r['substeps']}"
 
 
-def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: str) -> Path:
+def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: str,
+                        floor: float = 0.0) -> Any:
     """Reference error against wall time and against the number of macro
-    steps, one line per (mode or algorithm, solver, substeps)."""
+    steps, one line per (mode or algorithm, solver, substeps), and the
+    round-off floor; writes ``path`` and returns the figure."""
+    from .plots import sci_notation
+
     plt = _plt()
-    fig, ax = plt.subplots(1, 2, figsize=(12, 4.8))
+    fig, ax = plt.subplots(1, 2, figsize=(13, 4.8), layout="constrained")
+    ok = [r for r in rows
+          if r.get("failure") is None and r.get("ref_position_error_max") is not None]
+    styles = closed_loop_styles(ok)
     groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in rows:
-        if r.get("failure") is None and r.get("ref_position_error_max") is not None:
-            groups.setdefault(_label(r), []).append(r)
+    for r in ok:
+        groups.setdefault(series_label(r), []).append(r)
     for label, rs in groups.items():
         rs = sorted(rs, key=lambda r: r["h"])
         err = [max(r["ref_position_error_max"], 1e-16) for r in rs]
-        style = "s--" if rs[0]["mode"] == "monolithic" else "o-"
-        ax[0].loglog([r["wall_time"] for r in rs], err, style, label=label)
-        ax[1].loglog([r["steps"] for r in rs], err, style, label=label)
+        ax[0].loglog([r["wall_time"] for r in rs], err, label=label, **styles[label])
+        ax[1].loglog([r["steps"] for r in rs], err, **styles[label])
     ax[0].set_xlabel("wall time (s)")
     ax[1].set_xlabel("macro steps")
+    _step_ticks(ax[1].xaxis, [r["steps"] for r in ok])
     for a in ax:
-        a.set_ylabel("max |r - r_ref| (m)")
+        if floor > 0:
+            a.axhline(floor, color="0.4", lw=1, ls="-.",
+                      label=f"round-off floor {sci_notation(floor)} m"
+                      if a is ax[0] else None)
+        a.set_ylabel("max$_t\\,|r - r_\\mathrm{ref}|$ (m)")
         a.grid(True, which="both", alpha=0.3)
-    ax[1].legend(fontsize=7, ncol=2)
     fig.suptitle(title)
-    fig.tight_layout()
+    fig.legend(loc="outside right upper", fontsize=8)
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return path
+    return fig
 
 
-def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
+def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TEST3") -> Any:
     """Steady ``sup |sigma|`` against ``Ts`` with the fitted slope and an
-    ``O(Ts^2)`` guide through the finest point."""
+    ``O(Ts^2)`` guide through the finest point; writes ``path`` and returns
+    the figure."""
     plt = _plt()
     ts = np.array([r["Ts"] for r in rows])
     s = np.array([r["sliding_accuracy_steady"] for r in rows])
     p = observed_order(ts, s)
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = plt.subplots(figsize=(6.5, 4.5), layout="constrained")
     ax.loglog(ts, s, "o-", label=f"measured: slope {p:.2f}")
     k = int(np.argmin(ts))
-    ax.loglog(ts, s[k] * (ts / ts[k]) ** 2, "k:", label="O(Ts^2)")
-    ax.set_xlabel("Ts (s)")
-    ax.set_ylabel("sup |sigma|, 10-20 s")
-    ax.set_title("2-SM sliding accuracy vs sampling period (TEST 3)")
+    ax.loglog(ts, s[k] * (ts / ts[k]) ** 2, "k:", label="$O(T_s^2)$ through the finest point")
+    _step_ticks(ax.xaxis, ts)
+    ax.set_xlabel("$T_s$ (s)")
+    ax.set_ylabel("sup max$_i|\\sigma_i|$, 10-20 s (m/s, rad/s)")
+    ax.set_title(f"2-SM sliding accuracy vs sampling period ({test}, monolithic)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
-    fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    return path
+    return fig
 
 
 # -- orders summary --------------------------------------------------------
@@ -452,10 +595,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="plant solvers of the closed-loop sweep (default euler,heun,rk4,dopri5)")
     p.add_argument("--substeps", type=lambda s: [int(x) for x in _names(s)], default=[1],
                    help="plant substeps of the closed-loop sweep, e.g. 1,4 (default 1)")
-    p.add_argument("--algorithms", type=_names, default=["jacobi", "gauss-seidel"])
+    p.add_argument("--algorithms", type=_names, default=["jacobi", "gauss-seidel"],
+                   help="co-simulation algorithms of the closed-loop sweep, comma-separated "
+                   "(default jacobi,gauss-seidel; empty: monolithic runs only)")
     p.add_argument("--no-monolithic", action="store_true",
                    help="closed loop: skip the monolithic runs of the sweep")
     p.add_argument("--t-end", type=float, default=20.0, help="closed-loop horizon (s), default 20")
+    p.add_argument("--error-floor", type=float, default=ERROR_FLOOR,
+                   help="closed loop: errors (m) at or below it are round-off and are left out "
+                   f"of the fitted orders (default {ERROR_FLOOR:g})")
     p.add_argument("--sliding-ts", type=_floats, default=[1e-3, 5e-4, 2e-4, 1e-4, 5e-5],
                    help="sampling periods of the sliding-accuracy study (s)")
     p.add_argument("--fmu-dir", type=Path, default=None,
@@ -521,21 +669,30 @@ def main(argv: Sequence[str] | None = None) -> int:
                     title=f"Closed-loop sweep of {args.scenario.name}",
                     note=f"Reference of each run: monolithic {args.test} at the same Ts with the "
                     f"adaptive Dormand-Prince 5(4) solver (rtol 1e-10, atol 1e-12); recorded "
-                    f"every {interval:g} s.")
+                    f"every {interval:g} s.  Errors at or below {args.error_floor:g} m are "
+                    f"round-off and are not fitted; ref_rejected_steps = 0 means the reference "
+                    f"took one Dormand-Prince step per sample, the steps of monolithic dopri5 x1.")
         plot_work_precision(rows, out / "work_precision.png",
-                            f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)")
+                            f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)",
+                            floor=args.error_floor)
         ok = [r for r in rows if r.get("failure") is None]
         g: dict[str, tuple[list[float], list[float]]] = {}
         for r in ok:
-            xs, ys = g.setdefault(_label(r), ([], []))
+            xs, ys = g.setdefault(series_label(r), ([], []))
             xs.append(r["h"])
             ys.append(r["ref_position_error_max"])
         plot_orders(g, out / "closed_loop_order.png", "Closed loop: error vs macro step",
-                    xlabel="macro step h = Ts (s)", ylabel="max |r - r_ref| (m)")
-        summary["closed_loop_orders"] = {k: observed_order(*v) for k, v in g.items()}
-        for k, v in summary["closed_loop_orders"].items():
-            print(f"closed loop {k}: observed order {v:.2f}")
-        report += [f"- closed-loop orders: {summary['closed_loop_orders']}"]
+                    xlabel="macro step h = Ts (s)", ylabel="max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
+                    floor=args.error_floor, styles=closed_loop_styles(ok))
+        fits = closed_loop_orders(rows, args.error_floor)
+        summary["closed_loop_orders"] = {k: v["order"] for k, v in fits.items()}
+        summary["closed_loop_fit"] = {"error_floor_m": args.error_floor, "series": fits}
+        print(f"closed loop: order of max |r - r_ref| in h, fitted on the errors above "
+              f"{args.error_floor:g} m (below it they are round-off):")
+        for k, v in fits.items():
+            print("  " + describe_order(k, v, args.error_floor))
+        report += [f"- closed-loop orders (errors above {args.error_floor:g} m): "
+                   f"{summary['closed_loop_orders']}"]
 
     if "sliding" in args.parts:
         rows = sliding_study(args.test, args.sliding_ts)
@@ -546,7 +703,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                              "att_peak_steady", "wall_time"],
                     title="2-SM sliding accuracy vs Ts (monolithic, dopri5)",
                     note=f"Fitted slope of sup|sigma| (10-20 s) vs Ts: {p:.2f} (theory: 2).")
-        plot_sliding(rows, out / "sliding_accuracy.png")
+        plot_sliding(rows, out / "sliding_accuracy.png", args.test)
         print(f"sliding accuracy: sup|sigma| ~ Ts^{p:.2f} (2-SM theory: Ts^2)")
         report += [f"- sliding accuracy slope: {p:.3f}"]
 
