@@ -10,22 +10,35 @@ dependencies of every output and the ``InitialUnknowns``, and a
 ``DefaultExperiment`` (0-20 s, step 2e-4 s, the paper's ``Ts``).  On Linux
 the status shim (``fmus/shim/status_shim.c``, compiled with ``gcc``) is put
 in front of pythonfmu's binary so that refused calls return ``fmi2Error``.
+
+Builders into one folder take turns on a lock there; each FMU is written to
+a file of its own, checked (:func:`fmu_problems`: the zip, unique members,
+the binaries, the model description, the hash of its sources recorded in
+``resources/``) and only then moved over the old one.
 """
 from __future__ import annotations
 
 import argparse
+import fcntl
+import hashlib
 import importlib
+import os
+import secrets
 import shutil
+import stat
 import subprocess
 import sys
 import tempfile
 import zipfile
+from collections import Counter
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Sequence
+from typing import Iterator, Sequence
 from xml.dom.minidom import parseString
 from xml.etree import ElementTree as ET
 
 import fmpy
+import pythonfmu
 from pythonfmu import FmuBuilder
 
 HERE = Path(__file__).resolve().parent
@@ -69,6 +82,13 @@ DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "20.0", "stepSize": "0.000
 SCHEMA_ORDER = ["CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
                 "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure"]
 REQUIREMENTS = "numpy>=1.26\nnumba>=0.59  # optional: the kernels also run uncompiled\n"
+
+#: the member of every FMU that records its :func:`sources_digests` entry
+SOURCES_MEMBER = "resources/auv2sm-sources.sha256"
+#: builders into one folder take turns on this file's lock
+LOCK_NAME = ".build.lock"
+#: an FMU being written is ``<out>/.building-<name>-<pid>-<random>.fmu``
+PART_PREFIX = ".building-"
 
 
 def slave_instance(module: str):
@@ -148,21 +168,119 @@ def compile_shim(dest: Path) -> None:
         raise SystemExit(f"fmus.build: compiling the status shim failed:\n{exc.stderr}") from None
 
 
-def rewrite_fmu(fmu: Path, slave, shim: Path | None) -> None:
-    """Replace the model description (and, with ``shim``, the Linux binary) in ``fmu``."""
+def rewrite_fmu(fmu: Path, slave, shim: Path | None, digest: str | None = None) -> None:
+    """Replace the model description (and, with ``shim``, the Linux binary) in
+    ``fmu``, and record ``digest`` (:func:`sources_digests`) in it."""
     ident = slave.modelName
     linux = f"binaries/linux64/{ident}.so"
-    tmp = fmu.with_suffix(".tmp")
-    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
-        for item in src.infolist():
-            data = src.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                data = complete_model_description(data, slave)
-            elif item.filename == linux and shim is not None:
-                dst.writestr(f"binaries/linux64/{ident}.pythonfmu.so", data)
-                data = shim.read_bytes()
-            dst.writestr(item.filename, data)
-    tmp.replace(fmu)
+    tmp = part_path(fmu.parent, ident)
+    try:
+        with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "x", zipfile.ZIP_DEFLATED) as dst:
+            for item in src.infolist():
+                data = src.read(item.filename)
+                if item.filename == "modelDescription.xml":
+                    data = complete_model_description(data, slave)
+                elif item.filename == linux and shim is not None:
+                    dst.writestr(f"binaries/linux64/{ident}.pythonfmu.so", data)
+                    data = shim.read_bytes()
+                dst.writestr(item.filename, data)
+            if digest is not None:
+                dst.writestr(SOURCES_MEMBER, digest + "\n")
+        tmp.replace(fmu)
+    finally:
+        tmp.unlink(missing_ok=True)
+
+
+def part_path(folder: Path, name: str) -> Path:
+    """A fresh name in ``folder`` for an FMU ``name`` being written."""
+    return folder / f"{PART_PREFIX}{name}-{os.getpid()}-{secrets.token_hex(6)}.fmu"
+
+
+def _hash_files(h, files: Sequence[Path]) -> None:
+    for f in files:
+        for part in (f.relative_to(ROOT).as_posix().encode(), f.read_bytes()):
+            h.update(len(part).to_bytes(8, "little") + part)
+
+
+def sources_digests(names: Sequence[str] = tuple(FMUS)) -> dict[str, str]:
+    """SHA-256 of what each FMU of ``names`` is made of: the files it bundles
+    (``plant/``, ``controller/``, the slave support, its slave module), this
+    build script and the shim's source, pythonfmu's version and the
+    requirements; an FMU recording another digest is out of date."""
+    common = sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).rglob("*")
+                    if f.is_file() and "__pycache__" not in f.parts)
+    common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "build.py")]
+    common.append(HERE / "shim" / "status_shim.c")
+    h = hashlib.sha256(
+        f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}".encode())
+    _hash_files(h, common)
+    digests = {}
+    for name in names:
+        own = h.copy()
+        _hash_files(own, [HERE / f"{FMUS[name]}.py"])
+        digests[name] = own.hexdigest()
+    return digests
+
+
+def expected_binaries(name: str) -> list[str]:
+    """The binaries a build of ``name`` on this platform puts in the FMU
+    (on Linux the shim as ``<id>.so`` in front of pythonfmu's ``<id>.pythonfmu.so``)."""
+    if sys.platform.startswith("linux"):
+        return [f"binaries/linux64/{name}.so", f"binaries/linux64/{name}.pythonfmu.so"]
+    return []
+
+
+def fmu_problems(fmu: Path, name: str, digest: str | None = None) -> list[str]:
+    """What is wrong with ``fmu`` as the built FMU ``name`` ([] if nothing):
+    not a regular file, not a zip, a member twice, a bad CRC, a missing
+    binary, a model description that does not parse or names another model,
+    or (given ``digest``) built from other sources."""
+    try:
+        st = os.stat(fmu)
+    except FileNotFoundError:
+        return ["missing"]
+    if not stat.S_ISREG(st.st_mode):
+        return ["not a regular file"]
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            names = zf.namelist()
+            twice = sorted(n for n, k in Counter(names).items() if k > 1)
+            if twice:
+                return [f"member {n!r} occurs twice" for n in twice]
+            bad = zf.testzip()
+            if bad is not None:
+                return [f"member {bad!r} fails its CRC check"]
+            problems = [f"member {m!r} is missing"
+                        for m in ["modelDescription.xml", *expected_binaries(name)]
+                        if m not in names]
+            if SOURCES_MEMBER not in names:
+                problems.append(f"no record of the sources it was built from ({SOURCES_MEMBER})")
+            if problems:
+                return problems
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+            cs = root.find("CoSimulation")
+            ident = cs.get("modelIdentifier") if cs is not None else None
+            if ident != name:
+                return [f"its model description is of {ident!r}, not of {name!r}"]
+            if digest is not None and zf.read(SOURCES_MEMBER).decode().strip() != digest:
+                return ["built from other sources than the current ones"]
+    except (zipfile.BadZipFile, ET.ParseError, OSError, EOFError, ValueError) as exc:
+        return [f"unreadable ({type(exc).__name__}: {exc})"]
+    return []
+
+
+@contextmanager
+def build_lock(out: Path) -> Iterator[None]:
+    """Hold the lock of the build folder ``out`` (waiting for another builder)."""
+    lock = out / LOCK_NAME
+    with open(lock, "a") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            print(f"fmus.build: waiting for the build in progress in {out} (lock {lock})...",
+                  file=sys.stderr, flush=True)
+            fcntl.flock(fh, fcntl.LOCK_EX)
+        yield
 
 
 def stage_support(tmp: Path) -> list[Path]:
@@ -177,11 +295,28 @@ def stage_support(tmp: Path) -> list[Path]:
     return [ROOT / "plant", ROOT / "controller", support, req]
 
 
-def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS)) -> list[Path]:
-    """Build the FMUs ``names`` into ``out``; returns their paths."""
+def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS),
+          force: bool = False) -> list[Path]:
+    """Build the FMUs ``names`` into ``out``; returns their paths.
+
+    Builders into one folder take turns (a lock in ``out``); an FMU that
+    passes :func:`fmu_problems` with the current :func:`sources_digests` is
+    kept unless ``force``.  Each FMU is written to a file of its own and
+    checked before it replaces the old one in one step, so a reader sees
+    either the old FMU or the new one, whole."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    built = []
+    with build_lock(out):
+        for part in out.glob(f"{PART_PREFIX}*"):  # left by a builder that was killed
+            part.unlink(missing_ok=True)
+        digests = sources_digests(names)
+        todo = [n for n in names if force or fmu_problems(out / f"{n}.fmu", n, digests[n])]
+        if todo:
+            _build_into(out, todo, digests)
+    return [out / f"{name}.fmu" for name in names]
+
+
+def _build_into(out: Path, names: Sequence[str], digests: dict[str, str]) -> None:
     with tempfile.TemporaryDirectory(prefix="auv2sm_build_") as tmpdir:
         tmp = Path(tmpdir)
         project = stage_support(tmp)
@@ -191,12 +326,19 @@ def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS)) -> list[P
             compile_shim(shim)
         for name in names:
             module = FMUS[name]
-            fmu = FmuBuilder.build_FMU(
-                HERE / f"{module}.py", dest=out, project_files=project,
-                canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-            rewrite_fmu(Path(fmu), slave_instance(module), shim)
-            built.append(Path(fmu))
-    return built
+            part = part_path(out, name)
+            try:
+                FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
+                                     canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+                rewrite_fmu(part, slave_instance(module), shim, digests[name])
+                problems = fmu_problems(part, name, digests[name])
+                if problems:
+                    raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "
+                                     f"({'; '.join(problems)}); {out / (name + '.fmu')} was "
+                                     f"left as it was")
+                os.replace(part, out / f"{name}.fmu")
+            finally:
+                part.unlink(missing_ok=True)
 
 
 def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
@@ -210,6 +352,9 @@ def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
                         help=f"output folder (default: {DEFAULT_OUT.relative_to(ROOT)})")
     parser.add_argument("--only", nargs="+", choices=list(FMUS), default=list(FMUS),
                         metavar="NAME", help=f"build only these ({', '.join(FMUS)})")
+    parser.add_argument("--force", action="store_true",
+                        help="rebuild even the FMUs that are whole and built from the current "
+                             "sources (by default those are kept)")
     return parser
 
 
@@ -218,7 +363,7 @@ def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim build-fmus") 
     from fmpy.validation import validate_fmu
 
     failed = 0
-    for fmu in build(args.out, args.only):
+    for fmu in build(args.out, args.only, force=args.force):
         problems = validate_fmu(str(fmu))
         failed += bool(problems)
         print(f"{fmu}: {'valid' if not problems else 'INVALID'}")

@@ -12,18 +12,25 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import os
+import re
 import shutil
+import stat
 import tempfile
+import threading
+import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+import fmpy
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 
 from ..errors import CosimError
 from . import status as fmi_status
+from .archive import ArchiveError, extract_checked, member_names, regular_file
 from .status import OK, WARNING
 
 
@@ -89,14 +96,113 @@ class RealBuffer:
 _EXTRACTED: dict[tuple[str, int, int], Path] = {}
 
 
-def extracted(path: Path) -> Path:
-    """The folder this process extracted the FMU at ``path`` to (made once)."""
-    st = path.stat()
+#: an extraction folder is ``<temporary folder>/auv2sm-fmu-<pid>-<FMU>-<random>``
+#: (``.part`` while it is written): the owner's pid in the name lets a later
+#: process remove the folders of a run that was killed before its atexit
+EXTRACT_PREFIX = "auv2sm-fmu-"
+#: a dead owner's folder is removed only once it is this old (seconds): the
+#: pid test cannot see a process of another pid namespace (a container
+#: sharing the temporary folder), and the age spares one it is writing now
+STALE_AFTER_S = 10.0
+#: temporary folders already swept for stale extractions by this process
+_SWEPT: set[str] = set()
+#: two threads loading one FMU share one folder (a second one would be lost
+#: to the cleanup at exit)
+_EXTRACT_LOCK = threading.Lock()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    except (OverflowError, ValueError):  # not a pid this system can have
+        return False
+    return True
+
+
+def remove_stale_extractions(tmp: Path) -> list[Path]:
+    """Remove the extraction folders in ``tmp`` whose owner process is gone
+    and that are older than :data:`STALE_AFTER_S`; returns them."""
+    removed = []
+    now = time.time()
+    for entry in tmp.glob(EXTRACT_PREFIX + "*"):
+        m = re.match(re.escape(EXTRACT_PREFIX) + r"(\d+)-", entry.name)
+        if m is None or int(m.group(1)) == os.getpid() or _alive(int(m.group(1))):
+            continue
+        try:
+            st = entry.lstat()
+        except OSError:
+            continue
+        if stat.S_ISDIR(st.st_mode) and now - st.st_mtime >= STALE_AFTER_S:
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+    return removed
+
+
+def _extract(path: Path) -> Path:
+    """A fresh folder holding the FMU at ``path``; it appears under its final
+    name only once whole, and a failed extraction leaves nothing behind."""
+    tmp = Path(tempfile.gettempdir())
+    if str(tmp) not in _SWEPT:
+        _SWEPT.add(str(tmp))
+        remove_stale_extractions(tmp)
+    stem = re.sub(r"[^A-Za-z0-9_.]", "_", path.stem)[:40]
+    work = Path(tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-{stem}-", suffix=".part",
+                                 dir=tmp))
+    try:
+        extract_checked(path, work, "FMU")
+        folder = work.with_name(work.name.removesuffix(".part"))
+        os.rename(work, folder)
+    except BaseException:
+        shutil.rmtree(work, ignore_errors=True)
+        raise
+    return folder
+
+
+def _no_binary(path: Path, names: Sequence[str], binaries: Sequence[str]) -> ComponentError:
+    here = binaries[0].split("/")[1]
+    found: dict[str, list[str]] = {}
+    for n in names:
+        parts = n.split("/")
+        if len(parts) >= 3 and parts[0] == "binaries" and parts[-1]:
+            found.setdefault(parts[1], []).append(parts[-1])
+    has = ", ".join(f"{p} ({', '.join(f)})" if p == here else p for p, f in sorted(found.items()))
+    sources = any(n.startswith("sources/") for n in names)
+    remedy = (f"it ships its C sources (sources/): compile them for {here} first"
+              if sources else f"ask its supplier for a {here} build")
+    return ComponentError(
+        f"{path}: the FMU has no binary for this platform ({' or '.join(binaries)}); "
+        f"{'it has binaries for ' + has if has else 'it has no binaries at all'}: {remedy}")
+
+
+def extracted(path: Path, binaries: Sequence[str] = (), component: str | None = None) -> Path:
+    """The folder this process extracted the FMU at ``path`` to (made once,
+    after the checks of :mod:`.archive`).  ``binaries``: the members of
+    which one must exist, this platform's shared library for the interfaces
+    the caller may run; an FMU without one is refused before extraction.
+    ``component`` names the component in the messages."""
+    try:
+        with _EXTRACT_LOCK:
+            return _extracted(path, binaries)
+    except (ArchiveError, ComponentError) as exc:
+        raise ComponentError(f"component {component}: {exc}" if component else str(exc)) from None
+
+
+def _extracted(path: Path, binaries: Sequence[str]) -> Path:
+    st = regular_file(path, "FMU")
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
     folder = _EXTRACTED.get(key)
     if folder is None or not folder.is_dir():
-        folder = Path(extract(str(path), tempfile.mkdtemp(prefix=f"fmu-{path.stem}-")))
+        names = member_names(path, "FMU")
+        if binaries and not set(binaries) & set(names):
+            raise _no_binary(path, names, binaries)
+        folder = _extract(path)
         _EXTRACTED[key] = folder
+    elif binaries and not any((folder / b).is_file() for b in binaries):
+        raise _no_binary(path, member_names(path, "FMU"), binaries)
     return folder
 
 
@@ -107,9 +213,13 @@ def _remove_extracted() -> None:
 
 
 def model_description(name: str, path: Path) -> Any:
-    """fmpy's model description of the FMU at ``path`` (component ``name``)."""
-    if not path.exists():
-        raise ComponentError(f"component {name}: FMU file {path} does not exist")
+    """fmpy's model description of the FMU at ``path`` (component ``name``),
+    read once the file was found a regular file and a zip whose members pass
+    the checks of :mod:`.archive`."""
+    try:
+        member_names(path, "FMU")
+    except ArchiveError as exc:
+        raise ComponentError(f"component {name}: {exc}") from None
     try:
         return read_model_description(str(path), validate=False)
     except Exception as exc:  # a broken archive or XML surfaces as many types
@@ -126,7 +236,8 @@ class Component:
         self.name = name
         self.path = Path(path)
         self.md = md if md is not None else model_description(name, self.path)
-        self.unzip_dir = Path(unzip_dir) if unzip_dir else extracted(self.path)
+        self.unzip_dir = (Path(unzip_dir) if unzip_dir
+                          else extracted(self.path, self.binaries(), name))
         self.fmi_version = self.md.fmiVersion
         self.variables: dict[str, Variable] = {}
         for v in self.md.modelVariables:
@@ -138,6 +249,20 @@ class Component:
         self.log: deque[str] = deque(maxlen=200)
         self.time = 0.0
         self.fmu: Any = None
+
+    #: the interface a subclass runs (``"coSimulation"`` or ``"modelExchange"``);
+    #: None accepts a binary of any interface the FMU declares
+    INTERFACE: str | None = None
+
+    def binaries(self) -> list[str]:
+        """The archive members one of which the FMU needs to run here: this
+        platform's shared library of each interface this class may run."""
+        platform = fmpy.platform_tuple if self.md.fmiVersion.startswith("3") else fmpy.platform
+        kinds = (self.INTERFACE,) if self.INTERFACE else ("coSimulation", "modelExchange")
+        idents = [getattr(self.md, k).modelIdentifier for k in kinds
+                  if getattr(self.md, k, None) is not None]
+        ext = fmpy.sharedLibraryExtension
+        return [f"binaries/{platform}/{i}{ext}" for i in dict.fromkeys(idents)]
 
     # -- model structure ------------------------------------------------------
 

@@ -99,6 +99,8 @@ class _FMI2Mixin:
 class FMI2CoSimulation(_FMI2Mixin, Component):
     """An FMI 2.0 co-simulation FMU."""
 
+    INTERFACE = "coSimulation"
+
     def instantiate(self, logging: bool = True) -> None:
         from fmpy.fmi2 import FMU2Slave
 
@@ -133,6 +135,8 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
     integrators (fixed step, ``substeps`` per communication step) with its
     inputs held over the step.  Time and state events are not handled: an FMU
     with event indicators is refused."""
+
+    INTERFACE = "modelExchange"
 
     #: the FMI functions the integrator calls, for messages
     GET_DERIVATIVES = "fmi2GetDerivatives"

@@ -44,6 +44,8 @@ class _FMI3Mixin:
 class FMI3CoSimulation(_FMI3Mixin, Component):
     """An FMI 3.0 co-simulation FMU (no event mode, no early return)."""
 
+    INTERFACE = "coSimulation"
+
     def instantiate(self, logging: bool = True) -> None:
         from fmpy.fmi3 import FMU3Slave
 

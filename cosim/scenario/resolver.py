@@ -27,19 +27,47 @@ def project_fmu_dir() -> Path:
     return Path(env) if env else _ROOT / "build" / "fmus"
 
 
-def ensure_project_fmus(out_dir: Path | None = None) -> Path:
-    """Build the project's FMUs if any is missing or older than the code it
-    bundles; returns their folder."""
-    d = out_dir or project_fmu_dir()
-    fmus = [d / f"{n}.fmu" for n in PROJECT_FMUS]
-    sources = [f for pkg in ("plant", "controller", "fmus") for f in (_ROOT / pkg).glob("*.py")]
-    newest = max((f.stat().st_mtime for f in sources), default=0.0)
-    if not all(f.exists() and f.stat().st_mtime >= newest for f in fmus):
-        from fmus.build import build
+#: FMUs found whole and built from the sources of the digest, by
+#: (path, inode, size, mtime): a scenario resolves each name, and a rebuilt
+#: FMU is a new file
+_VERIFIED: dict[tuple[str, int, int, int], str] = {}
 
-        print(f"building the project's FMUs into {d} (first use, or their sources changed)...",
+
+def _stat_key(f: Path) -> tuple[str, int, int, int] | None:
+    try:
+        st = f.stat()
+    except OSError:
+        return None
+    return (str(f), st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def ensure_project_fmus(out_dir: Path | None = None) -> Path:
+    """Build the project's FMUs that are missing, broken (a zip that does not
+    open, a member twice, a bad CRC, a binary missing) or built from other
+    sources than the current ones (the hash each FMU records); returns their
+    folder.  Concurrent callers take turns on the build folder's lock, and
+    the later ones find the FMUs built."""
+    from fmus.build import build, fmu_problems, sources_digests
+
+    d = Path(out_dir or project_fmu_dir())
+    stale: dict[str, str] = {}
+    for name, digest in sources_digests(PROJECT_FMUS).items():
+        f = d / f"{name}.fmu"
+        key = _stat_key(f)
+        if key is not None and _VERIFIED.get(key) == digest:
+            continue
+        problems = fmu_problems(f, name, digest)
+        if problems:
+            stale[name] = problems[0]
+        elif key is not None:
+            _VERIFIED[key] = digest
+    if stale:
+        reasons = set(stale.values())
+        why = ("first use" if reasons == {"missing"} else reasons.pop() if len(reasons) == 1
+               else "; ".join(f"{n}.fmu: {p}" for n, p in stale.items()))
+        print(f"building the project's FMUs {', '.join(stale)} into {d} ({why})...",
               file=sys.stderr, flush=True)
-        build(d)
+        build(d, list(stale))
     return d
 
 
