@@ -8,9 +8,9 @@ from .gauss_seidel import GaussSeidel
 from .jacobi import Jacobi
 from .manipulators import TimedEvents
 from .observers import CallCounter, CallTimer, Observer, Progress
-from .recorder import Recorder, RecordingObserver
-from .result import CosimResult, SimulationError
+from .recorder import Recorder, RecordingError, RecordingObserver
+from .result import CosimResult, Interrupted, SimulationError
 
 __all__ = ["Algorithm", "ALGORITHMS", "Execution", "GaussSeidel", "Jacobi", "TimedEvents",
            "CallCounter", "CallTimer", "Observer", "Progress", "Recorder", "RecordingObserver",
-           "CosimResult", "SimulationError"]
+           "CosimResult", "Interrupted", "RecordingError", "SimulationError"]

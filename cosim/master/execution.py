@@ -6,9 +6,10 @@ events that are due (manipulators), lets the algorithm step the system
 (``jacobi.py``, ``gauss_seidel.py``), advances time, checks that every
 exchanged signal is finite, and tells the observers (recording, progress,
 call counting).  Faults (an FMU error, discard or fatal status, a
-non-finite exchanged signal, Ctrl-C) stop the run with a message naming the
-component, the signal and the time; what was recorded up to then is kept
-and written.
+non-finite exchanged signal, a result file that cannot be written) and
+signals (Ctrl-C, SIGTERM, SIGHUP) stop the run with a message naming the
+component, the signal or the file, and the time; what was recorded up to
+then is kept and written.
 """
 from __future__ import annotations
 
@@ -33,12 +34,18 @@ from .gauss_seidel import GaussSeidel
 from .jacobi import Jacobi
 from .manipulators import TimedEvents
 from .observers import Observer, Progress
-from .recorder import RecordingObserver, recorded_signals
-from .result import CosimResult, SimulationError
+from .recorder import RecordingError, RecordingObserver, recorded_signals
+from .result import CosimResult, Interrupted, SimulationError
 from .slot import Slot, index
 
 #: ``experiment.algorithm`` -> the algorithm's class
 ALGORITHMS: dict[str, type[Algorithm]] = {"jacobi": Jacobi, "gauss-seidel": GaussSeidel}
+
+#: signals that stop a run at the next step with its results written: Ctrl-C,
+#: and what ``timeout``, batch schedulers, container stops and a closed
+#: terminal send
+STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
+                     if hasattr(signal, n))
 
 
 class Execution:
@@ -232,13 +239,14 @@ class Execution:
         if st.progress and not any(isinstance(ob, Progress) for ob in observers):
             observers.append(Progress())
         failure: str | None = None
+        stopped_by: int | None = None
         self._k = 0
         started: list[Observer] = []
         loop0 = None
         wall0 = time.perf_counter()
         # a non-finite signal is reported by name (_check_finite), not warned about
         saved_err = np.seterr(invalid="ignore", over="ignore")
-        saved_sigint = self._catch_interrupts()
+        saved_handlers = self._catch_interrupts()
         try:
             wrap = self._wrapper()
             try:
@@ -256,34 +264,45 @@ class Execution:
                 started.append(ob)
             loop0 = time.perf_counter()
             self._loop(algorithm, events, observers, wrap, t0, h, n)
-        except ComponentError as exc:
+            if self.interrupted:  # arrived during the last step
+                raise KeyboardInterrupt
+        except (ComponentError, RecordingError) as exc:
             failure = str(exc)
         except KeyboardInterrupt:
-            failure = f"interrupted at t = {t0 + self._k * h:.9g} s"
+            stopped_by = self.interrupted or signal.SIGINT
+            t = f"t = {t0 + self._k * h:.9g} s"
+            failure = (f"interrupted at {t}" if stopped_by == signal.SIGINT else
+                       f"terminated by {signal.Signals(stopped_by).name} at {t}")
         finally:
             k = self._k
             np.seterr(**saved_err)
-            if saved_sigint is not None:
-                signal.signal(signal.SIGINT, saved_sigint)
             end = time.perf_counter()
             wall = end - wall0
             loop = end - loop0 if loop0 is not None else 0.0
-            for s in self.slots.values():
-                s.comp.terminate()
-            for ob in started[1:]:
-                ob.ended(self, k, failure)
-            data = self.recording.close({**self.metadata, "failure": failure,
-                                         "steps_completed": k})
-            self.close()
+            try:
+                for s in self.slots.values():
+                    s.comp.terminate()
+                for ob in started[1:]:
+                    ob.ended(self, k, failure)
+                data = self.recording.close({**self.metadata, "failure": failure,
+                                             "steps_completed": k})
+            finally:
+                for sig, handler in saved_handlers.items():
+                    signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+                self.close()
         rec = self.recording.recorder
+        if rec.close_failures:
+            failure = "; ".join(([failure] if failure else []) + rec.close_failures)
         res = CosimResult(
             names=rec.names, units=rec.units, data=data, wall_time=wall,
             stats={"steps": k, "algorithm": st.algorithm, "step": h, "loop_s": loop,
                    "initialization_s": wall - loop,
                    "feedthrough_order": [s.name for s in self.ft_order]},
             failure=failure, metadata=self.metadata,
-            paths={"csv": rec.csv_path, "npz": rec.npz_path} if rec.csv_path else {},
+            paths=rec.paths,
         )
+        if stopped_by is not None:
+            raise Interrupted(failure, res, stopped_by)
         if failure is not None:
             raise SimulationError(failure, res)
         return res
@@ -315,22 +334,29 @@ class Execution:
             for cb in done:
                 cb(k + 1, t1)
 
-    def _catch_interrupts(self) -> Any:
-        """Turn Ctrl-C into a flag the loop checks between steps.
+    def _catch_interrupts(self) -> dict[int, Any]:
+        """Turn Ctrl-C, SIGTERM and SIGHUP into a flag (the signal's number)
+        the loop checks between steps.
 
         Raised where it arrives, the KeyboardInterrupt would often land
         inside a Python FMU's own code (pythonfmu FMUs run in this
-        interpreter), which reports it as a fatal error of that FMU.  Returns
-        the previous handler (None off the main thread, where signals cannot
-        be caught)."""
-        self.interrupted = False
+        interpreter), which reports it as a fatal error of that FMU; the
+        default SIGTERM and SIGHUP end the process at once, without the
+        results and without removing the extracted FMUs.  The handlers stay
+        until the results are written, so that a signal cannot cut the
+        ``.npz``; one that comes after the last step leaves the run as it
+        ended.  A signal the caller ignores (``nohup``, a background job)
+        stays ignored.  Returns the previous handlers (none
+        off the main thread, where signals cannot be caught)."""
+        self.interrupted = 0
         if threading.current_thread() is not threading.main_thread():
-            return None
+            return {}
 
-        def on_sigint(signum: int, frame: Any) -> None:
-            self.interrupted = True
+        def on_signal(signum: int, frame: Any) -> None:
+            self.interrupted = signum
 
-        return signal.signal(signal.SIGINT, on_sigint)
+        return {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS
+                if signal.getsignal(sig) is not signal.SIG_IGN}
 
     def close(self) -> None:
         for c in getattr(self, "comps", {}).values():

@@ -9,10 +9,11 @@ parameter may still change).
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
+from ..fmi import Component
 from ..system.settings import Event, Settings
-from ..system.structure import Connection, SystemStructureError
+from ..system.structure import Connection, SystemStructureError, VALUE_TYPES, got
 from .slot import Slot
 
 
@@ -27,8 +28,9 @@ class TimedEvents:
         self.slots = slots
         self.h = settings.step
         events = sorted(events, key=lambda e: e.time)
+        comps = {n: s.comp for n, s in slots.items()}
         for ev in events:
-            _check(ev, slots, connections, settings)
+            check_event(ev, comps, connections, settings)
         for ev in events:
             var = slots[ev.component].comp.variables[ev.variable]
             if var.causality == "parameter" and ev.time <= settings.start:
@@ -69,35 +71,52 @@ class TimedEvents:
         return inputs, feedthrough
 
 
-def _check(ev: Event, slots: dict[str, Slot], connections: Sequence[Connection],
-           st: Settings) -> None:
-    if ev.component not in slots:
-        raise SystemStructureError(
-            f"event {ev.text or ev.variable}: no component {ev.component!r} "
-            f"(components: {', '.join(slots)})")
-    comp = slots[ev.component].comp
+def _label(ev: Event) -> str:
+    """``event events[2] add plant.tau[1] at t = 12 s``: an event in messages."""
+    what = ev.text or f"{ev.action} {ev.component}.{ev.variable}"
+    return f"event {what} at t = {ev.time:.9g} s"
+
+
+def check_event(ev: Event, comps: Mapping[str, Component], connections: Sequence[Connection],
+                st: Settings) -> None:
+    """What the event does must be possible: a variable of a component that
+    can be changed from outside, a value of its type, at a time the run
+    reaches.  (Also for a writer of the scenario, such as the SSP export.)"""
+    key = ("events", ev.index) if ev.index is not None else None
+
+    def bad(message: str) -> SystemStructureError:
+        return SystemStructureError(f"{_label(ev)}: {message}", key)
+
+    if ev.component not in comps:
+        raise bad(f"no component {ev.component!r} (components: {', '.join(comps)})")
+    comp = comps[ev.component]
     var = comp.variables.get(ev.variable)
     if var is None:
-        raise SystemStructureError(f"event at t = {ev.time}: "
-                                   + comp.unknown_variable_message(ev.variable))
-    if ev.action == "add" and var.causality != "input":
-        raise SystemStructureError(
-            f"event at t = {ev.time}: add applies to inputs, {ev.component}."
-            f"{ev.variable} is a {var.causality}")
+        raise bad(comp.unknown_variable_message(ev.variable))
+    target = f"{ev.component}.{ev.variable}"
     if ev.action not in ("set", "add"):
-        raise SystemStructureError(f"event at t = {ev.time}: action {ev.action!r} is "
-                                   f"unknown (set or add)")
+        raise bad(f"action {ev.action!r} is unknown (set or add)")
+    if ev.action == "add" and var.causality != "input":
+        raise bad(f"add applies to inputs, {target} is a {var.causality}")
     if var.causality not in ("input", "parameter"):
-        raise SystemStructureError(
-            f"event at t = {ev.time}: {ev.component}.{ev.variable} is a {var.causality}; "
-            f"only parameters and inputs can be changed")
+        raise bad(f"{target} is a {var.causality}; only parameters and inputs can be changed")
     if var.causality == "parameter" and ev.time > st.start and var.variability != "tunable":
-        raise SystemStructureError(
-            f"event at t = {ev.time}: {ev.component}.{ev.variable} is a "
-            f"{var.variability} parameter, which the FMU accepts only before "
-            f"initialization (an event at t = {st.start} sets it there)")
+        raise bad(f"{target} is a {var.variability} parameter, which the FMU accepts only "
+                  f"before initialization (an event at t = {st.start} sets it there)")
     if ev.action == "add" and not any(
             c.dst == ev.component and c.dst_var == ev.variable for c in connections):
-        raise SystemStructureError(
-            f"event at t = {ev.time}: add biases a connected input, and "
-            f"{ev.component}.{ev.variable} is not connected; use set")
+        raise bad(f"add biases a connected input, and {target} is not connected; use set")
+    if var.causality == "input" and var.type != "Real":
+        raise bad(f"{target} is a {var.type} input; events set Real inputs only")
+    test, what = VALUE_TYPES.get(var.type, (lambda v: True, ""))
+    if not test(ev.value):
+        raise bad(f"{target} is {var.type}: give {what}, {got(ev.value)}")
+    last = st.start + (st.n_steps - 1) * st.step  # where the last macro step starts
+    tol = 1e-9 * st.step
+    if ev.time < st.start - tol:
+        raise bad(f"the time is before the start ({st.start:.9g} s); an event at the start "
+                  f"time acts from the first step (a parameter is set before initialization)")
+    if ev.time > last + tol:
+        raise bad(f"the run never gets there: an event acts at the first macro step that "
+                  f"starts at or after its time, and the last starts at {last:.9g} s "
+                  f"(stop = {st.stop:.9g} s); move it before, or run longer")

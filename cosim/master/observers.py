@@ -35,7 +35,10 @@ class Observer:
 
 
 class Progress(Observer):
-    """A one-line progress bar on stderr, refreshed at every percent."""
+    """A one-line progress bar on stderr, refreshed at every percent.
+
+    A stream that stops taking writes (the terminal was closed: EIO, a
+    closed pipe) ends the bar, not the run."""
 
     def __init__(self, stream: Any = None) -> None:
         self.stream = stream or sys.stderr
@@ -46,19 +49,25 @@ class Progress(Observer):
         self.t0 = time.perf_counter()
 
     def step_complete(self, k: int, t: float) -> None:
-        if k % self.every:
+        if k % self.every or self.stream is None:
             return
         frac = k / self.n
         el = time.perf_counter() - self.t0
         eta = el / frac - el if frac > 0 else 0.0
         bar = "#" * int(30 * frac)
-        self.stream.write(f"\r[{bar:<30}] {100 * frac:5.1f}%  {el:6.1f} s elapsed, "
-                          f"{eta:6.1f} s left")
-        self.stream.flush()
+        self._write(f"\r[{bar:<30}] {100 * frac:5.1f}%  {el:6.1f} s elapsed, "
+                    f"{eta:6.1f} s left")
 
     def ended(self, ex: Execution, steps: int, failure: str | None) -> None:
-        self.stream.write("\n")
-        self.stream.flush()
+        if self.stream is not None:
+            self._write("\n")
+
+    def _write(self, text: str) -> None:
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except (OSError, ValueError):  # ValueError: the stream was closed
+            self.stream = None
 
 
 class CallCounter(Observer):

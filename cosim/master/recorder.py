@@ -3,22 +3,76 @@
 Rows are kept in chunks, so memory grows with the number of recorded points
 (never with the number of steps); rows are appended to the CSV file as each
 chunk fills and at least every second, so a crash or Ctrl-C keeps what was
-computed.  ``close()``
-writes the binary result (``.npz`` with names, units and metadata) from
-everything recorded.
+computed.  ``close()`` writes the binary result (``.npz`` with names, units
+and metadata) from everything recorded.
+
+An output folder has one writer at a time: the recorder holds an exclusive
+lock on ``<folder>/.lock`` (holding its pid) from opening the folder to
+``close()``, and a second run on the folder is refused by name.  The OS
+drops the lock of a process that dies, so a killed run never blocks the
+next.  Under the lock, opening clears the earlier run's results (its
+``.npz`` and the plots written after its CSV), so the folder never mixes two
+runs.  The CSV is written in place, not to a temporary moved at the end,
+because a run that is killed must still leave its rows under the CSV's own
+name; the ``.npz`` is written to ``<stem>.npz.part`` and moved into place, so
+it is whole or absent.
+
+A write that fails (a full disk, an I/O error, no permission) stops the CSV
+at its last whole row and raises :class:`RecordingError` naming the file and
+the time; the rows stay in memory and ``close()`` still writes the ``.npz``
+if it can (``close_failures`` says what could not be written).
 """
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import time
 from pathlib import Path
-from typing import Any, Sequence
+from typing import IO, Any, Sequence
 
 import numpy as np
 
+from ..errors import CosimError
 from ..system.structure import SystemStructureError, vector_elements
 from .observers import Observer
 from .slot import Slot
+
+try:
+    import fcntl
+except ImportError:  # Windows: no advisory lock, the folder is not guarded
+    fcntl = None
+
+
+class RecordingError(CosimError):
+    """The results cannot be written: a busy output folder, a full disk, an
+    I/O error or no permission."""
+
+
+def _reason(exc: OSError) -> str:
+    return exc.strerror or str(exc)
+
+
+def lock_folder(folder: Path) -> IO[str]:
+    """An exclusive lock on ``folder/.lock`` holding this process's pid;
+    closing the returned file releases it.  Refuses a folder another live
+    process holds, naming that process."""
+    f = open(folder / ".lock", "a+", encoding="utf-8")
+    if fcntl is None:
+        return f
+    try:
+        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        f.seek(0)
+        pid = f.read().strip() or "unknown"
+        f.close()
+        raise RecordingError(
+            f"output folder {folder} is in use by another run (pid {pid}): wait for it "
+            f"to end, or choose another output folder") from None
+    f.truncate(0)
+    f.write(f"{os.getpid()}\n")
+    f.flush()
+    return f
 
 
 class Recorder:
@@ -34,19 +88,55 @@ class Recorder:
         self._cur = np.empty((self.chunk, len(self.names)))
         self._n = 0  # rows in the current chunk
         self._written = 0  # of which already in the CSV
-        self._flushed_rows = 0
+        self._row_format = ",".join(["%.12g"] * len(self.names)) + "\n"
         self.flush_every = 1.0  # s of wall time between CSV flushes
         self._last_flush = time.monotonic()
         self.out_dir = Path(out_dir) if out_dir is not None else None
         self.csv_path = self.npz_path = None
-        self._csv = None
+        self.close_failures: list[str] = []
+        self._csv: IO[bytes] | None = None
+        self._lock: IO[str] | None = None
+        self._csv_size = 0  # bytes of whole rows in the CSV
+        self._csv_t: float | None = None  # time of its last row
         if self.out_dir is not None:
-            self.out_dir.mkdir(parents=True, exist_ok=True)
             self.csv_path = self.out_dir / f"{stem}.csv"
             self.npz_path = self.out_dir / f"{stem}.npz"
-            self._csv = open(self.csv_path, "w", encoding="utf-8")
-            self._csv.write(",".join(self.names) + "\n")
-            self._csv.flush()
+            self._open()
+
+    def _open(self) -> None:
+        try:
+            self.out_dir.mkdir(parents=True, exist_ok=True)
+            self._lock = lock_folder(self.out_dir)
+        except FileExistsError:
+            raise RecordingError(f"output folder {self.out_dir} is a file: choose a folder "
+                                 f"for the results") from None
+        except OSError as exc:
+            raise RecordingError(f"cannot write results into {self.out_dir}: "
+                                 f"{_reason(exc)}") from None
+        try:
+            self._clear_earlier_run()
+            self._csv = open(self.csv_path, "wb", buffering=0)
+        except OSError as exc:
+            self._unlock()
+            raise RecordingError(f"cannot write {exc.filename or self.csv_path}: "
+                                 f"{_reason(exc)}") from None
+        try:
+            self._append((",".join(self.names) + "\n").encode(), None)
+        except RecordingError:
+            self._unlock()
+            raise
+
+    def _clear_earlier_run(self) -> None:
+        """Remove the earlier run's ``.npz`` and the plots written after its
+        CSV (a user's own older images stay)."""
+        csv, npz = self.csv_path, self.npz_path
+        earlier = csv.stat().st_mtime_ns if csv.exists() else None
+        npz.unlink(missing_ok=True)
+        npz.with_name(npz.name + ".part").unlink(missing_ok=True)
+        if earlier is not None:
+            for png in self.out_dir.glob("*.png"):
+                if png.stat().st_mtime_ns >= earlier:
+                    png.unlink()
 
     @property
     def row(self) -> np.ndarray:
@@ -56,21 +146,59 @@ class Recorder:
     def commit(self) -> None:
         self._n += 1
         if self._n == self.chunk:
-            self._chunks.append(self._cur)
-            self._write_csv(self._cur[self._written:])
+            full, written = self._cur, self._written
+            self._chunks.append(full)
             self._cur = np.empty((self.chunk, len(self.names)))
             self._n = self._written = 0
+            self._write_csv(full[written:])
         elif self._csv is not None and time.monotonic() - self._last_flush > self.flush_every:
             # a slow run (or one killed outright) keeps its rows up to a second ago
-            self._write_csv(self._cur[self._written:self._n])
+            rows = self._cur[self._written:self._n]
             self._written = self._n
+            self._write_csv(rows)
 
     def _write_csv(self, rows: np.ndarray) -> None:
         if self._csv is not None and len(rows):
-            np.savetxt(self._csv, rows, delimiter=",", fmt="%.12g")
-            self._csv.flush()
-            self._flushed_rows += len(rows)
+            fmt = self._row_format
+            self._append("".join([fmt % tuple(r) for r in rows.tolist()]).encode(),
+                         float(rows[-1, 0]))
         self._last_flush = time.monotonic()
+
+    def _append(self, data: bytes, t: float | None) -> None:
+        """Write whole rows (one system call unless the kernel takes less);
+        on failure cut the file back to its last whole row, close it and
+        raise, naming the file and the time."""
+        fd = self._csv.fileno()
+        view = memoryview(data)
+        try:
+            while view:
+                view = view[os.write(fd, view):]
+        except OSError as exc:
+            try:
+                os.ftruncate(fd, self._csv_size)
+                kept = (f"it keeps the rows up to t = {self._csv_t:.9g} s"
+                        if self._csv_t is not None else "it holds the header only")
+            except OSError:
+                kept = "its last row may be cut"
+            self._close_csv()
+            when = f" at t = {t:.9g} s" if t is not None else ""
+            raise RecordingError(f"cannot write {self.csv_path}{when}: {_reason(exc)} "
+                                 f"({kept})") from None
+        self._csv_size += len(data)
+        if t is not None:
+            self._csv_t = t
+
+    def _close_csv(self) -> None:
+        if self._csv is not None:
+            with contextlib.suppress(OSError):  # nothing is buffered: rows went out with os.write
+                self._csv.close()
+            self._csv = None
+
+    def _unlock(self) -> None:
+        self._close_csv()
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
 
     @property
     def n_rows(self) -> int:
@@ -79,15 +207,42 @@ class Recorder:
     def data(self) -> np.ndarray:
         return np.concatenate(self._chunks + [self._cur[: self._n]], axis=0)
 
+    @property
+    def paths(self) -> dict[str, Path]:
+        """The files that hold results (the ``.npz`` once it is written)."""
+        if self.csv_path is None:
+            return {}
+        out = {"csv": self.csv_path}
+        if self.npz_path.exists():
+            out["npz"] = self.npz_path
+        return out
+
     def close(self, metadata: dict[str, Any] | None = None) -> np.ndarray:
-        """Flush the CSV, write the ``.npz``; returns all rows."""
+        """Flush the CSV, write the ``.npz``, release the folder; returns all
+        rows.  What cannot be written is listed in ``close_failures``, not
+        raised: the rows in memory are what the caller still has."""
         data = self.data()
+        if self._lock is None:
+            return data
+        metadata = dict(metadata or {})
         if self._csv is not None:
-            self._write_csv(self._cur[self._written:self._n])
-            self._csv.close()
-            self._csv = None
-            np.savez(self.npz_path, data=data, names=np.array(self.names),
-                     units=np.array(self.units), metadata=json.dumps(metadata or {}))
+            try:
+                self._write_csv(self._cur[self._written:self._n])
+            except RecordingError as exc:
+                self.close_failures.append(str(exc))
+                metadata["write_failure"] = str(exc)
+        self._close_csv()
+        part = self.npz_path.with_name(self.npz_path.name + ".part")
+        try:
+            with open(part, "wb") as f:
+                np.savez(f, data=data, names=np.array(self.names),
+                         units=np.array(self.units), metadata=json.dumps(metadata))
+            os.replace(part, self.npz_path)
+        except OSError as exc:
+            with contextlib.suppress(OSError):
+                part.unlink(missing_ok=True)
+            self.close_failures.append(f"cannot write {self.npz_path}: {_reason(exc)}")
+        self._unlock()
         return data
 
 

@@ -1,5 +1,5 @@
-"""What a co-simulation returns, and the error that carries it when the run
-stopped on a fault."""
+"""What a co-simulation returns, and the errors that carry it when the run
+stopped on a fault or a signal."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -48,3 +48,13 @@ class SimulationError(CosimError):
     def __init__(self, message: str, result: CosimResult) -> None:
         super().__init__(message)
         self.result = result
+
+
+class Interrupted(SimulationError):
+    """The run was stopped by a signal (Ctrl-C, SIGTERM, SIGHUP) between two
+    steps; ``signum`` is the signal, so a caller that runs many simulations
+    can stop instead of going on to the next."""
+
+    def __init__(self, message: str, result: CosimResult, signum: int) -> None:
+        super().__init__(message, result)
+        self.signum = signum
