@@ -20,12 +20,16 @@ from __future__ import annotations
 import os
 import re
 import zipfile
+import zlib
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Iterator
 
 from lxml import etree
 
 from ..errors import CosimError
 from ..fmi import Component
+from ..fmi.archive import ArchiveError, check_members, open_zip
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -53,6 +57,49 @@ _schema_cache: dict[str, etree.XMLSchema] = {}
 
 class SSPError(CosimError):
     """An SSP archive or file that cannot be used as written."""
+
+
+@contextmanager
+def archive_checks() -> Iterator[None]:
+    """The checks of :mod:`cosim.fmi.archive` (regular file, readable zip,
+    names, duplicates, size and ratio limits) reported as :class:`SSPError`."""
+    try:
+        yield
+    except ArchiveError as exc:
+        raise SSPError(str(exc)) from None
+
+
+@contextmanager
+def open_ssp(path: Path) -> Iterator[zipfile.ZipFile]:
+    """The ``.ssp`` archive at ``path``, open, once its member list passed
+    :func:`~cosim.fmi.archive.check_members`."""
+    with archive_checks():
+        zf = open_zip(path, "SSP archive")
+    with zf:
+        with archive_checks():
+            check_members(zf, path, "SSP archive")
+        yield zf
+
+
+def regular_document(path: Path) -> None:
+    """Refuse an ``.ssd`` or ``.ssv`` that is not a regular file before it is
+    read (a FIFO blocks for ever, ``/dev/zero`` never ends)."""
+    if path.is_file():
+        return
+    if not path.exists():
+        raise SSPError(f"{path} does not exist (give an .ssp archive or an .ssd file)")
+    kind = "a directory" if path.is_dir() else "a FIFO, a device or a socket"
+    raise SSPError(f"{path} is {kind}, not a regular file: give the SSP document as a file")
+
+
+def read_member(zf: zipfile.ZipFile, name: str, path: Path) -> bytes:
+    """One member's bytes; a damaged one (bad CRC, cut short) is an SSPError naming it."""
+    try:
+        return zf.read(name)
+    except (zipfile.BadZipFile, zlib.error, EOFError) as exc:
+        raise SSPError(f"{path}: member {name!r} is damaged ({type(exc).__name__}: {exc}); the "
+                       f"archive is corrupt or truncated: copy it again or export it "
+                       f"again") from None
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -123,11 +170,12 @@ def validate_ssp(path: str | Path) -> dict[str, list[str]]:
     p = Path(path)
     docs: dict[str, bytes] = {}
     if p.suffix == ".ssp":
-        with zipfile.ZipFile(p) as zf:
+        with open_ssp(p) as zf:
             for n in zf.namelist():
                 if n.endswith((".ssd", ".ssv")):
-                    docs[n] = zf.read(n)
+                    docs[n] = read_member(zf, n, p)
     else:
+        regular_document(p)
         docs[p.name] = p.read_bytes()
     out = {}
     for name, data in docs.items():

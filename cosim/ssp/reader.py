@@ -4,7 +4,10 @@
 Reading checks the files against the SSP 1.0 schemas shipped with fmpy and
 then against the FMUs; every error names the file, the line and the element.
 An archive is extracted member by member into a fresh temporary folder after
-every member name was checked to stay inside it.
+its whole member list was checked (:mod:`cosim.fmi.archive`): a regular file,
+every name staying inside the folder and occurring once, the declared sizes
+within the limits ``AUV_MAX_EXTRACT_BYTES`` (2 GiB) and
+``AUV_MAX_EXTRACT_RATIO`` (200 for members over 1 MiB).
 """
 from __future__ import annotations
 
@@ -21,12 +24,14 @@ from typing import Any, Iterable, Mapping, Sequence
 from lxml import etree
 
 from ..fmi import Component
+from ..fmi.archive import ArchiveError, extract_checked, open_zip
 from ..system.description import Scenario
 from ..system.settings import Event, Settings
 from ..system.structure import ComponentSpec, SystemStructureError
 from .format import (
     ANNOTATION_TYPE, COSIM_NS, FMU_MIME, NS, SSD_NAME, SSV_MIME, SSPError, _COMPONENT_NAME,
-    _INTERFACE_FROM_SSP, _at, _declarations, _parse, _q, schema_errors,
+    _INTERFACE_FROM_SSP, _at, _declarations, _parse, _q, archive_checks,
+    regular_document, schema_errors,
 )
 
 
@@ -54,25 +59,25 @@ def _member_target(dest: Path, info: zipfile.ZipInfo, archive: Path) -> Path:
 
 def safe_extract(archive: str | Path, dest: str | Path) -> list[Path]:
     """Extract every member of ``archive`` into ``dest`` (which must exist),
-    after checking that none would land outside it; returns the files."""
+    after checking that none would land outside it, none occurs twice and the
+    sizes are within the limits; returns the files.  On any error nothing of
+    the archive is left in ``dest``."""
     archive, dest = Path(archive), Path(dest).resolve()
-    try:
-        zf = zipfile.ZipFile(archive)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise SSPError(f"{archive}: not a readable SSP archive (a zip file): {exc}") from None
+    with archive_checks():
+        zf = open_zip(archive, "SSP archive")
     with zf:
-        infos = zf.infolist()
-        targets = [_member_target(dest, i, archive) for i in infos]
-        written = []
-        for info, target in zip(infos, targets):
-            if info.is_dir():
-                target.mkdir(parents=True, exist_ok=True)
-                continue
-            target.parent.mkdir(parents=True, exist_ok=True)
-            with zf.open(info) as src, open(target, "xb") as dst:
-                shutil.copyfileobj(src, dst)
-            written.append(target)
-    return written
+        for info in zf.infolist():
+            _member_target(dest, info, archive)
+    before = set(dest.rglob("*"))
+    try:
+        return extract_checked(archive, dest, "SSP archive")
+    except ArchiveError as exc:
+        for made in sorted(set(dest.rglob("*")) - before, reverse=True):  # files before folders
+            if made.is_dir() and not made.is_symlink():
+                made.rmdir()
+            else:
+                made.unlink()
+        raise SSPError(str(exc)) from None
 
 
 # --------------------------------------------------------------------- import
@@ -354,10 +359,11 @@ def load_ssp(path: str | Path, extract_to: str | Path | None = None) -> Scenario
     p = Path(path)
     if not p.exists():
         raise SSPError(f"{p} does not exist (give an .ssp archive or an .ssd file)")
-    if p.is_dir() or p.suffix == ".ssd":
+    if p.suffix == ".ssd" or (p.is_dir() and p.suffix != ".ssp"):
         ssd = p / SSD_NAME if p.is_dir() else p
-        if not ssd.is_file():
+        if p.is_dir() and not ssd.exists():
             raise SSPError(f"{p}: no {SSD_NAME} in the folder")
+        regular_document(ssd)
         root = ssd.parent.resolve()
         members = [f.relative_to(root).as_posix() for f in root.rglob("*") if f.is_file()]
         sc = _Reader(ssd.resolve(), root, f"{ssd.parent}/", members).read()
@@ -367,14 +373,12 @@ def load_ssp(path: str | Path, extract_to: str | Path | None = None) -> Scenario
         tempfile.mkdtemp(prefix=f"ssp-{p.stem}-"))
     folder.mkdir(parents=True, exist_ok=True)
     try:
-        safe_extract(p, folder)
-        with zipfile.ZipFile(p) as zf:
-            members = zf.namelist()
+        root = folder.resolve()
+        members = [f.relative_to(root).as_posix() for f in safe_extract(p, folder)]
         if SSD_NAME not in members:
             raise SSPError(f"{p}: no {SSD_NAME} at the root of the archive (members: "
                            f"{', '.join(members[:8]) or 'none'}); an SSP names its default "
                            f"system structure {SSD_NAME}")
-        root = folder.resolve()
         sc = _Reader(root / SSD_NAME, root, f"{p.name}!/", members).read()
     except BaseException:
         if extract_to is None:
