@@ -253,7 +253,7 @@ def test_cli_run_writes_results_and_plots_and_fails_plainly(fmu_dir, tmp_path, m
     bad = tmp_path / "bad"
     rc = cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.1", "--set", "controller.b=1300",
               "--out", str(bad)])
-    assert rc == 1
+    assert rc == 2  # a parameter the FMU refuses is bad input, not a failed run
     assert "component controller" in capsys.readouterr().err
     assert (bad / "result.npz").exists()
     assert cli(["run", str(SCENARIOS / "TEST3.toml"), "--set", "nobody.x=1"]) == 2

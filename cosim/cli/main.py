@@ -10,7 +10,10 @@ from plant.parameters import ParameterError
 
 from ..errors import CosimError
 from ..scenario import parse_sets
-from .options import add_progress_option, say_if_kernels_compile, with_progress
+from .options import (
+    Parser, add_progress_option, experiment_flags, output_folder, refused_at_start,
+    say_if_kernels_compile, with_progress,
+)
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
@@ -18,10 +21,13 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     from ..reference.monolithic import simulate
 
     overrides = parse_sets(args.set)
-    ex = experiment(args.test, overrides)  # validates before any work
+    try:
+        ex = experiment(args.test, overrides)  # validates before any work
+    except ParameterError as exc:
+        raise ParameterError(_set_that_gave(str(exc), overrides) + str(exc)) from None
+    out = output_folder(args.out or f"results/{ex.name}-reference")
     say_if_kernels_compile()
     res = simulate(ex)
-    out = Path(args.out or f"results/{ex.name}-reference")
     paths = res.save(out)
     summary = res.summary()
     print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
@@ -43,6 +49,17 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     return 0
 
 
+def _set_that_gave(message: str, overrides: dict[str, Any]) -> str:
+    """``--set controller.a=-5: `` when the message is about that override
+    (it starts with its name, ``controller.a:`` or ``a:``), else nothing."""
+    from ..system.structure import shown
+
+    for key, value in overrides.items():
+        if message.startswith((f"{key}:", f"{key.rpartition('.')[2]}:")):
+            return f"--set {key}={shown(value)}: "
+    return ""
+
+
 def _cmd_benchmark(args: argparse.Namespace) -> int:
     from ..bench.reference import main as bench
 
@@ -53,29 +70,33 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..master import Execution, SimulationError
     from ..scenario import apply_overrides, load_scenario
+    from ..scenario.files import located
+    from ..system import SystemStructureError
 
     sc = load_scenario(args.scenario)
     sets = parse_sets(args.set)
-    if args.step is not None:
-        sets["experiment.step"] = args.step
-    if args.stop is not None:
-        sets["experiment.stop"] = args.stop
-    if args.algorithm is not None:
-        sets["experiment.algorithm"] = args.algorithm
-    sc = apply_overrides(sc, sets)
+    flags = experiment_flags(args, sets)
+    sc = apply_overrides(sc, sets, flags)
     sc = with_progress(sc, args.progress)
     name = Path(args.scenario).stem
-    out = Path(args.out or f"results/{name}")
+    out = output_folder(args.out or f"results/{name}")
     st = sc.settings
+    try:
+        ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
+                       metadata={"scenario": str(args.scenario), "set": sets})
+    except SystemStructureError as exc:
+        raise located(exc, sc.path, sets, flags) from None
     say_if_kernels_compile()
-    ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
-                   metadata={"scenario": str(args.scenario), "set": sets})
     print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
           f"{st.algorithm}")
     failed = None
     try:
         res = ex.run()
     except SimulationError as exc:
+        refused = refused_at_start(exc, str(args.scenario), sets)
+        if refused:
+            print(f"error: {refused}", file=sys.stderr)
+            return 2
         failed, res = str(exc), exc.result
     steps = res.stats.get("steps", 0)
     rtf = steps * st.step / res.wall_time if res.wall_time > 0 else float("nan")
@@ -153,7 +174,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = Parser(
         prog="auv-cosim",
         description="Second-order sliding-mode AUV tracking (Bartolini & Pisano) as FMI "
         "co-simulation components: run scenarios of FMUs, the monolithic reference, "
@@ -272,8 +293,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] in _DELEGATED:
         return _delegate(argv[0], argv[1:])
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except (CosimError, ParameterError, FileNotFoundError) as exc:
         print(f"error: {exc}", file=sys.stderr)

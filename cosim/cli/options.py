@@ -1,12 +1,44 @@
-"""What several subcommands share: the progress option and the first-use notice."""
+"""What several subcommands share: the parser that reports a bad command line
+as one ``error:`` line, the output folder check, the progress option and the
+first-use notice."""
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 from pathlib import Path
+from typing import Any, NoReturn
 
+from ..errors import CosimError
 from ..scenario import apply_overrides
 from ..system import Scenario
+
+
+class UsageError(CosimError):
+    """A command line that does not parse."""
+
+
+class Parser(argparse.ArgumentParser):
+    """``argparse`` whose errors (an unknown option, ``--step abc``) are a
+    :class:`UsageError`: the command prints it as its one ``error:`` line and
+    exits with 2, as for any other bad input.  Subcommand parsers are made
+    of the same class."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(f"{self.prog}: {message} (options: {self.prog} --help)")
+
+
+def output_folder(path: str | Path, option: str = "--out") -> Path:
+    """``path`` as the folder a command writes into: refused up front when
+    it exists and is not a folder, instead of failing after the work."""
+    out = Path(path)
+    for folder in (out, *out.parents):
+        if folder.exists():
+            if not folder.is_dir():
+                raise UsageError(f"{option} {out}: {folder} is a file, not a folder; give a "
+                                 f"folder to write the results into")
+            break
+    return out
 
 
 def add_progress_option(parser: argparse.ArgumentParser) -> None:
@@ -35,3 +67,34 @@ def say_if_kernels_compile() -> None:
     if folder is not None and not any(p.is_file() for p in Path(folder).rglob("*")):
         print(f"compiling the numerical kernels on first use (numba; up to a minute, once; "
               f"cached in {folder})...", file=sys.stderr, flush=True)
+
+
+def experiment_flags(args: argparse.Namespace,
+                     sets: dict[str, Any]) -> dict[str, str]:
+    """``--step``, ``--stop``, ``--algorithm`` into ``sets`` as the experiment
+    settings they are; returns how each was given, for messages."""
+    flags = {}
+    for key in ("step", "stop", "algorithm"):
+        value = getattr(args, key, None)
+        if value is not None:
+            sets[f"experiment.{key}"] = value
+            flags[f"experiment.{key}"] = f"--{key} {value}"
+    return flags
+
+
+def refused_at_start(exc: Exception, source: str, sets: dict[str, Any]) -> str | None:
+    """For a run that failed before its first row and was not stopped by a
+    signal, the ``error:`` text: an FMU refused what it was given (a
+    parameter, a start value) or could not be instantiated.  That is bad
+    input (exit code 2), not a failed run; the ``--set`` values of the
+    component it names are shown with the scenario.  None for a run that
+    failed later."""
+    from ..master.result import Interrupted
+    from ..system.structure import shown
+
+    if isinstance(exc, Interrupted) or len(exc.result.t) > 0:
+        return None
+    comp = re.search(r"component (\w+)", str(exc))
+    given = [f"--set {k}={shown(v)}" for k, v in sets.items()
+             if comp and k.startswith(comp.group(1) + ".")]
+    return f"{source}{' with ' + ', '.join(given) if given else ''}: {exc}"

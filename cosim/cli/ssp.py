@@ -15,8 +15,12 @@ from typing import Sequence
 from xml.etree import ElementTree
 
 from ..errors import CosimError
-from .options import add_progress_option, say_if_kernels_compile, with_progress
-from ..ssp import NS, SSD_NAME, export_ssp, load_ssp, validate_ssp
+from ..ssp import NS, SSD_NAME, SSPError, export_ssp, load_ssp, validate_ssp
+from ..system import SystemStructureError
+from .options import (
+    Parser, add_progress_option, experiment_flags, output_folder, refused_at_start,
+    say_if_kernels_compile, with_progress,
+)
 
 
 #: the help's description: the module docstring without its markup
@@ -32,8 +36,8 @@ master against fmpy's simulate_ssp.
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="auv-cosim ssp", description=DESCRIPTION,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = Parser(prog="auv-cosim ssp", description=DESCRIPTION,
+               formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("export", help="write a scenario's system as an .ssp archive",
                        description="Write the system of a scenario file as an SSP 1.0 archive: "
@@ -87,15 +91,23 @@ def _scalar_connections(ssp: Path) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input, 1 for a failed run)."""
-    from ..scenario import parse_sets
     from ..master import Execution, SimulationError
-    from ..scenario import apply_overrides, load_scenario
+    from ..scenario import apply_overrides, load_scenario, parse_sets
+    from ..scenario.files import located
 
-    args = build_parser().parse_args(argv)
     try:
+        args = build_parser().parse_args(argv)
         if args.command == "export":
-            sc = apply_overrides(load_scenario(args.scenario), parse_sets(args.set))
-            out = export_ssp(sc, args.ssp)
+            sets = parse_sets(args.set)
+            sc = apply_overrides(load_scenario(args.scenario), sets)
+            output_folder(Path(args.ssp).parent, "the .ssp's folder")
+            try:
+                out = export_ssp(sc, args.ssp)
+            except SSPError as exc:
+                # the export's own check of the system, with the key of what is wrong
+                if isinstance(exc.__context__, SystemStructureError):
+                    raise located(exc.__context__, sc.path, sets) from None
+                raise
             print(f"{out}: {len(sc.components)} components, {len(sc.connections)} port "
                   f"connections, {_scalar_connections(out)} scalar connections in the .ssd")
             return 0
@@ -115,20 +127,25 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             bench(stop=args.stop, step=args.step, json_path=args.json, repeat=args.repeat)
             return 0
-        sc = load_ssp(args.path)
         sets = parse_sets(args.set)
-        for key in ("step", "stop", "algorithm"):
-            if getattr(args, key) is not None:
-                sets[f"experiment.{key}"] = getattr(args, key)
-        sc = apply_overrides(sc, sets)
+        flags = experiment_flags(args, sets)
+        out = output_folder(args.out or f"results/{Path(args.path).stem}")
+        sc = load_ssp(args.path)
+        sc = apply_overrides(sc, sets, flags)
         sc = with_progress(sc, args.progress)
+        try:
+            ex = Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out,
+                           metadata={"ssp": str(args.path), "set": sets})
+        except SystemStructureError as exc:
+            raise located(exc, None, sets, flags) from None
         say_if_kernels_compile()
-        out = Path(args.out or f"results/{Path(args.path).stem}")
-        ex = Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out,
-                       metadata={"ssp": str(args.path), "set": sets})
         try:
             res = ex.run()
         except SimulationError as exc:
+            refused = refused_at_start(exc, str(args.path), sets)
+            if refused:
+                print(f"error: {refused}", file=sys.stderr)
+                return 2
             print(f"error: {exc}", file=sys.stderr)
             print(f"  the results up to the failure are in {out}", file=sys.stderr)
             return 1

@@ -6,6 +6,7 @@ with overrides, e.g. ``experiment("TEST3", Ts=1e-4, **{"controller.a": 1500})``.
 """
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass, field, fields, replace
 from typing import Any, Mapping
 
@@ -20,6 +21,16 @@ from plant.parameters import (
     VehicleParameters,
     with_changes,
 )
+
+_GROUP_TYPES = {"vehicle": VehicleParameters, "actuator": ActuatorParameters,
+                "controller": ControllerParameters, "trajectory": TrajectoryParameters,
+                "disturbance": DisturbanceParameters}
+_GROUPS = tuple(_GROUP_TYPES)
+
+
+def _is_number(v: Any) -> bool:
+    """A real number and not a boolean (``true`` is an ``int`` in Python)."""
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,34 +60,68 @@ class Experiment:
     seed: int | None = None  # TEST 4 perturbation seed
     spread: float = 0.3  # TEST 4 perturbation: factors in [1 - spread, 1 + spread]
     buoyancy: str = "joint"  # TEST 4: one factor for W and B ("joint") or one each
+    max_steps: int = 100_000_000  # more integration steps are refused (raise it to mean them)
 
     def __post_init__(self) -> None:
-        if self.integrator not in TABLEAUS:
+        if not (isinstance(self.integrator, str) and self.integrator in TABLEAUS):
             raise ParameterError(
                 f"integrator: {self.integrator!r} is unknown (choose one of: {', '.join(TABLEAUS)})"
             )
         for name in ("Ts", "t_end", "rtol", "atol"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            if not (_is_number(v) and np.isfinite(v) and v > 0):
                 raise ParameterError(f"{name}: must be a finite number > 0, got {v!r}")
-        if self.buoyancy not in ("joint", "independent"):
+        if not (isinstance(self.buoyancy, str) and self.buoyancy in ("joint", "independent")):
             raise ParameterError(
                 f"buoyancy: {self.buoyancy!r} is unknown (choose 'joint' or 'independent')"
             )
-        if not (isinstance(self.substeps, (int, np.integer)) and self.substeps >= 1):
-            raise ParameterError(f"substeps: must be an integer >= 1, got {self.substeps!r}")
+        for name, low in (("substeps", 1), ("max_steps", 1), ("seed", 0)):
+            v = getattr(self, name)
+            if name == "seed" and v is None:
+                continue
+            if not (_is_number(v) and np.isfinite(v) and float(v).is_integer() and v >= low):
+                raise ParameterError(f"{name}: must be a whole number >= {low}, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        if not (_is_number(self.spread) and 0 <= self.spread < 1):
+            raise ParameterError(f"spread: must be a number in [0, 1) (factors in "
+                                 f"[1 - spread, 1 + spread] stay positive), got {self.spread!r}")
+        if not isinstance(self.name, str):
+            raise ParameterError(f"name: must be a string, got {self.name!r}")
         n = self.t_end / self.Ts
-        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        if not n * self.substeps <= self.max_steps:
+            total = n * self.substeps
+            allow = (f", or if you mean it --set max_steps={int(np.ceil(total))}"
+                     if total < 2**53 else "")
+            what = f"{n:.3g} steps" + (f" of {self.substeps} substeps" if self.substeps > 1
+                                       else "")
+            raise ParameterError(
+                f"Ts: {self.Ts} s over t_end = {self.t_end} s is {what}, more than "
+                f"max_steps = {self.max_steps:.3g}; choose a larger Ts, fewer substeps or a "
+                f"shorter t_end{allow}")
+        if abs(n - round(n)) > 1e-6 * max(1.0, n) or round(n) < 1:
             raise ParameterError(
                 f"t_end: {self.t_end} is not a whole number of sampling periods Ts = {self.Ts}"
             )
         if self.output_interval is not None:
-            m = self.output_interval / self.Ts
-            if self.output_interval <= 0 or abs(m - round(m)) > 1e-6 * max(1.0, m) or round(m) < 1:
+            v = self.output_interval
+            if not (_is_number(v) and np.isfinite(v) and v > 0):
+                raise ParameterError(f"output_interval: must be a number of seconds > 0, a "
+                                     f"whole multiple of Ts = {self.Ts}, got {v!r}")
+            if v > self.t_end * (1 + 1e-9):
                 raise ParameterError(
-                    f"output_interval: {self.output_interval} must be a positive whole "
+                    f"output_interval: {v} s is longer than the run (t_end = {self.t_end} s); "
+                    f"choose at most {self.t_end} s, or leave it out to record every Ts")
+            m = v / self.Ts
+            if abs(m - round(m)) > 1e-6 * max(1.0, m) or round(m) < 1:
+                raise ParameterError(
+                    f"output_interval: {v} must be a positive whole "
                     f"multiple of Ts = {self.Ts}"
                 )
+        for g, cls in _GROUP_TYPES.items():
+            if not isinstance(getattr(self, g), cls):
+                names = ", ".join(f.name for f in fields(cls))
+                raise ParameterError(f"{g}: is a parameter set; change its fields as "
+                                     f"{g}.FIELD (fields: {names})")
 
     @property
     def n_steps(self) -> int:
@@ -122,7 +167,46 @@ TESTS: dict[str, Experiment] = {
     "TEST4": Experiment(name="TEST4", seed=0),
 }
 
-_GROUPS = ("vehicle", "actuator", "controller", "trajectory", "disturbance")
+
+def _shape_of(value: Any) -> tuple[int, ...] | None:
+    """The shape of nested lists (``()`` for a value), None when ragged."""
+    if not isinstance(value, (list, tuple, np.ndarray)):
+        return ()
+    shapes = {_shape_of(x) for x in value}
+    if len(shapes) > 1 or None in shapes:
+        return None
+    return (len(value),) + (shapes.pop() if shapes else ())
+
+
+def _checked_field(params: Any, group: str, name: str, value: Any) -> None:
+    """An override of ``group.name`` has the field's form: a number for a
+    number, a string for a string, and for a vector or matrix every element
+    (a shorter list is not padded with the defaults) and rows of one length."""
+    label = f"{group}.{name}"
+    current = getattr(params, name)
+    if isinstance(current, np.ndarray):
+        want = current.shape
+        shape = _shape_of(value)
+        size = (f"has {want[0]} elements" if len(want) == 1
+                else f"is a {want[0]} x {want[1]} matrix")
+        if shape is None:
+            rows = [len(r) if isinstance(r, (list, tuple)) else "a value" for r in value]
+            raise ParameterError(f"{label}: a ragged matrix, its rows have "
+                                 f"{', '.join(map(str, rows))} elements; {name} {size}, "
+                                 f"every row of the same length")
+        if shape != want:
+            given = ("a single value" if not shape else f"{shape[0]} values" if len(shape) == 1
+                     else f"a {shape[0]} x {shape[1]} matrix")
+            example = (f", e.g. {group}.{name}={current.tolist()}" if len(want) == 1 else "")
+            raise ParameterError(f"{label}: {given} given, but {name} {size}: give all of "
+                                 f"them{example}")
+        bad = [x for x in np.asarray(value, dtype=object).ravel() if not _is_number(x)]
+        if bad:
+            raise ParameterError(f"{label}: every element must be a number, got {bad[0]!r}")
+    elif isinstance(current, str) and not isinstance(value, str):
+        raise ParameterError(f"{label}: must be a string, got {value!r}")
+    elif _is_number(current) and not _is_number(value):
+        raise ParameterError(f"{label}: must be a number, got {value!r}")
 
 
 def experiment(base: str | Experiment = "TEST3", overrides: Mapping[str, Any] | None = None,
@@ -163,5 +247,9 @@ def experiment(base: str | Experiment = "TEST3", overrides: Mapping[str, Any] | 
                 f"parameters as group.field, groups: {', '.join(_GROUPS)})"
             )
     for g, ch in grouped.items():
-        top[g] = with_changes(getattr(exp, g), **ch)
+        params = getattr(exp, g)
+        for name, value in ch.items():
+            if name in {f.name for f in fields(params)}:
+                _checked_field(params, g, name, value)
+        top[g] = with_changes(params, **ch)
     return replace(exp, **top)

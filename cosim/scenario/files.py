@@ -19,7 +19,7 @@ from ..ssp.format import SSPError
 from ..ssp.reader import ssp_document
 from ..system.description import Scenario
 from ..system.settings import Event, Settings
-from ..system.structure import ComponentSpec, SystemStructureError
+from ..system.structure import ComponentSpec, SystemStructureError, got, parse_connection, shown
 from .resolver import Resolver, project_resolver
 
 
@@ -30,6 +30,8 @@ class ScenarioError(CosimError):
 _SETTINGS = {f.name for f in fields(Settings)}
 _COMPONENT_KEYS = {"fmu", "parameters", "start", "rate", "interface", "integrator", "substeps",
                    "feedthrough"}
+_TOP_KEYS = {"description", "connections", "experiment", "components", "events", "plot"}
+_EVENT_KEYS = ("time", "set", "add")
 
 
 def _line_of(text: str, pattern: str) -> int | None:
@@ -42,88 +44,278 @@ def _where(path: Path | None, line: int | None) -> str:
     return f"{loc}:{line}" if line else loc
 
 
+_HEADER = re.compile(r"^\s*\[\[?\s*([^\]\[]*?)\s*\]\]?\s*(#.*)?$")
+
+
+class _Locator:
+    """Where a key of a scenario is written: the file of the ``extends``
+    chain that sets it (the file itself first, then its parents) and the
+    line.  A key is the path of names in the document, as
+    :class:`SystemStructureError` carries it."""
+
+    def __init__(self) -> None:
+        self.sources: list[tuple[Path | None, list[str]]] = []
+
+    def add(self, path: Path | None, text: str) -> None:
+        self.sources.append((path, text.splitlines()))
+
+    def where(self, key: Sequence[Any] | None) -> str:
+        """``file:line`` of ``key``: the first file that writes it, else the
+        first with the table around it, else the file alone."""
+        found = [(path, _find(lines, tuple(key or ()))) for path, lines in self.sources]
+        for pick in (0, 1):
+            for path, lines in found:
+                if lines[pick] is not None:
+                    return _where(path, lines[pick])
+        return _where(self.sources[0][0] if self.sources else None, None)
+
+
+def _sections(lines: list[str]) -> list[tuple[str, int, int, bool]]:
+    """``(table name, first line index, end index, is an array table)``; the
+    top level is ``""``."""
+    heads = [(0, "", False)]
+    for i, text in enumerate(lines):
+        m = _HEADER.match(text)
+        if m and not text.lstrip().startswith("#"):
+            name = re.sub(r'\s*\.\s*', ".", m.group(1)).replace('"', "").replace("'", "")
+            heads.append((i, name, text.lstrip().startswith("[[")))
+    out = []
+    for k, (i, name, array) in enumerate(heads):
+        end = heads[k + 1][0] if k + 1 < len(heads) else len(lines)
+        out.append((name, i, end, array))
+    return out
+
+
+def _key_line(lines: list[str], lo: int, hi: int, key: str,
+              inside: str | None = None) -> int | None:
+    """The line (1-based) in ``lines[lo:hi]`` that assigns ``key`` (bare or
+    quoted); with ``inside``, the line assigning ``inside = { ... key = ... }``."""
+    k = re.escape(str(key))
+    assign = re.compile(rf"""^\s*(?:{k}|"{k}"|'{k}')\s*=""")
+    inline = re.compile(rf"""[{{,]\s*(?:{k}|"{k}"|'{k}')\s*=""")
+    for i in range(lo, hi):
+        text = lines[i]
+        if inside is None and assign.match(text):
+            return i + 1
+        if inside is not None and re.match(rf"^\s*{re.escape(inside)}\s*=", text) \
+                and inline.search(text):
+            return i + 1
+    return None
+
+
+def _find(lines: list[str], key: tuple[Any, ...]) -> tuple[int | None, int | None]:
+    """``(the line that writes key, the line of the table around it)`` in a
+    file's ``lines``, each None when the file has none."""
+    secs = _sections(lines)
+
+    def section(name: str) -> tuple[int, int] | None:
+        return next(((lo, hi) for n, lo, hi, _ in secs if n == name), None)
+
+    def header(name: str) -> int | None:
+        s = section(name)
+        return s[0] + 1 if s and name else None
+
+    def assign(table: str, k: Any, inside: str | None = None) -> int | None:
+        s = section(table)
+        return _key_line(lines, *s, k, inside) if s else None
+
+    if not key:
+        return None, None
+    head = str(key[0])
+    if head == "events" and len(key) > 1 and isinstance(key[1], int):
+        arrays = [lo for n, lo, _, array in secs if n == "events" and array]
+        return (arrays[key[1]] + 1 if key[1] < len(arrays) else None), assign("", "events")
+    if head == "connections" and len(key) > 1:
+        text = next((i + 1 for i, line in enumerate(lines)
+                     if (f'"{key[1]}"' in line or f"'{key[1]}'" in line)
+                     and not line.lstrip().startswith("#")), None)
+        return text, assign("", "connections")
+    if head == "components" and len(key) >= 2:
+        comp = f"components.{key[1]}"
+        if len(key) >= 4:  # a parameter or start value
+            return (assign(f"{comp}.{key[2]}", key[3]) or assign(comp, key[3], inside=key[2]),
+                    assign(comp, key[2]) or header(f"{comp}.{key[2]}") or header(comp))
+        if len(key) == 3:
+            return assign(comp, key[2]) or header(f"{comp}.{key[2]}"), header(comp)
+        return header(comp) or assign("components", key[1]), header("components")
+    if len(key) >= 2:
+        return assign(head, key[1]), header(head)
+    return assign("", head) or header(head), None
+
+
+def _read(path: Path, what: str = "scenario file") -> str:
+    """The text of a scenario file; anything but a regular UTF-8 text file is
+    refused by what it is."""
+    if not path.exists():
+        raise ScenarioError(f"{what} {path} does not exist")
+    if path.is_dir():
+        raise ScenarioError(f"{what} {path} is a directory; give the .toml file")
+    if not path.is_file():
+        raise ScenarioError(f"{what} {path} is not a regular file (a device, FIFO or "
+                            f"socket); give a .toml file")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ScenarioError(f"{what} {path} cannot be read: {exc.strerror}") from None
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(
+            f"{_where(path, line)}: not UTF-8 text (byte 0x{data[exc.start]:02x} at byte "
+            f"{exc.start}); a scenario is a TOML text file: save it as UTF-8") from None
+
+
 def load_scenario(path: str | Path | None = None, text: str | None = None,
                   fmu_dir: Path | None = None, resolver: Resolver | None = None) -> Scenario:
     """Read a scenario from ``path`` (or from ``text``, FMU paths then
     relative to the working directory).  ``fmu = "NAME"`` is first offered
-    to ``resolver`` (default: the project's FMUs, built into ``fmu_dir``)."""
+    to ``resolver`` (default: the project's FMUs, built into ``fmu_dir``).
+
+    Every value is checked here, before an FMU is opened, except what only
+    the FMUs can tell (variable names, vector sizes, types); those checks
+    are made when the system is built, with the same key, which
+    :func:`where_from` turns into the file and line."""
     resolver = resolver or project_resolver(fmu_dir)
     p = Path(path) if path is not None else None
     if text is None:
-        if p is None or not p.exists():
-            raise ScenarioError(f"scenario file {p} does not exist")
-        text = p.read_text(encoding="utf-8")
+        if p is None:
+            raise ScenarioError("no scenario: give a file or its text")
+        text = _read(p)
+    at = _Locator()
+    at.add(p, text)
     doc = _parse_toml(text, p)
     base = p.parent if p is not None else Path.cwd()
-    doc = _resolve_extends(doc, base, p, text, seen=set(), names=getattr(resolver, "names", ()))
+    doc = _resolve_extends(doc, base, p, text, seen=set(), names=getattr(resolver, "names", ()),
+                           at=at)
     if "ssp" in doc:
+        if not isinstance(doc["ssp"], str):
+            raise ScenarioError(f"{at.where(('ssp',))}: ssp must be the path of an .ssp "
+                                f"archive in quotes, {got(doc['ssp'])}")
         try:
             doc = _merge(ssp_document(base / str(doc.pop("ssp"))), doc)
         except SSPError as exc:
             line = _line_of(text, r"^\s*ssp\s*=")
             raise ScenarioError(f"{_where(p, line)}: {exc}") from None
-    known = {"description", "connections", "experiment", "components", "events", "plot"}
+    try:
+        sc = _scenario(doc, p)
+    except SystemStructureError as exc:
+        raise ScenarioError(f"{at.where(exc.key)}: {exc}") from None
+    for spec in sc.components:  # last: a project FMU may have to be built
+        spec.line = _line_of(text, r"^\s*\[components\." + re.escape(spec.name) + r"\]")
+        spec.fmu = str(resolve_fmu(spec.fmu, base, resolver,
+                                   at.where(("components", spec.name, "fmu"))))
+    return sc
+
+
+def _table(value: Any, key: tuple[Any, ...], allowed: str,
+           label: str | None = None) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise SystemStructureError(f"{label or '.'.join(map(str, key))}: must be {allowed}, "
+                                   f"{got(value)}", key)
+    return value
+
+
+def _scenario(doc: Mapping[str, Any], p: Path | None) -> Scenario:
+    """The scenario a parsed document describes, every value checked;
+    ``fmu`` stays as written (resolved by the caller)."""
     for k in doc:
-        if k not in known:
-            line = _line_of(text, r"^\s*\[?" + re.escape(k))
-            raise ScenarioError(f"{_where(p, line)}: unknown key {k!r} "
-                                f"(known: {', '.join(sorted(known))})")
-    exp = doc.get("experiment", {})
+        if k not in _TOP_KEYS:
+            raise SystemStructureError(f"unknown key {k!r} (known: {', '.join(sorted(_TOP_KEYS))}"
+                                       f", extends, ssp)", (k,))
+    description = doc.get("description", "")
+    if not isinstance(description, str):
+        raise SystemStructureError(f"description: must be a string, {got(description)}",
+                                   ("description",))
+    exp = _table(doc.get("experiment", {}), ("experiment",), "a table ([experiment])")
     for k in exp:
         if k not in _SETTINGS:
-            line = _line_of(text, r"^\s*" + re.escape(k) + r"\s*=")
-            raise ScenarioError(f"{_where(p, line)}: experiment.{k} is unknown "
-                                f"(settings: {', '.join(sorted(_SETTINGS))})")
-    try:
-        settings = Settings(**exp)
-    except (TypeError, SystemStructureError) as exc:
-        line = _line_of(text, r"^\s*\[experiment\]")
-        raise ScenarioError(f"{_where(p, line)}: {exc}") from None
-    comps_doc = doc.get("components", {})
+            raise SystemStructureError(f"experiment.{k} is unknown "
+                                       f"(settings: {', '.join(sorted(_SETTINGS))})",
+                                       ("experiment", k))
+    settings = Settings(**exp)
+    comps_doc = _table(doc.get("components", {}), ("components",),
+                       "tables [components.NAME]")
     if not comps_doc:
-        raise ScenarioError(f"{_where(p, None)}: no [components.NAME] tables")
+        raise SystemStructureError("no [components.NAME] tables", ("components",))
     comps = []
     for name, c in comps_doc.items():
-        line = _line_of(text, r"^\s*\[components\." + re.escape(name) + r"\]")
+        c = _table(c, ("components", name), f"a table [components.{name}] with fmu = ...")
         for k in c:
             if k not in _COMPONENT_KEYS:
-                raise ScenarioError(f"{_where(p, line)}: components.{name}.{k} is unknown "
-                                    f"(keys: {', '.join(sorted(_COMPONENT_KEYS))})")
+                raise SystemStructureError(f"components.{name}.{k} is unknown "
+                                           f"(keys: {', '.join(sorted(_COMPONENT_KEYS))})",
+                                           ("components", name))
         if "fmu" not in c:
-            raise ScenarioError(f"{_where(p, line)}: components.{name} needs fmu = \"path.fmu\"")
-        comps.append(ComponentSpec(
-            name=name, fmu=str(resolve_fmu(str(c["fmu"]), base, resolver, p, line)),
-            parameters=dict(c.get("parameters", {})), start=dict(c.get("start", {})),
+            raise SystemStructureError(f"components.{name} needs fmu = \"path.fmu\" (or the "
+                                       f"name of a project FMU)", ("components", name))
+        spec = ComponentSpec(
+            name=name, fmu=c["fmu"],
+            parameters=c.get("parameters", {}), start=c.get("start", {}),
             rate=c.get("rate", 1), interface=c.get("interface"),
             integrator=c.get("integrator", "rk4"), substeps=c.get("substeps", 1),
-            feedthrough=c.get("feedthrough"), line=line,
-        ))
+            feedthrough=c.get("feedthrough"))
+        spec.parameters, spec.start = dict(spec.parameters), dict(spec.start)
+        comps.append(spec)
     conns = doc.get("connections", [])
-    if not isinstance(conns, list) or not all(isinstance(x, str) for x in conns):
-        line = _line_of(text, r"^\s*connections\s*=")
-        raise ScenarioError(f"{_where(p, line)}: connections must be a list of "
-                            f"'a.x -> b.y' strings")
+    if not isinstance(conns, list):
+        raise SystemStructureError(f"connections: must be a list of 'a.x -> b.y' strings, "
+                                   f"{got(conns)}", ("connections",))
+    for text in conns:
+        try:
+            parse_connection(text)
+        except SystemStructureError as exc:
+            raise SystemStructureError(str(exc), ("connections", text)
+                                       if isinstance(text, str) else ("connections",)) from None
+    events = _events(doc.get("events", []))
+    plot = _table(doc.get("plot", {}), ("plot",), 'a table of panel = "component.variable"')
+    for panel, signal in plot.items():
+        if not isinstance(signal, str):
+            raise SystemStructureError(f"plot.{panel}: must be a recorded signal in quotes "
+                                       f"(\"plant.r\"), {got(signal)}", ("plot", panel))
+    return Scenario(path=p, components=comps, connections=list(conns), settings=settings,
+                    events=events, plot=dict(plot), description=description)
+
+
+def _events(doc_events: Any) -> list[Event]:
+    """``[[events]]`` tables as :class:`Event` s: one per changed variable."""
+    if not isinstance(doc_events, list):
+        raise SystemStructureError(
+            f"events: must be [[events]] tables (time = ..., then set = {{ ... }} or "
+            f"add = {{ ... }}), {got(doc_events)}", ("events",))
     events = []
-    for i, ev in enumerate(doc.get("events", [])):
-        line = None
-        if "time" not in ev:
-            raise ScenarioError(f"{_where(p, line)}: events[{i}] needs a time")
-        for action in ("set", "add"):
-            for target, value in ev.get(action, {}).items():
-                if "." not in target:
-                    raise ScenarioError(f"{_where(p, line)}: events[{i}].{action}: {target!r} is "
-                                        f"not component.variable")
-                cname, var = target.split(".", 1)
-                events.append(Event(time=float(ev["time"]), component=cname, variable=var,
-                                    value=value, action=action,
-                                    text=f"events[{i}] {action} {target}"))
-        extra = set(ev) - {"time", "set", "add"}
+    for i, ev in enumerate(doc_events):
+        key = ("events", i)
+        ev = _table(ev, key, "a table [[events]] with time and set or add", f"events[{i}]")
+        extra = set(ev) - set(_EVENT_KEYS)
         if extra:
-            raise ScenarioError(f"{_where(p, line)}: events[{i}]: unknown keys {sorted(extra)} "
-                                f"(time, set, add)")
-    return Scenario(path=p, components=comps, connections=conns, settings=settings,
-                    events=events, plot=dict(doc.get("plot", {})),
-                    description=str(doc.get("description", "")))
+            raise SystemStructureError(f"events[{i}]: unknown keys {sorted(extra)} "
+                                       f"(time, set, add)", key)
+        if "time" not in ev:
+            raise SystemStructureError(f"events[{i}] needs a time (s)", key)
+        actions = [a for a in ("set", "add") if a in ev]
+        if len(actions) != 1:
+            raise SystemStructureError(
+                f"events[{i}]: " + ("has both set and add; write one [[events]] table for "
+                                    "each, with the same time" if actions else
+                                    "changes nothing: give set = { ... } or add = { ... }"),
+                key)
+        action = actions[0]
+        changes = _table(ev[action], key, f'a table of "component.variable" = value '
+                                          f'({action} = {{ "plant.tau[1]" = 20.0 }})',
+                         f"events[{i}].{action}")
+        if not changes:
+            raise SystemStructureError(f"events[{i}].{action}: is empty; name what changes "
+                                       f'({action} = {{ "plant.tau[1]" = 20.0 }})', key)
+        for target, value in changes.items():
+            cname, dot, var = target.partition(".")
+            if not (cname and dot and var):
+                raise SystemStructureError(f"events[{i}].{action}: {target!r} is not "
+                                           f"component.variable", key)
+            events.append(Event(time=ev["time"], component=cname, variable=var,
+                                value=value, action=action,
+                                text=f"events[{i}] {action} {target}", index=i))
+    return events
 
 
 def _parse_toml(text: str, path: Path | None) -> dict[str, Any]:
@@ -134,26 +326,38 @@ def _parse_toml(text: str, path: Path | None) -> dict[str, Any]:
 
 
 def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
-                     seen: set[Path], names: Sequence[str] = ()) -> dict[str, Any]:
+                     seen: set[Path], names: Sequence[str] = (),
+                     at: _Locator | None = None) -> dict[str, Any]:
     """Merge the chain of ``extends = "other.toml"`` (relative to the file);
-    ``names`` are FMU names (not paths) that the resolver knows."""
+    ``names`` are FMU names (not paths) that the resolver knows; ``at``
+    collects the files for messages."""
     if "extends" not in doc:
         return doc
-    parent_path = (base / str(doc.pop("extends"))).resolve()
     line = _line_of(text, r"^\s*extends")
+    ref = doc.pop("extends")
+    if not isinstance(ref, str):
+        raise ScenarioError(f"{_where(p, line)}: extends must be the path of a scenario "
+                            f"file in quotes, {got(ref)}")
+    parent_path = (base / ref).resolve()
     if parent_path in seen:
         raise ScenarioError(f"{_where(p, line)}: extends {parent_path} again (a cycle)")
     if not parent_path.exists():
         raise ScenarioError(f"{_where(p, line)}: extends {parent_path}, which does not exist")
-    ptext = parent_path.read_text(encoding="utf-8")
+    try:
+        ptext = _read(parent_path, "the scenario it extends,")
+    except ScenarioError as exc:
+        raise ScenarioError(f"{_where(p, line)}: {exc}") from None
+    if at is not None:
+        at.add(parent_path, ptext)
     parent = _parse_toml(ptext, parent_path)
     parent = _resolve_extends(parent, parent_path.parent, parent_path, ptext,
-                              seen | {parent_path}, names)
+                              seen | {parent_path}, names, at)
     if isinstance(parent.get("ssp"), str):  # relative to the parent's folder
         parent["ssp"] = str(parent_path.parent / parent["ssp"])
-    for comp in parent.get("components", {}).values():
+    comps = parent.get("components", {})
+    for comp in comps.values() if isinstance(comps, Mapping) else ():
         # an FMU path in the parent is relative to the parent's folder
-        ref = comp.get("fmu")
+        ref = comp.get("fmu") if isinstance(comp, Mapping) else None
         if isinstance(ref, str) and ref not in names and not Path(ref).is_absolute():
             comp["fmu"] = str(parent_path.parent / ref)
     return _merge(parent, doc)
@@ -170,9 +374,9 @@ def _merge(parent: dict[str, Any], child: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def resolve_fmu(ref: str, base: Path, resolver: Resolver, p: Path | None,
-                line: int | None) -> Path:
-    """A name the resolver knows, or a path relative to the scenario's folder."""
+def resolve_fmu(ref: str, base: Path, resolver: Resolver, where: str = "scenario") -> Path:
+    """A name the resolver knows, or a path relative to the scenario's folder;
+    ``where`` (``file:line``) starts the message when it is neither."""
     named = resolver(ref)
     if named is not None:
         return named
@@ -182,8 +386,12 @@ def resolve_fmu(ref: str, base: Path, resolver: Resolver, p: Path | None,
     if not path.exists():
         names = getattr(resolver, "names", ())
         hint = f"; the project's own FMUs are named {', '.join(names)}" if names else ""
-        raise ScenarioError(f"{_where(p, line)}: FMU file {path} does not exist (a path is "
+        raise ScenarioError(f"{where}: FMU file {path} does not exist (a path is "
                             f"relative to the scenario's folder{hint})")
+    if not path.is_file():
+        raise ScenarioError(f"{where}: FMU {path} is not a file ("
+                            + ("a directory" if path.is_dir() else "a device, FIFO or socket")
+                            + "); give the .fmu archive")
     return path
 
 
@@ -207,9 +415,62 @@ def parse_sets(items: Sequence[str]) -> dict[str, Any]:
     return out
 
 
-def apply_overrides(sc: Scenario, sets: Mapping[str, Any]) -> Scenario:
+def _dotted(key: Sequence[Any]) -> str | None:
+    """The ``--set`` name of a key: ``experiment.stop``, ``controller.a``."""
+    if len(key) == 2 and key[0] == "experiment":
+        return f"experiment.{key[1]}"
+    if len(key) == 4 and key[0] == "components" and key[2] == "parameters":
+        return f"{key[1]}.{key[3]}"
+    return None
+
+
+def where_from(path: Path | None, key: Sequence[Any] | None,
+               sets: Mapping[str, Any] | None = None,
+               flags: Mapping[str, str] | None = None) -> str:
+    """Where the value at ``key`` was given: the option (``--step 1e-12``,
+    ``--set actuator.H=[-1, -3]``) when one set it, else the scenario file
+    and line (the file of the ``extends`` chain that sets it)."""
+    name = _dotted(key) if key else None
+    if name is not None and name in (sets or {}):
+        return (flags or {}).get(name) or f"--set {name}={shown(sets[name])}"
+    at = _Locator()
+    if path is not None:
+        try:
+            chain, seen = [Path(path)], set()
+            while chain[-1] not in seen and len(chain) < 64:
+                seen.add(chain[-1])
+                text = chain[-1].read_text(encoding="utf-8")
+                at.add(chain[-1], text)
+                doc = tomllib.loads(text)
+                if not isinstance(doc.get("extends"), str):
+                    break
+                chain.append((chain[-1].parent / doc["extends"]).resolve())
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            pass  # the file was read once already; without it the message has no line
+    return at.where(key) if at.sources else _where(path, None)
+
+
+def located(exc: SystemStructureError, path: Path | None,
+            sets: Mapping[str, Any] | None = None,
+            flags: Mapping[str, str] | None = None) -> ScenarioError:
+    """``exc`` (raised while the system was built from a scenario) with
+    where its value was given in front: see :func:`where_from`.  Without a
+    key, a message about ``experiment.NAME`` or ``component NAME`` is put at
+    that setting or component."""
+    key = exc.key
+    if key is None:
+        m = re.match(r"experiment\.(\w+)|component (\w+)\b", str(exc))
+        key = (("experiment", m.group(1)) if m and m.group(1) else
+               ("components", m.group(2)) if m else None)
+    return ScenarioError(f"{where_from(path, key, sets, flags)}: {exc}")
+
+
+def apply_overrides(sc: Scenario, sets: Mapping[str, Any],
+                    flags: Mapping[str, str] | None = None) -> Scenario:
     """``--set`` values: ``experiment.stop=5``, ``plant.solver=rk4``,
-    ``controller.a=1500`` (a component parameter)."""
+    ``controller.a=1500`` (a component parameter).  ``flags`` names the
+    option that gave a value when it was not ``--set`` (``{"experiment.step":
+    "--step 1e-12"}``), for messages."""
     names = {c.name: c for c in sc.components}
     exp_changes: dict[str, Any] = {}
     for key, value in sets.items():
@@ -232,5 +493,11 @@ def apply_overrides(sc: Scenario, sets: Mapping[str, Any]) -> Scenario:
         try:
             sc.settings = Settings(**cur)
         except SystemStructureError as exc:
-            raise ScenarioError(f"--set: {exc}") from None
+            changed = {f"experiment.{k}": v for k, v in exp_changes.items()}
+            where = where_from(sc.path, exc.key, changed, flags)
+            if exc.key is not None and _dotted(exc.key) in changed:
+                raise ScenarioError(f"{where}: {exc}") from None
+            # a setting of the file that no longer fits those given on the command line
+            given = [(flags or {}).get(k) or f"--set {k}={shown(v)}" for k, v in changed.items()]
+            raise ScenarioError(f"{where}: {exc} (with {', '.join(given)})") from None
     return sc
