@@ -101,7 +101,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     steps = res.stats.get("steps", 0)
     rtf = steps * st.step / res.wall_time if res.wall_time > 0 else float("nan")
     print(f"  {steps} steps in {res.wall_time:.2f} s (real-time factor {rtf:.2f})")
-    print(f"  results: {res.paths.get('npz')}, {res.paths.get('csv')}")
+    if res.paths:
+        print(f"  results: {', '.join(str(p) for p in res.paths.values())}")
     steady = res.t >= 10.0 - 1e-9
     if steady.any() and {"controller.e_r[1]", "controller.eta_tilde"} <= set(res.names):
         import numpy as np
@@ -117,8 +118,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if signals.missing:
             print(f"  no paper panels: not recorded: {', '.join(signals.missing)}")
         else:
-            pngs = plot_result(signals, out, title=name)
-            print(f"  plots: {', '.join(str(p) for p in pngs)}")
+            try:
+                pngs = plot_result(signals, out, title=name)
+                print(f"  plots: {', '.join(str(p) for p in pngs)}")
+            except OSError as exc:  # a full disk or a folder gone: the results stand
+                failed = failed or f"cannot write the plots into {out}: {exc.strerror or exc}"
     if failed:
         print(f"error: {failed}", file=sys.stderr)
         print(f"  the results up to the failure are in {out}", file=sys.stderr)
@@ -291,9 +295,9 @@ def _delegate(name: str, rest: Sequence[str]) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv and argv[0] in _DELEGATED:
-        return _delegate(argv[0], argv[1:])
     try:
+        if argv and argv[0] in _DELEGATED:
+            return _delegate(argv[0], argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
     except (CosimError, ParameterError, FileNotFoundError) as exc:
