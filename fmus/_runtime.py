@@ -56,30 +56,9 @@ def _stable_copy(resources: Path) -> Path:
         return resources
 
 
-def embedded_in_foreign_host() -> bool:
-    """True when the interpreter was started by the FMU binary inside a
-    program that is not Python (fmusim, OMSimulator, a C host): such an
-    interpreter has no original command line."""
-    return not getattr(sys, "orig_argv", [""])
-
-
-def keep_scipy_out() -> None:
-    """In a foreign host, stop numba from importing SciPy.
-
-    ``import numba`` imports SciPy only to check its version.  SciPy's wheels
-    bring their own libgfortran, whose finalizer aborts the host at exit
-    ('free(): corrupted unsorted chunks') once the embedded interpreter has
-    been finalized.  The kernels here need nothing from SciPy, so in a
-    foreign host the import is made to fail (numba then skips the check).
-    A Python host is left alone."""
-    if embedded_in_foreign_host() and "scipy" not in sys.modules:
-        sys.modules["scipy"] = None  # type: ignore[assignment]
-
-
 def provide_packages(resources: str | None) -> str:
     """Make ``import plant`` and ``import controller`` resolve for an FMU whose
     bundle is at ``resources``; returns where they come from."""
-    keep_scipy_out()
     if all(pkg in sys.modules for pkg in PACKAGES):
         return str(Path(sys.modules["plant"].__file__).parent.parent)
     if resources is None or not (Path(resources) / "plant").is_dir():

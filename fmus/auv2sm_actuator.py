@@ -25,6 +25,8 @@ class Actuator(PortSlave):
 
     description = "Actuator dynamics tau_dot = H tau + cmd (Bartolini & Pisano, eq. 18)"
 
+    RESTORE = ("y",)
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self.cmd = self.reals("cmd", 6, INPUT, ["N/s"] * 3 + ["N.m/s"] * 3,
@@ -32,7 +34,7 @@ class Actuator(PortSlave):
         self.tau = self.reals("tau", 6, OUTPUT, FORCE_UNITS, "force/torque applied to the vehicle",
                               initial="exact", labels=DOF)
         self.H = self.reals("H", 6, PARAMETER, "1/s", "diagonal of H (Hurwitz: every entry < 0)",
-                            ActuatorParameters().H, labels=DOF)
+                            ActuatorParameters().H, labels=DOF, max=0.0)
         self.string("solver", "dopri5", "fixed-step integrator per communication step: "
                     + ", ".join(FIXED_STEP))
         self.ports_done()
@@ -54,5 +56,6 @@ class Actuator(PortSlave):
     def step(self, t: float, h: float) -> bool:
         if not self.stepper.advance(self.y, t, h, self.u, self.p):
             bad = self.check_inputs(self.cmd)
-            return self.refuse(bad or "the state became non-finite; reduce the step size")
+            return self.refuse(bad or "the state became non-finite; it is left as before the "
+                               "step: step again with a smaller step")
         return True

@@ -30,6 +30,31 @@ DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
 FIELD_NAMES = {"lam": "lambda"}
 
 
+def _names(name: str, n: int) -> list[str]:
+    return [f"{name}[{i + 1}]" for i in range(n)]
+
+
+def output_dependencies() -> dict[str, list[str]]:
+    """The inputs each output depends on, as :func:`controller.smc.sliding_vector`
+    computes them: ``e_r = r - r_d`` component by component; ``eta~`` (28)
+    from ``q`` and ``q_d``; the translational ``sigma_i = nu_i - nu1_r,i`` with
+    ``nu1_r = R(q)^T (r_d_dot - lambda e_r)`` (57), the rotational
+    ``sigma_{3+i} = nu_{3+i} - nu2_r,i`` with ``nu2_r`` of (58) (``omega_d,i``,
+    ``q``, ``q_d``) or of (27) (all of ``omega_d``), the parameter
+    ``attitude_reference`` choosing; ``cmd_i`` (55) depends on what ``sigma_i`` does."""
+    quat, q_d = _names("quat", 4), _names("q_d", 4)
+    deps: dict[str, list[str]] = {}
+    for i in range(3):
+        deps[f"e_r[{i + 1}]"] = [f"r[{i + 1}]", f"r_d[{i + 1}]"]
+        deps[f"sigma[{i + 1}]"] = ([f"nu[{i + 1}]"] + _names("r", 3) + quat + _names("r_d", 3)
+                                   + _names("r_d_dot", 3))
+        deps[f"sigma[{i + 4}]"] = [f"nu[{i + 4}]"] + quat + q_d + _names("omega_d", 3)
+    deps["eta_tilde"] = quat + q_d
+    for i in range(6):
+        deps[f"cmd[{i + 1}]"] = deps[f"sigma[{i + 1}]"]
+    return deps
+
+
 class SMController(PortSlave):
     """Second-order sliding-mode controller (Bartolini & Pisano, eqs. 48, 55-58)."""
 
@@ -50,9 +75,6 @@ class SMController(PortSlave):
         self.q_d = self.reals("q_d", 4, INPUT, "1", "desired attitude quaternion",
                               start=(1.0, 0.0, 0.0, 0.0))
         self.omega_d = self.reals("omega_d", 3, INPUT, "rad/s", "desired angular velocity (24)")
-        inputs = [f"{n}[{i + 1}]" for n, k in
-                  (("r", 3), ("quat", 4), ("nu", 6), ("r_d", 3), ("r_d_dot", 3), ("q_d", 4),
-                   ("omega_d", 3)) for i in range(k)]
         self.cmd = self.reals("cmd", 6, OUTPUT, ["N/s"] * 3 + ["N.m/s"] * 3,
                               "2-SM command (55), input of the actuator", initial="calculated",
                               labels=DOF)
@@ -64,15 +86,19 @@ class SMController(PortSlave):
         self.eta_tilde = self.real("eta_tilde", OUTPUT, "1",
                                    "scalar part of the attitude error quaternion (28)",
                                    initial="calculated")
-        for name in [f"{n}[{i + 1}]" for n, k in (("cmd", 6), ("sigma", 6), ("e_r", 3))
-                     for i in range(k)] + ["eta_tilde"]:
-            self.depends_on[name] = inputs
+        self.depends_on.update(output_dependencies())
         d = ControllerParameters()
-        self.a = self.real("a", PARAMETER, "N/s", "twisting gain on sign(sigma), a > b (56)", d.a)
-        self.b = self.real("b", PARAMETER, "N/s", "gain on sign(sigma_k - sigma_{k-1}) (76)", d.b)
-        self.lam = self.real("lambda", PARAMETER, "1/s", "position error rate (57)", d.lam)
-        self.k = self.real("k", PARAMETER, "1/s", "attitude error rate of the proposed reference (58)", d.k)
-        self.Kp = self.real("Kp", PARAMETER, "1/s", "gain of Fossen's reference (27)", d.Kp)
+        per_channel = "; N/s on cmd[1..3], N.m/s on the torque channels cmd[4..6]"
+        self.a = self.real("a", PARAMETER, "N/s", "twisting gain on sign(sigma) (56), a > b > 0"
+                           + per_channel, d.a, min=0.0)
+        self.b = self.real("b", PARAMETER, "N/s", "gain on sign(sigma_k - sigma_{k-1}) (76), > 0"
+                           + per_channel, d.b, min=0.0)
+        self.lam = self.real("lambda", PARAMETER, "1/s", "position error rate (57), > 0", d.lam,
+                             min=0.0)
+        self.k = self.real("k", PARAMETER, "1/s",
+                           "attitude error rate of the proposed reference (58), > 0", d.k, min=0.0)
+        self.Kp = self.real("Kp", PARAMETER, "1/s", "gain of Fossen's reference (27), > 0", d.Kp,
+                            min=0.0)
         self.string("attitude_reference", d.attitude_reference,
                     "attitude reference: " + " | ".join(ATTITUDE_REFERENCES)
                     + " (proposed: eq. 58, shorter rotation; fossen: eq. 27)")

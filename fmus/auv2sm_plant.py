@@ -37,6 +37,7 @@ class AUVPlant(PortSlave):
 
     description = "AUV rigid body with added mass, damping and restoring forces (Bartolini & Pisano, eqs. 5-17)"
     STATE = ("y", "h_adaptive")
+    RESTORE = ("y", "h_adaptive")
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -54,22 +55,26 @@ class AUVPlant(PortSlave):
         for i in range(6):
             for j in range(6):
                 self.real(f"M[{i + 1},{j + 1}]", PARAMETER, mass_unit(i, j),
-                          "inertia matrix incl. added mass (symmetric positive definite)",
-                          PAPER_M[i][j])
+                          "inertia matrix incl. added mass (symmetric positive definite"
+                          + (", so > 0 on the diagonal)" if i == j else ")"),
+                          PAPER_M[i][j], min=0.0 if i == j else None)
         d = VehicleParameters()
         self.DL = self.reals("DL", 6, PARAMETER, ["N.s/m"] * 3 + ["N.m.s/rad"] * 3,
-                             "linear damping", d.DL, labels=DOF)
+                             "linear damping (>= 0)", d.DL, labels=DOF, min=0.0)
         self.DQ = self.reals("DQ", 6, PARAMETER, ["N.s2/m2"] * 3 + ["N.m.s2/rad2"] * 3,
-                             "quadratic damping", d.DQ, labels=DOF)
+                             "quadratic damping (>= 0)", d.DQ, labels=DOF, min=0.0)
         self.rG = self.reals("rG", 3, PARAMETER, "m", "centre of gravity, body frame", d.rG)
         self.rB = self.reals("rB", 3, PARAMETER, "m", "centre of buoyancy, body frame", d.rB)
-        self.W = self.real("W", PARAMETER, "N", "weight", d.W)
-        self.B = self.real("B", PARAMETER, "N", "buoyancy", d.B)
+        self.W = self.real("W", PARAMETER, "N", "weight (> 0)", d.W, min=0.0)
+        self.B = self.real("B", PARAMETER, "N", "buoyancy (> 0)", d.B, min=0.0)
         self.string("solver", "dopri5", "integrator per communication step: "
                     + ", ".join(TABLEAUS) + " (adaptive: Dormand-Prince 5(4) with error control)")
-        self.integer("substeps", 1, "equal integrator steps per communication step (fixed-step solvers)")
-        self.real("rtol", PARAMETER, "1", "relative tolerance of the adaptive solver", 1e-10)
-        self.real("atol", PARAMETER, "1", "absolute tolerance of the adaptive solver", 1e-12)
+        self.integer("substeps", 1, "equal integrator steps per communication step "
+                     "(fixed-step solvers, >= 1)", min=1)
+        self.real("rtol", PARAMETER, "1", "relative tolerance of the adaptive solver (> 0)",
+                  1e-10, min=0.0)
+        self.real("atol", PARAMETER, "1", "absolute tolerance of the adaptive solver (> 0)",
+                  1e-12, min=0.0)
         self.ports_done()
         self.y = self.v[self.r.start:self.nu.stop]  # [r, q, nu]: contiguous, a view
         self.u = self.v[self.tau.start:self.delta.stop]  # [tau, delta]
@@ -103,5 +108,6 @@ class AUVPlant(PortSlave):
             return self.refuse(bad)
         if not self.stepper.advance(self.y, t, h, self.u, self.p):
             return self.refuse(
-                "the state became non-finite; reduce the step size or raise substeps")
+                "the state became non-finite; it is left as before the step: step again "
+                "with a smaller step or more substeps")
         return True

@@ -5,7 +5,8 @@ Outputs at time ``t`` (``t0`` after initialization, ``t + h`` after a step):
 ``r_d``, ``r_d_dot``, ``q_d = [cos(theta_d/2), n_d sin(theta_d/2)]`` (20) and
 ``omega_d = theta_d_dot n_d`` (24).  ``profile`` is a String parameter:
 ``constant`` (TESTs 1, 2), ``A`` (TEST 3, smooth step over ``T``) or ``B``
-(ramps; ``theta`` and ``r`` are then rates).
+(ramps; ``theta`` and ``r`` are then rates, in rad/s and m/s: a variable has
+one unit in the modelDescription, so their descriptions give both).
 """
 from __future__ import annotations
 
@@ -43,10 +44,12 @@ class Trajectory(PortSlave):
         self.axis = self.reals("axis", 3, PARAMETER, "1", "rotation axis n_d (normalised)",
                                (1.0, 1.0, 1.0))
         self.theta = self.real("theta", PARAMETER, "rad",
-                               "final angle theta_d (rad); for profile B its rate (rad/s)", d.theta)
+                               "final angle theta_d in rad (profiles constant, A); for profile B "
+                               "the rate in rad/s: theta_d = theta t", d.theta)
         self.r = self.reals("r", 3, PARAMETER, "m",
-                            "final position r_d (m); for profile B its rate (m/s)", d.r)
-        self.T = self.real("T", PARAMETER, "s", "duration of profile A", d.T)
+                            "final position r_d in m (profiles constant, A); for profile B the "
+                            "rate in m/s: r_d = r t", d.r)
+        self.T = self.real("T", PARAMETER, "s", "duration of profile A (> 0)", d.T, min=0.0)
         self.ports_done()
 
     def initialize(self) -> None:

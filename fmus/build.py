@@ -100,9 +100,18 @@ def slave_instance(module: str):
 
 
 def complete_model_description(xml: bytes, slave) -> bytes:
-    """Add units, exact start values, dependencies, InitialUnknowns and the
-    default experiment to pythonfmu's ``modelDescription.xml``."""
+    """Add units, exact start values, limits, dependencies, InitialUnknowns,
+    the default experiment and the model version to pythonfmu's
+    ``modelDescription.xml``; replace its random GUID by one derived from
+    the sources (the same sources give the same GUID) and drop its
+    generation time (a rebuild of unchanged code gives the same description)."""
+    import hashlib
+    import uuid
+    from importlib.metadata import version
+
     root = ET.fromstring(xml)
+    root.set("version", version("auv-2sm-cosim"))
+    root.attrib.pop("generationDateAndTime", None)
     for el in root.iter():  # drop pythonfmu's pretty-printing before printing again
         if el.text is not None and not el.text.strip():
             el.text = None
@@ -130,6 +139,11 @@ def complete_model_description(xml: bytes, slave) -> bytes:
                 real.set("unit", slave.units[name])
             if real.get("start") is not None:
                 real.set("start", repr(float(slave.v[int(sv.get("valueReference"))])))
+        typed = real if real is not None else sv.find("Integer")
+        if typed is not None and name in slave.limits:
+            for attr, limit in zip(("min", "max"), slave.limits[name]):
+                if limit is not None:
+                    typed.set(attr, repr(limit))
         causality = sv.get("causality")
         {"input": inputs, "parameter": parameters, "output": outputs}.get(causality, []).append(sv)
     structure = ET.Element("ModelStructure")
@@ -151,14 +165,26 @@ def complete_model_description(xml: bytes, slave) -> bytes:
     root.append(structure)
     children = sorted(root, key=lambda e: SCHEMA_ORDER.index(e.tag))
     root[:] = children
+    # the GUID: a hash of this description and of every source the FMU runs
+    digest = hashlib.sha256()
+    root.set("guid", "")
+    digest.update(ET.tostring(root, encoding="UTF-8"))
+    module = HERE / f"{type(slave).__module__.rsplit('.', 1)[-1]}.py"
+    sources = [module, HERE / "shim" / "status_shim.c"]
+    sources += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py")]
+    sources += sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).glob("*.py"))
+    for f in sources:
+        digest.update(f"{f.relative_to(ROOT)}\n".encode())
+        digest.update(f.read_bytes())
+    root.set("guid", str(uuid.UUID(bytes=digest.digest()[:16], version=5)))
     return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(encoding="UTF-8")
 
 
 def compile_shim(dest: Path) -> None:
     """Compile the status shim to ``dest`` (gcc, FMI 2.0 headers from fmpy)."""
     headers = Path(fmpy.__file__).parent / "c-code"
-    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", f"-I{headers}", "-o", str(dest),
-           str(HERE / "shim" / "status_shim.c"), "-ldl"]
+    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-pthread", f"-I{headers}",
+           "-o", str(dest), str(HERE / "shim" / "status_shim.c"), "-ldl", "-lm"]
     try:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
     except FileNotFoundError:

@@ -8,11 +8,17 @@ registered contiguously and used by the kernels as a view of that array, so
 is made between the FMI side and the physics.
 
 Errors follow what the pythonfmu wrapper can report: a Python exception
-becomes ``fmi2Fatal`` and kills the instance, so invalid parameters and
-non-finite inputs are *logged* with ``fmi2Error`` status and refused
-(``do_step`` returns ``False``); the build's status shim
-(``fmus/shim/status_shim.c``) turns an ``fmi2Error`` log into the ``fmi2Error`` return
-status of the call that logged it.
+becomes ``fmi2Fatal`` and the wrapper then releases the instance's objects
+while still holding them (a crash later, often at exit).  So no exception
+leaves an entry point: invalid parameters, unknown value references and
+non-finite inputs are *logged* with ``fmi2Error`` status and refused (a
+refused step leaves the state as it was before the step), an unexpected
+exception is logged with category ``internal`` (the instance then goes to
+the error state) and a ``KeyboardInterrupt`` with category ``interrupt``
+(the host gets it back when the call returns).  The build's status shim
+(``fmus/shim/status_shim.c``) turns an ``fmi2Error`` log into the
+``fmi2Error`` return status of the call that logged it and checks the FMI
+call sequence before a call gets here.
 """
 from __future__ import annotations
 
@@ -21,12 +27,17 @@ from typing import Any, Dict, List, Optional
 
 import numpy as np
 from numpy.typing import NDArray
-from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer, Real, String
+from pythonfmu import (Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability, Integer,
+                       Real, String)
 from pythonfmu.enums import Fmi2Status
 
 Vec = NDArray[np.float64]
 
 PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
+#: log categories the status shim acts on (it forwards them as logStatusError)
+INTERNAL, INTERRUPT = "internal", "interrupt"
+#: the keys of a state saved by ``fmi2GetFMUstate`` besides ``STATE``
+STATE_KEYS = ("v", "others", "time", "error", "initialized", "stale")
 _CAUSALITY = {
     PARAMETER: Fmi2Causality.parameter,
     INPUT: Fmi2Causality.input,
@@ -56,6 +67,9 @@ class PortSlave(Fmi2Slave):
     #: that, with ``self.v`` and the Integer/String parameters, are the whole
     #: internal state saved by ``fmi2GetFMUstate``.
     STATE: tuple[str, ...] = ()
+    #: numpy arrays that :meth:`step` advances in place: copied before each
+    #: step and put back when the step is refused
+    RESTORE: tuple[str, ...] = ()
     LAZY = False
 
     def __init__(self, **kwargs: Any) -> None:
@@ -66,6 +80,7 @@ class PortSlave(Fmi2Slave):
         self._others: Dict[int, Any] = {}  # Integer and String values by value reference
         self.units: Dict[str, str] = {}
         self.depends_on: Dict[str, List[str]] = {}
+        self.limits: Dict[str, tuple[Optional[float], Optional[float]]] = {}
         self.vr: Dict[str, int] = {}
         self.time = 0.0
         self.initialized = False
@@ -75,8 +90,11 @@ class PortSlave(Fmi2Slave):
     # -- registration -------------------------------------------------------
 
     def real(self, name: str, causality: str, unit: str = "", description: str = "",
-             start: float = 0.0, initial: Optional[str] = None) -> int:
-        """Register the Real variable ``name``; returns its value reference."""
+             start: float = 0.0, initial: Optional[str] = None, min: Optional[float] = None,
+             max: Optional[float] = None) -> int:
+        """Register the Real variable ``name``; returns its value reference.
+        ``min``/``max`` are the limits the modelDescription declares (the
+        parameter sets check them again at initialization)."""
         vr = len(self.vars)
         kw: Dict[str, Any] = {"causality": _CAUSALITY[causality], "description": description}
         if causality == PARAMETER:
@@ -94,12 +112,15 @@ class PortSlave(Fmi2Slave):
             self._inputs.add(vr)
         if unit:
             self.units[name] = unit
+        if min is not None or max is not None:
+            self.limits[name] = (min, max)
         self.vr[name] = vr
         return vr
 
     def reals(self, name: str, n: int, causality: str, unit: str | List[str] = "",
               description: str = "", start: Any = 0.0, initial: Optional[str] = None,
-              labels: Optional[List[str]] = None) -> slice:
+              labels: Optional[List[str]] = None, min: Optional[float] = None,
+              max: Optional[float] = None) -> slice:
         """Register ``name[1]..name[n]`` contiguously; returns their slice of ``self.v``."""
         starts = np.broadcast_to(np.asarray(start, dtype=float), (n,))
         units = [unit] * n if isinstance(unit, str) else list(unit)
@@ -107,11 +128,14 @@ class PortSlave(Fmi2Slave):
         for i in range(n):
             label = f" ({labels[i]})" if labels else ""
             self.real(f"{name}[{i + 1}]", causality, units[i], f"{description}{label}",
-                      float(starts[i]), initial)
+                      float(starts[i]), initial, min, max)
         return slice(first, first + n)
 
-    def integer(self, name: str, start: int, description: str) -> int:
+    def integer(self, name: str, start: int, description: str, min: Optional[int] = None,
+                max: Optional[int] = None) -> int:
         """Register a fixed Integer parameter."""
+        if min is not None or max is not None:
+            self.limits[name] = (min, max)
         return self._fixed_parameter(Integer, int, name, start, description)
 
     def string(self, name: str, start: str, description: str) -> int:
@@ -135,6 +159,13 @@ class PortSlave(Fmi2Slave):
         for vr, s in self._start.items():
             self.v[vr] = s
         self._settable_frozen = frozenset(self._settable)
+        self._kinds = {vr: type(var) for vr, var in self.vars.items()}
+        self._reals = frozenset(vr for vr, kind in self._kinds.items() if kind is Real)
+        self._backups: Optional[list[tuple[Vec, Vec]]] = None
+        self._parameters = np.array(sorted(vr for vr in self._reals if
+                                           self.vars[vr].causality == Fmi2Causality.parameter),
+                                    dtype=np.intp)
+        self._built_from: Optional[tuple[Vec, Dict[int, Any]]] = None
 
     def value(self, name: str) -> Any:
         """The current value of the variable ``name`` (any type)."""
@@ -142,47 +173,90 @@ class PortSlave(Fmi2Slave):
         return self._others[vr] if vr in self._others else float(self.v[vr])
 
     # -- FMI entry points called by the pythonfmu wrapper ---------------------
+    # Each catches every exception (see the module docstring): the wrapper
+    # must only ever see a normal return.
 
     def get_real(self, vrs: List[int]) -> List[float]:
-        if self.stale and self.LAZY:
-            self.refresh()
-        v = self.v
-        return [v[i] for i in vrs]
+        try:
+            if not self._reals.issuperset(vrs):
+                return self._refuse_get("fmi2GetReal", vrs, Real, float("nan"))
+            if self.stale and self.LAZY:
+                self.refresh()
+            v = self.v
+            return [v[i] for i in vrs]
+        except BaseException as exc:  # noqa: BLE001 - see above
+            return self.caught("fmi2GetReal", exc, [float("nan")] * len(vrs))
+
+    def get_integer(self, vrs: List[int]) -> List[int]:
+        return self._get_other("fmi2GetInteger", vrs, Integer, 0)
+
+    def get_boolean(self, vrs: List[int]) -> List[bool]:
+        return self._get_other("fmi2GetBoolean", vrs, Boolean, False)
+
+    def get_string(self, vrs: List[int]) -> List[str]:
+        return self._get_other("fmi2GetString", vrs, String, "")
+
+    def _get_other(self, call: str, vrs: List[int], kind: type, default: Any) -> List[Any]:
+        try:
+            if any(self._kinds.get(vr) is not kind for vr in vrs):
+                return self._refuse_get(call, vrs, kind, default)
+            return [self._others[vr] for vr in vrs]
+        except BaseException as exc:  # noqa: BLE001
+            return self.caught(call, exc, [default] * len(vrs))
+
+    def _refuse_get(self, call: str, vrs: List[int], kind: type, default: Any) -> List[Any]:
+        bad = next(vr for vr in vrs if self._kinds.get(vr) is not kind)
+        what = (f"is {self.vars[bad].name!r}, a {self._kinds[bad].__name__}"
+                if bad in self.vars else f"is not a variable (0..{len(self.vars) - 1})")
+        self.log(f"{call}: {self.modelName} '{self.instance_name}': value reference {bad} "
+                 f"{what}, not a {kind.__name__}; no value was read", Fmi2Status.error)
+        return [default] * len(vrs)
 
     def set_real(self, vrs: List[int], values: List[float]) -> None:
-        if not self._settable_frozen.issuperset(vrs):
-            bad = [i for i in vrs if i not in self._settable_frozen][0]
-            self.log(self._not_settable(bad), Fmi2Status.error)
-            return
-        v = self.v
-        for i, x in zip(vrs, values):
-            v[i] = x
-        self.stale = True
+        try:
+            if not self._settable_frozen.issuperset(vrs):
+                bad = [i for i in vrs if i not in self._settable_frozen][0]
+                self.log(self._not_settable("fmi2SetReal", bad), Fmi2Status.error)
+                return
+            v = self.v
+            for i, x in zip(vrs, values):
+                v[i] = x
+            self.stale = True
+        except BaseException as exc:  # noqa: BLE001
+            self.caught("fmi2SetReal", exc, None)
 
     def set_integer(self, vrs: List[int], values: List[int]) -> None:
-        if self._others_settable(vrs, Integer):
-            super().set_integer(vrs, values)
-            self.stale = True
+        self._set_other("fmi2SetInteger", vrs, values, Integer)
+
+    def set_boolean(self, vrs: List[int], values: List[bool]) -> None:
+        self._set_other("fmi2SetBoolean", vrs, values, Boolean)
 
     def set_string(self, vrs: List[int], values: List[str]) -> None:
-        if self._others_settable(vrs, String):
-            super().set_string(vrs, values)
+        self._set_other("fmi2SetString", vrs, values, String)
+
+    def _set_other(self, call: str, vrs: List[int], values: List[Any], kind: type) -> None:
+        try:
+            for vr in vrs:
+                if self.initialized or self._kinds.get(vr) is not kind:
+                    self.log(self._not_settable(call, vr), Fmi2Status.error)
+                    return
+            for vr, x in zip(vrs, values):
+                self.vars[vr].setter(x)
             self.stale = True
+        except BaseException as exc:  # noqa: BLE001
+            self.caught(call, exc, None)
 
-    def _others_settable(self, vrs: List[int], kind: type) -> bool:
-        for vr in vrs:
-            if self.initialized or not isinstance(self.vars.get(vr), kind):
-                self.log(self._not_settable(vr), Fmi2Status.error)
-                return False
-        return True
-
-    def _not_settable(self, vr: int) -> str:
+    def _not_settable(self, call: str, vr: int) -> str:
         """Why the variable ``vr`` cannot be set now (the call is ignored)."""
-        where = f"{self.modelName} '{self.instance_name}'"
+        where = f"{call}: {self.modelName} '{self.instance_name}'"
         if vr not in self.vars:
             return (f"{where}: no variable with value reference {vr} "
                     f"(0..{len(self.vars) - 1}); the values were not set")
         var = self.vars[vr]
+        kind = self._kinds[vr].__name__
+        if call != f"fmi2Set{kind}":
+            return (f"{where}: variable {var.name!r} (value reference {vr}) is a {kind}; "
+                    f"set it with fmi2Set{kind} (the values were not set)")
         if var.causality == Fmi2Causality.parameter and self.initialized:
             return (f"{where}: parameter {var.name!r} is fixed after initialization; "
                     f"set it before exitInitializationMode (the values were not set)")
@@ -192,31 +266,81 @@ class PortSlave(Fmi2Slave):
 
     def setup_experiment(self, start_time: float, stop_time: Optional[float] = None,
                          tolerance: Optional[float] = None) -> None:
-        self.time = float(start_time)
+        try:
+            self.time = float(start_time)
+        except BaseException as exc:  # noqa: BLE001
+            self.caught("fmi2SetupExperiment", exc, None)
+
+    def enter_initialization_mode(self) -> None:
+        pass
 
     def exit_initialization_mode(self) -> None:
         try:
-            self.initialize()
-        except ValueError as exc:  # ParameterError and the integrator's ValueError
-            self.fail(f"invalid parameter: {exc}; set a valid value and instantiate again")
-            return
-        self.initialized = True
-        self.stale = True
-        self._settable_frozen = frozenset(self._inputs)
+            try:
+                self._build()
+            except ValueError as exc:  # ParameterError and the integrator's ValueError
+                self.fail("fmi2ExitInitializationMode", f"invalid parameter: {exc}; set a valid "
+                          f"value (after fmi2Reset) and initialize again")
+                return
+            self.initialized = True
+            self.stale = True
+            self._settable_frozen = frozenset(self._inputs)
+        except BaseException as exc:  # noqa: BLE001
+            self.caught("fmi2ExitInitializationMode", exc, None)
+
+    def terminate(self) -> None:
+        pass
 
     def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.error is not None:
-            self.log(f"{self.modelName} '{self.instance_name}' cannot step: {self.error}",
-                     Fmi2Status.error)
+        saved = False
+        try:
+            if self.error is not None:
+                self.log(f"fmi2DoStep: {self.modelName} '{self.instance_name}' cannot step: "
+                         f"{self.error}", Fmi2Status.error)
+                return False
+            if self.stale and self.LAZY:
+                self.refresh()
+            saved = self._save()
+            self.time = current_time
+            ok = self.step(current_time, step_size)
+            if ok:
+                self.time = current_time + step_size
+                self.stale = True
+            elif saved:
+                self._restore()
+            return ok
+        except BaseException as exc:  # noqa: BLE001
+            if saved:
+                self._restore()
+            self.time = current_time
+            return self.caught("fmi2DoStep", exc, False)
+
+    def _build(self) -> None:
+        """:meth:`initialize`, remembering the parameter values it used."""
+        self.initialize()
+        self._built_from = (self.v[self._parameters].copy(), dict(self._others))
+
+    def _built_for_current_parameters(self) -> bool:
+        """Whether the parameter sets were built from the current values (after
+        a state of another instance was restored they may not be)."""
+        if self._built_from is None:
             return False
-        if self.stale and self.LAZY:
-            self.refresh()
-        self.time = current_time
-        ok = self.step(current_time, step_size)
-        if ok:
-            self.time = current_time + step_size
-            self.stale = True
-        return ok
+        values, others = self._built_from
+        return np.array_equal(values, self.v[self._parameters]) and others == self._others
+
+    def _save(self) -> bool:
+        """Copy the arrays of ``RESTORE``; False if there are none."""
+        if not self.RESTORE:
+            return False
+        if self._backups is None:
+            self._backups = [(a, a.copy()) for a in (getattr(self, n) for n in self.RESTORE)]
+        for a, b in self._backups:
+            np.copyto(b, a)
+        return True
+
+    def _restore(self) -> None:
+        for a, b in self._backups or ():
+            np.copyto(a, b)
 
     def refresh(self) -> None:
         """Compute the LAZY outputs; before initialization with the parameter
@@ -244,16 +368,33 @@ class PortSlave(Fmi2Slave):
 
     # -- errors ---------------------------------------------------------------
 
-    def fail(self, message: str) -> None:
-        """Log ``message`` as an error and refuse every later step."""
+    def fail(self, call: str, message: str) -> None:
+        """Log ``message`` as an error of ``call`` and refuse every later step."""
         self.error = message
-        self.log(f"{self.modelName} '{self.instance_name}': {message}", Fmi2Status.error)
+        self.log(f"{call}: {self.modelName} '{self.instance_name}': {message}", Fmi2Status.error)
 
     def refuse(self, message: str) -> bool:
-        """Log ``message`` as an error of this step; returns ``False`` for ``do_step``."""
-        self.log(f"{self.modelName} '{self.instance_name}' at t = {self.time:.9g} s: {message}",
-                 Fmi2Status.error)
+        """Log ``message`` as an error of this step; returns ``False`` for ``do_step``
+        (which then puts back the state of before the step)."""
+        self.log(f"fmi2DoStep: {self.modelName} '{self.instance_name}' at t = {self.time:.9g} s: "
+                 f"{message}", Fmi2Status.error)
         return False
+
+    def caught(self, call: str, exc: BaseException, result: Any) -> Any:
+        """Log an exception that reached the entry point ``call``; returns
+        ``result`` for the wrapper.  An interrupt goes back to the host (the
+        shim re-raises it there); anything else is an internal error that
+        leaves the instance in the error state."""
+        where = f"{call}: {self.modelName} '{self.instance_name}' at t = {self.time:.9g} s"
+        if isinstance(exc, KeyboardInterrupt):
+            self.log(f"{where}: interrupted; the call was abandoned (a step is not taken)",
+                     Fmi2Status.error, INTERRUPT)
+        else:
+            self.log(f"{where}: internal error ({type(exc).__name__}: {exc}); the instance is "
+                     f"now in the error state: restore a saved state (fmi2SetFMUstate), reset "
+                     f"or free it, and report the error with this message",
+                     Fmi2Status.error, INTERNAL)
+        return result
 
     def first_non_finite(self, sl: slice) -> Optional[str]:
         """``"name = value"`` of the first non-finite entry of ``self.v[sl]``, or None."""
@@ -275,28 +416,61 @@ class PortSlave(Fmi2Slave):
 
     # -- state ------------------------------------------------------------------
 
-    def _get_fmu_state(self) -> Dict[str, Any]:
-        state: Dict[str, Any] = {"v": self.v.tolist(), "others": dict(self._others),
-                                 "time": self.time, "error": self.error,
-                                 "initialized": self.initialized, "stale": self.stale}
-        for name in self.STATE:
-            x = getattr(self, name)
-            state[name] = x.tolist() if isinstance(x, np.ndarray) else x
-        return state
+    def _get_fmu_state(self) -> Optional[Dict[str, Any]]:
+        try:
+            state: Dict[str, Any] = {"v": self.v.tolist(), "others": dict(self._others),
+                                     "time": self.time, "error": self.error,
+                                     "initialized": self.initialized, "stale": self.stale}
+            for name in self.STATE:
+                x = getattr(self, name)
+                state[name] = x.tolist() if isinstance(x, np.ndarray) else x
+            return state
+        except BaseException as exc:  # noqa: BLE001
+            return self.caught("fmi2GetFMUstate", exc, None)
 
-    def _set_fmu_state(self, state: Dict[str, Any]) -> None:
-        self.v[:] = state["v"]
-        self._others.update({int(k): x for k, x in state["others"].items()})
-        self.time = state["time"]
-        self.error = state["error"]
-        self.initialized = state["initialized"]
+    def _set_fmu_state(self, state: Any) -> None:
+        try:
+            why = self._not_a_state(state)
+            if why is not None:
+                self.log(f"fmi2SetFMUstate: {self.modelName} '{self.instance_name}': {why}; "
+                         f"nothing was changed", Fmi2Status.error)
+                return
+            self.v[:] = state["v"]
+            self._others.update({int(k): x for k, x in state["others"].items()})
+            self.time = state["time"]
+            self.error = state["error"]
+            self.initialized = state["initialized"]
+            self._settable_frozen = frozenset(self._inputs if self.initialized
+                                              else self._settable)
+            for name in self.STATE:
+                cur = getattr(self, name)
+                if isinstance(cur, np.ndarray):
+                    cur[...] = state[name]
+                else:
+                    setattr(self, name, state[name])
+            self.stale = state["stale"]
+            if self.initialized and not self._built_for_current_parameters():
+                self._build()
+        except BaseException as exc:  # noqa: BLE001
+            self.caught("fmi2SetFMUstate", exc, None)
+
+    def _not_a_state(self, state: Any) -> Optional[str]:
+        """Why ``state`` is not a state of this FMU (None if it is one)."""
+        if not isinstance(state, dict):
+            return "the state is not one saved by this FMU"
+        if "invalid" in state:
+            return state["invalid"]
+        missing = [k for k in STATE_KEYS + self.STATE if k not in state]
+        if missing:
+            return f"the state has no {', '.join(missing)}: it is not one saved by {self.modelName}"
+        if len(state["v"]) != len(self.v):
+            return (f"the state has {len(state['v'])} values, {self.modelName} has "
+                    f"{len(self.v)}: it is the state of another FMU")
         for name in self.STATE:
             cur = getattr(self, name)
-            if isinstance(cur, np.ndarray):
-                cur[...] = state[name]
-            else:
-                setattr(self, name, state[name])
-        self.stale = state["stale"]
+            if isinstance(cur, np.ndarray) and np.shape(state[name]) != cur.shape:
+                return f"the state's {name} has shape {np.shape(state[name])}, not {cur.shape}"
+        return None
 
     @staticmethod
     def _fmu_state_to_bytes(state: Dict[str, Any]) -> bytes:
@@ -305,4 +479,8 @@ class PortSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_from_bytes(state: bytes) -> Dict[str, Any]:
-        return json.loads(state.decode("utf-8"))
+        try:
+            loaded = json.loads(state.decode("utf-8"))
+        except BaseException as exc:  # noqa: BLE001 - see "FMI entry points"
+            return {"invalid": f"the serialized state is not readable ({type(exc).__name__})"}
+        return loaded if isinstance(loaded, dict) else {"invalid": "the state is not a mapping"}

@@ -83,12 +83,87 @@ def test_every_physical_variable_has_a_unit_and_outputs_declare_dependencies(fmu
     md = read_model_description(str(fmus["SMController"]))
     without = [v.name for v in md.modelVariables if v.type == "Real" and v.unit is None]
     assert without == []
-    inputs = {v for v in md.modelVariables if v.causality == "input"}
-    cmd = next(u for u in md.outputs if u.variable.name == "cmd[1]")
-    assert set(cmd.dependencies) == inputs
+    declared = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    assert declared == _observed_controller_dependencies()
+    assert declared["e_r[2]"] == {"r[2]", "r_d[2]"} and len(declared["cmd[1]"]) == 14
     plant = read_model_description(str(fmus["AUVPlant"]))
     assert all(u.dependencies == [] for u in plant.outputs)
     assert plant.defaultExperiment.stepSize == "0.0002"
+
+
+def test_model_description_is_the_same_for_the_same_sources(fmus):
+    """pythonfmu writes a random GUID and the build time; the build derives
+    the GUID from the sources and drops the time: two descriptions of the
+    plant are the same bytes, and describing the built one again changes nothing."""
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    slave = build.slave_instance("auv2sm_plant")
+    raw = [ET.tostring(build.slave_instance("auv2sm_plant").to_xml()) for _ in range(2)]
+    assert raw[0] != raw[1]  # pythonfmu's GUIDs differ
+    again = [build.complete_model_description(x, slave) for x in raw]
+    with zipfile.ZipFile(fmus["AUVPlant"]) as z:
+        built = z.read("modelDescription.xml")
+    assert again[0] == again[1]
+    assert build.complete_model_description(built, slave) == built
+    md = read_model_description(str(fmus["AUVPlant"]))
+    other = read_model_description(str(fmus["Actuator"]))
+    assert md.guid != other.guid and len(md.guid) == 36
+    assert md.version == "0.1.0" and md.generationDateAndTime is None
+
+
+def test_limits_of_the_parameters_are_declared(fmus):
+    def limits(name: str) -> dict[str, tuple]:
+        md = read_model_description(str(fmus[name]))
+        return {v.name: (v.min, v.max) for v in md.modelVariables
+                if v.min is not None or v.max is not None}
+
+    plant = limits("AUVPlant")
+    assert plant["substeps"] == ("1", None) and plant["rtol"] == plant["atol"] == ("0.0", None)
+    assert plant["M[3,3]"] == ("0.0", None) and "M[1,2]" not in plant
+    assert limits("Actuator")["H[4]"] == (None, "0.0")
+    assert {k: v for k, v in limits("SMController").items()} == {
+        n: ("0.0", None) for n in ("a", "b", "lambda", "k", "Kp")}
+    assert limits("Trajectory") == {"T": ("0.0", None)}
+
+
+def test_units_the_descriptions_state_where_one_unit_cannot(fmus):
+    md = read_model_description(str(fmus["Trajectory"]))
+    by_name = {v.name: v for v in md.modelVariables}
+    assert "profile B the rate in rad/s" in by_name["theta"].description
+    assert "profile B the rate in m/s" in by_name["r[2]"].description
+    ctrl = {v.name: v for v in read_model_description(str(fmus["SMController"])).modelVariables}
+    assert "N.m/s on the torque channels" in ctrl["a"].description
+    assert "N.m/s on the torque channels" in ctrl["b"].description
+
+
+def _observed_controller_dependencies() -> dict[str, set[str]]:
+    """Which outputs of :func:`sliding_vector` move when one input moves, at a
+    generic point, for both attitude references (cmd_i follows sigma_i)."""
+    rng = np.random.default_rng(3)
+    sizes = {"r": 3, "quat": 4, "nu": 6, "r_d": 3, "r_d_dot": 3, "q_d": 4, "omega_d": 3}
+    x = {k: rng.normal(size=n) for k, n in sizes.items()}
+    x["quat"] /= np.linalg.norm(x["quat"])
+    x["q_d"] /= np.linalg.norm(x["q_d"])
+    names = ([f"sigma[{i}]" for i in range(1, 7)] + [f"e_r[{i}]" for i in range(1, 4)]
+             + ["eta_tilde"])
+    seen: dict[str, set[str]] = {n: set() for n in names}
+    for reference in ("proposed", "fossen"):
+        c = ControllerParameters(attitude_reference=reference).packed()
+
+        def outputs(x):
+            sigma, e_r, eta = sliding_vector(*(x[k] for k in sizes), c)
+            return np.concatenate([sigma, e_r, [eta]])
+
+        base = outputs(x)
+        for k, n in sizes.items():
+            for i in range(n):
+                moved = {key: v.copy() for key, v in x.items()}
+                moved[k][i] += 1e-3
+                for j in np.flatnonzero(np.abs(outputs(moved) - base) > 1e-12):
+                    seen[names[j]].add(f"{k}[{i + 1}]")
+    seen.update({f"cmd[{i}]": seen[f"sigma[{i}]"] for i in range(1, 7)})
+    return seen
 
 
 def test_trajectory_fmu_reproduces_test3_profile_a(fmus):
@@ -414,7 +489,8 @@ def test_c_host_without_python_runs_the_plant_like_fmpy(fmus, c_host):
 
 @needs_gcc
 def test_c_host_exits_cleanly(c_host):
-    """With SciPy installed, numba's version check used to load SciPy's
-    libgfortran, whose finalizer aborted the host at exit; the FMU keeps
-    SciPy out of a foreign host's interpreter."""
+    """pythonfmu's binary released its interpreter state at exit after the
+    static that held it was destroyed; the heap it corrupted made a later
+    exit-time free (libgfortran's, loaded by numpy and SciPy) abort the host.
+    The status shim releases that state first (fmus/shim/status_shim.c)."""
     assert c_host.returncode == 0, c_host.stderr
