@@ -106,3 +106,40 @@ def test_multi_rate_phases_repeat_with_the_period_of_the_rates(fmu_dir, algorith
     assert changed and all(k % 2 == 0 for k in changed)
     assert len(ex.algorithm._phases) == 6
     assert math.isfinite(res.data.sum())
+
+
+def test_fmu_logging_survives_another_user_of_fmpys_logger_proxy(fmu_dir, tmp_path):
+    """fmpy's native logger proxy keeps one logger per process; when another
+    fmpy user installs its own and lets it be freed, an FMU's log call went
+    to freed memory (a segfault inside fmi2ExitInitializationMode when the
+    controller refused a parameter).  Run in a child: a crash must fail the
+    test, not the session."""
+    import subprocess
+    import sys
+    import textwrap
+
+    code = textwrap.dedent(f"""
+        import ctypes, gc
+        from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.logging import addLoggerProxy
+        from cosim.master import SimulationError
+        from conftest import run
+        for _ in range(3):
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(lambda *a: None)
+            addLoggerProxy(ctypes.byref(cb))
+            del cb
+            gc.collect()
+            try:
+                run({str(fmu_dir)!r}, "[components.controller.parameters]\\na = 900.0\\n",
+                    stop=0.01)
+            except SimulationError as exc:
+                assert "a = 900" in str(exc), str(exc)
+            else:
+                raise AssertionError("the refused parameter was accepted")
+        print("ok")
+    """)
+    tests = str(SCENARIOS.parent / "tests")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tests, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.strip().endswith("ok"), proc.stderr[-2000:]

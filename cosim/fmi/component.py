@@ -304,7 +304,8 @@ class Component:
     # -- logging ----------------------------------------------------------------
 
     def _log_message(self, status: int, category: bytes | None, message: bytes | None) -> None:
-        text = (message or b"").decode("utf-8", "replace")
+        # a printf format without arguments: '%%' stands for '%'
+        text = (message or b"").decode("utf-8", "replace").replace("%%", "%")
         cat = (category or b"").decode("utf-8", "replace")
         label = fmi_status.name(status)
         self.log.append(f"[{label}] {cat}: {text}" if cat else f"[{label}] {text}")

@@ -42,12 +42,10 @@ def _fmi2_callbacks() -> Any:
         cb.logger = fmi2CallbackLoggerTYPE(logger)
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        try:
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(cb))
-        except Exception:  # noqa: BLE001 - the proxy only formats printf arguments
-            pass
+        # fmpy's native logger proxy (which would format printf arguments) keeps
+        # one logger per process in a global that any later fmpy user replaces,
+        # and a replaced logger that is freed makes every FMU log call crash:
+        # messages are taken as the FMU formats them
         _FMI2_CALLBACKS = cb
     return _FMI2_CALLBACKS
 

@@ -220,6 +220,21 @@ static State *find_state(Shim *s, fmi2FMUstate state) {
 
 /* -- logging ---------------------------------------------------------------------- */
 
+/* The host's logger gets the message already formatted, with every '%'
+ * doubled and no arguments: a host that formats it (fmusim, fmpy's proxy)
+ * prints it as is, and one that cannot format variadic arguments (a ctypes
+ * logger) still gets the text, not a bare "%s". */
+static void forward(Shim *s, fmi2Status status, fmi2String category, const char *text) {
+    char out[16384];
+    size_t j = 0;
+    for (size_t i = 0; text[i] && j + 2 < sizeof(out); i++) {
+        if (text[i] == '%') out[j++] = '%';
+        out[j++] = text[i];
+    }
+    out[j] = '\0';
+    s->host.logger(s->host.componentEnvironment, s->name, status, category, out);
+}
+
 static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...) {
     Shim *s = (Shim *)env;
@@ -237,7 +252,7 @@ static void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2S
     if (status >= fmi2Error && category &&
         (strcmp(category, "internal") == 0 || strcmp(category, "interrupt") == 0))
         category = "logStatusError";
-    s->host.logger(s->host.componentEnvironment, s->name, status, category, "%s", buf);
+    forward(s, status, category, buf);
 }
 
 static void shim_log(Shim *s, fmi2Status status, const char *fmt, ...) {
@@ -247,8 +262,7 @@ static void shim_log(Shim *s, fmi2Status status, const char *fmt, ...) {
     va_start(ap, fmt);
     vsnprintf(buf, sizeof(buf), fmt, ap);
     va_end(ap);
-    s->host.logger(s->host.componentEnvironment, s->name, status,
-                   status >= fmi2Error ? "logStatusError" : "logAll", "%s", buf);
+    forward(s, status, status >= fmi2Error ? "logStatusError" : "logAll", buf);
 }
 
 static const char *state_name(int state) {
