@@ -14,7 +14,8 @@ class Jacobi(Algorithm):
     name = "jacobi"
 
     def plan_phase(self, p: int) -> tuple:
-        """``(writes, steps, reads, feedthrough)`` of the steps ``k = p mod period``."""
+        """``(writes, steps, reads, feedthrough, the feedthrough's calls
+        unpacked)`` of the steps ``k = p mod period``."""
         h = self.h
         due = [s for s in self.slots if p % s.rate == 0]
         ready = [s for s in self.slots if (p + 1) % s.rate == 0]
@@ -22,11 +23,15 @@ class Jacobi(Algorithm):
         writes = [(calls[s.name].gather, calls[s.name].write, s) for s in due if not s.ft]
         steps = [(calls[s.name].step, h * s.rate, s) for s in due]
         reads = [(calls[s.name].read, s) for s in ready if not s.ft and calls[s.name].read]
-        return writes, steps, reads, self.sampling(p + 1)
+        fts = self.sampling(p + 1)
+        # unpacked once: the settle below is the inner loop's last part
+        settle = [(c.gather, c.write, c.read, c.slot) for c in fts]
+        return writes, steps, reads, fts, settle
 
     # the status checks are written out: this is the hottest loop of a run
     def step(self, k: int, t: float, h: float, t1: float) -> None:
-        writes, steps, reads, fts = self._phases[0] if self.period == 1 else self.phase(k)
+        writes, steps, reads, fts, settle = (self._phases[0] if self.period == 1
+                                             else self.phase(k))
         for g, w, s in writes:
             if g is not None:
                 g()
@@ -42,4 +47,17 @@ class Jacobi(Algorithm):
             st = rd()
             if st > WARNING:
                 s.check(st, "GetReal", t1)
-        self.settle(fts, t1)
+        # the feedthrough components at t1, in order (Algorithm.settle, written out)
+        for g, w, rd, s in settle:
+            if g is not None:
+                g()
+            if w is not None:
+                st = w()
+                if st > WARNING:
+                    s.check(st, "SetReal", t1)
+            if rd is not None:
+                st = rd()
+                if st > WARNING:
+                    s.check(st, "GetReal", t1)
+        if self.loops and fts:
+            self._iterate(fts, t1)
