@@ -6,6 +6,8 @@ cycle hidden by a lazy import is still a cycle for a reader.
 import ast
 from pathlib import Path
 
+from cosim.system.graph import strongly_connected
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("plant", "controller", "fmus", "cosim")
 
@@ -74,32 +76,7 @@ def test_no_import_cycle_among_the_projects_modules():
     g = _graph()
     # a package's __init__ importing its own submodules is not a cycle
     edges = {n: {m for m in deps if not _is_parent(n, m)} for n, deps in g.items()}
-    index, low, stack, on, cycles = {}, {}, [], set(), []
-
-    def visit(v: str) -> None:
-        index[v] = low[v] = len(index)
-        stack.append(v)
-        on.add(v)
-        for w in edges.get(v, ()):
-            if w not in index:
-                visit(w)
-                low[v] = min(low[v], low[w])
-            elif w in on:
-                low[v] = min(low[v], index[w])
-        if low[v] == index[v]:
-            comp = []
-            while True:
-                w = stack.pop()
-                on.discard(w)
-                comp.append(w)
-                if w == v:
-                    break
-            if len(comp) > 1:
-                cycles.append(sorted(comp))
-
-    for v in sorted(edges):
-        if v not in index:
-            visit(v)
+    cycles = [sorted(c) for c in strongly_connected(edges) if len(c) > 1]
     assert cycles == []
 
 
