@@ -11,7 +11,8 @@ from plant.parameters import ParameterError
 from ..errors import CosimError
 from ..scenario import parse_sets
 from .options import (
-    Parser, add_progress_option, experiment_flags, output_folder, refused_at_start,
+    Parser, add_experiment_options, add_progress_option, experiment_flags, output_folder,
+    refused_at_start,
     say_if_kernels_compile, with_progress,
 )
 
@@ -224,15 +225,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "write result.npz, result.csv (written as it runs) and the paper's "
                          "plots.  Scenarios of the paper's TESTs are in scenarios/.")
     run.add_argument("scenario", help="scenario file, e.g. scenarios/TEST3.toml")
-    run.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE",
-                     help="set a component parameter (controller.a=1500, plant.solver=\"rk4\") "
-                     "or an experiment setting (experiment.stop=5)")
-    run.add_argument("--step", type=float, help="macro step (s)")
-    run.add_argument("--stop", type=float, help="stop time (s)")
-    run.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"],
-                     help="coupling: every component steps on the previous outputs (jacobi) or "
-                     "in order on the newest ones (gauss-seidel); default: the scenario's, "
-                     "else jacobi")
+    add_experiment_options(run, "the scenario's")
     run.add_argument("--out", help="output folder (default results/<scenario>)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG panels")
     add_progress_option(run)

@@ -41,6 +41,22 @@ def output_folder(path: str | Path, option: str = "--out") -> Path:
     return out
 
 
+def add_experiment_options(parser: argparse.ArgumentParser, source: str) -> None:
+    """--set, --step, --stop and --algorithm, whose defaults come from ``source``
+    (``"the scenario's"``, ``"the .ssd's"``)."""
+    from ..system.settings import ALGORITHMS
+
+    parser.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE",
+                        help="set a component parameter (controller.a=1500, "
+                             "plant.solver=\"rk4\") or an experiment setting (experiment.stop=5)")
+    parser.add_argument("--step", type=float, help=f"macro step (s); default: {source}")
+    parser.add_argument("--stop", type=float, help=f"stop time (s); default: {source}")
+    parser.add_argument("--algorithm", choices=list(ALGORITHMS),
+                        help="coupling: every component steps on the previous outputs (jacobi) "
+                             "or in order on the newest ones (gauss-seidel); default: "
+                             f"{source}, else jacobi")
+
+
 def add_progress_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
                         help="progress bar on stderr (default: shown when stderr is a terminal)")

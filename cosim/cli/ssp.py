@@ -18,7 +18,8 @@ from ..errors import CosimError
 from ..ssp import NS, SSD_NAME, SSPError, export_ssp, load_ssp, validate_ssp
 from ..system import SystemStructureError
 from .options import (
-    Parser, add_progress_option, experiment_flags, output_folder, refused_at_start,
+    Parser, add_experiment_options, add_progress_option, experiment_flags, output_folder,
+    refused_at_start,
     say_if_kernels_compile, with_progress,
 )
 
@@ -58,13 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Co-simulate the system of an .ssp archive (or an .ssd "
                        "beside its FMUs) with this master; write result.npz and result.csv.")
     r.add_argument("path", help="the .ssp archive or .ssd file")
-    r.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE",
-                   help="override, as for a scenario in 'auv-cosim run': a component "
-                   "parameter (controller.a=1500) or an experiment setting (experiment.stop=5)")
-    r.add_argument("--step", type=float, help="macro step (s); default: the .ssd's")
-    r.add_argument("--stop", type=float, help="stop time (s); default: the .ssd's")
-    r.add_argument("--algorithm", choices=["jacobi", "gauss-seidel"],
-                   help="coupling algorithm; default: the .ssd's, else jacobi")
+    add_experiment_options(r, "the .ssd's")
     r.add_argument("--out", help="output folder (default results/<name>)")
     add_progress_option(r)
     b = sub.add_parser("benchmark", help="time this master against fmpy's simulate_ssp on "
