@@ -1,10 +1,16 @@
 """SMController FMU: the 2-SM tracking law (55) with the references (57) and
 (58) or (27), sampled at the communication points.
 
-Direct feedthrough: ``cmd`` read at ``t_k`` after the inputs are set is
+A sampled controller: ``cmd`` read after the inputs of ``t_k`` are set is
 ``cmd_k = -a sign(sigma_k) - b sign(sigma_k - sigma_{k-1})`` (55), (76) computed
-from those inputs (lazily: on the first read, or at ``doStep`` if nobody read it);
-``doStep`` only moves the memory ``sigma_{k-1} := sigma_k``.  Before the first
+from those inputs (lazily: on the first read, or at ``doStep`` if nobody read it),
+and it is *held*: ``doStep`` only moves the memory ``sigma_{k-1} := sigma_k``
+and leaves ``cmd_k`` (and ``sigma_k``, ``e_r``, ``eta_tilde``) as they are until
+an input is set again.  A host that honours the direct feedthrough (this
+master's default) reads ``cmd_k`` after setting the inputs of ``t_k``: the
+paper's zero-delay law.  A host that reads every output after the step and
+applies it at the next one (libcosim, Ecos, fmpy's ``simulate_ssp``) reads the
+``cmd_k`` held over the step: the same law one sample late.  Before the first
 step ``sigma_{-1} := sigma_0`` (docs/design.md section 3), as in
 :mod:`cosim.reference.monolithic`.
 
@@ -63,6 +69,7 @@ class SMController(PortSlave):
     description = "2-SM position and attitude tracking controller (Bartolini & Pisano, eqs. 48, 55-58, 76)"
     STATE = ("sigma_prev", "has_prev")
     LAZY = True
+    HOLD = True
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)

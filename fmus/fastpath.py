@@ -39,6 +39,8 @@ __all__ = ["DERIVATIVES", "DSTALE", "ENABLED", "N_CTX", "ORDER", "REFRESH", "STA
 VERSION = 1
 #: bits of the per-variable flags
 REAL, SETTABLE, DER_IN, DER_OUT = 1, 2, 4, 8
+#: :attr:`FastTable.lazy`: outputs computed on read, and also held across a step
+LAZY_READ, LAZY_HOLD = 1, 2
 #: the highest derivative order the project's FMUs serve or accept
 MAX_ORDER = 3
 

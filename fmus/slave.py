@@ -75,7 +75,8 @@ class PortSlave(Fmi2Slave):
     ``LAZY = True`` and implements :meth:`outputs`: they are computed on the
     first read after anything they depend on changed, so they are right in
     initialization mode and, for direct feedthrough, right after the inputs
-    of ``t_k`` are set.
+    of ``t_k`` are set.  One whose outputs do not depend on time also sets
+    ``HOLD = True``: a step does not recompute them.
 
     Metadata for the build (units, dependencies) is kept in :attr:`units`
     and :attr:`depends_on`.
@@ -89,6 +90,10 @@ class PortSlave(Fmi2Slave):
     #: step and put back when the step is refused
     RESTORE: tuple[str, ...] = ()
     LAZY = False
+    #: a ``LAZY`` slave whose outputs do not depend on time (a sampled
+    #: component): a step leaves them as they are, held until an input is
+    #: set, as a sampled controller holds ``cmd_k`` for the coming step
+    HOLD = False
     #: the highest order of input derivatives the slave interpolates (0: none;
     #: FMI 2.0 ``canInterpolateInputs``), and of the output derivatives it
     #: serves (``maxOutputDerivativeOrder``)
@@ -227,7 +232,7 @@ class PortSlave(Fmi2Slave):
         f.version, f.n = fastpath.VERSION, n
         f.v, f.ctx, f.flags = self.v.ctypes.data, self.ctx.ctypes.data, self._flags.ctypes.data
         f.din, f.dout = self.din.ctypes.data, self.dout.ctypes.data
-        f.lazy = int(self.LAZY)
+        f.lazy = (fastpath.LAZY_HOLD if self.HOLD else fastpath.LAZY_READ) if self.LAZY else 0
         f.in_order, f.out_order = self.INPUT_DERIVATIVES, self.OUTPUT_DERIVATIVES
         self._fast = f
         self._fast_keep: Any = None
@@ -433,7 +438,10 @@ class PortSlave(Fmi2Slave):
             ok = self.step(current_time, step_size)
             if ok:
                 self.time = current_time + step_size
-                self.stale = True
+                if self.HOLD:
+                    self.ctx[DSTALE] = 1.0
+                else:
+                    self.stale = True
                 self.clear_input_derivatives()
             elif saved:
                 self._restore()

@@ -131,6 +131,9 @@ static const char *const STATE_NAMES[] = {
 #define FAST_VERSION 1
 enum { CTX_TIME, CTX_STALE, CTX_ENABLED, CTX_ORDER, CTX_DSTALE };
 enum { F_REAL = 1, F_SETTABLE = 2, F_DER_IN = 4, F_DER_OUT = 8 };
+/* Fast.lazy: outputs stored (0), computed on read (LAZY_READ), or computed on read and held
+ * across a step until an input is set (LAZY_HOLD: a sampled component) */
+enum { LAZY_READ = 1, LAZY_HOLD = 2 };
 typedef int32_t (*Kernel)(double t, double h, const int64_t *table);
 typedef struct {
     int64_t version;
@@ -140,7 +143,7 @@ typedef struct {
     const uint8_t *flags;    /* F_* by value reference */
     Kernel step, refresh, derivatives;  /* NULL: Python */
     const int64_t *table;
-    int64_t lazy;            /* outputs computed on read (refresh) */
+    int64_t lazy;            /* 0, LAZY_READ or LAZY_HOLD */
     int64_t in_order;        /* input derivatives accepted up to this order */
     int64_t out_order;       /* output derivatives served up to this order */
     double *din;             /* din[(k-1)*n + vr] */
@@ -798,7 +801,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet
             fast->ctx[CTX_ORDER] = 0.0;
         }
         fast->ctx[CTX_TIME] = t + h;
-        fast->ctx[CTX_STALE] = 1.0;
+        if (fast->lazy != LAZY_HOLD) fast->ctx[CTX_STALE] = 1.0;
         fast->ctx[CTX_DSTALE] = 1.0;
         s->time = t + h;
         return fmi2OK;
