@@ -10,7 +10,7 @@ import json
 import os
 import re
 import tomllib
-from dataclasses import fields
+from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
@@ -30,6 +30,10 @@ class ScenarioError(CosimError):
 _SETTINGS = {f.name for f in fields(Settings)}
 _COMPONENT_KEYS = {"fmu", "parameters", "start", "rate", "interface", "integrator", "substeps",
                    "feedthrough", "replace"}
+#: component settings a ``--set`` changes as ``components.C.KEY``; ``feedthrough``
+#: (the exchange) also as ``C.feedthrough``; an FMU parameter of one of these
+#: names is ``components.C.parameters.NAME``
+COMPONENT_SETTINGS = ("rate", "interface", "integrator", "substeps", "feedthrough")
 _TOP_KEYS = {"description", "connections", "experiment", "components", "events", "plot"}
 _EVENT_KEYS = ("time", "set", "add")
 
@@ -614,25 +618,50 @@ def located(exc: SystemStructureError, path: Path | None,
 def apply_overrides(sc: Scenario, sets: Mapping[str, Any],
                     flags: Mapping[str, str] | None = None) -> Scenario:
     """``--set`` values: ``experiment.stop=5``, ``plant.solver=rk4``,
-    ``controller.a=1500`` (a component parameter).  ``flags`` names the
-    option that gave a value when it was not ``--set`` (``{"experiment.step":
-    "--step 1e-12"}``), for messages."""
+    ``controller.a=1500`` (a component parameter), ``controller.feedthrough=false``
+    (the exchange), or the whole path of the file's key
+    (``components.controller.parameters.a=1500``, ``components.plant.rate=2``:
+    the settings of :data:`COMPONENT_SETTINGS`).  ``flags``
+    names the option that gave a value when it was not ``--set``
+    (``{"experiment.step": "--step 1e-12"}``), for messages."""
     names = {c.name: c for c in sc.components}
     exp_changes: dict[str, Any] = {}
+    settings: dict[str, dict[str, Any]] = {}
     for key, value in sets.items():
         if "." not in key:
             raise ScenarioError(f"--set {key}: expected component.parameter or experiment.setting")
         head, rest = key.split(".", 1)
+        if head == "components":
+            head, _, rest = rest.partition(".")
+            if head in names and rest.startswith("parameters.") and len(rest) > 11:
+                rest = rest[11:]
+            elif head in names and rest not in COMPONENT_SETTINGS:
+                raise ScenarioError(
+                    f"--set {key}: components.{head}.{rest} is not a setting a --set can change "
+                    f"(components.{head}.parameters.NAME, or one of "
+                    f"{', '.join(COMPONENT_SETTINGS)})")
+            elif head in names:
+                settings.setdefault(head, {})[rest] = value
+                continue
         if head == "experiment":
             if rest not in _SETTINGS:
                 raise ScenarioError(f"--set {key}: experiment.{rest} is unknown "
                                     f"(settings: {', '.join(sorted(_SETTINGS))})")
             exp_changes[rest] = value
+        elif head in names and rest == "feedthrough" and not key.startswith("components."):
+            settings.setdefault(head, {})[rest] = value
         elif head in names:
             names[head].parameters[rest] = value
         else:
             raise ScenarioError(f"--set {key}: no component {head!r} (components: "
                                 f"{', '.join(names)}, or experiment)")
+    for name, changes in settings.items():
+        try:
+            new = replace(names[name], **changes)
+        except SystemStructureError as exc:
+            given = ", ".join(f"--set {name}.{k}={shown(v)}" for k, v in changes.items())
+            raise ScenarioError(f"{given}: {exc}") from None
+        sc.components[sc.components.index(names[name])] = names[name] = new
     if exp_changes:
         cur = {f.name: getattr(sc.settings, f.name) for f in fields(Settings)}
         cur.update(exp_changes)
