@@ -196,3 +196,73 @@ def test_side_by_side_benchmark_runs_everything_and_writes_consistent_json(fmu_d
                                      else "zero-order hold")
         assert name in printed
     assert f"written to {out}" in printed
+
+
+#: TEST 3 at the paper's settings, long enough for the position error of the
+#: held law to settle: from 2 s on it stays below 2e-6 m (1.5e-6 m measured;
+#: 1.05e-6 m from 10 s on over 20 s, `auv-cosim ssp tracking`).  The law
+#: without its b term, what these tools ran before the controller held its
+#: outputs, is 2.1e-3 m off in the same window.
+TRACK_STOP, TRACK_FROM = 3.0, 2.0
+
+
+@pytest.fixture(scope="module")
+def tracking(fmu_dir, work):
+    """The paper's TEST 3 exported as it is, and this master on it holding
+    every output for a step (``feedthrough = false``)."""
+    from cosim.bench.exchange import SIGNALS as TRACKED
+
+    sc = apply_overrides(load_scenario(SCENARIOS / "TEST3.toml", fmu_dir=fmu_dir),
+                         {"experiment.stop": TRACK_STOP})
+    ssp = export_ssp(sc, work / "TEST3-paper.ssp")
+    job = Job(ssp=str(ssp), stop=TRACK_STOP, step=STEP, signals=TRACKED)
+    return job, run_master(Job(**{**job.as_dict(), "feedthrough": False}))
+
+
+@pytest.mark.parametrize("name", ["libcosim", "ecos", "simulate_ssp"])
+def test_exported_test3_tracks_in_a_tool_that_holds_every_output(name, tracking, work):
+    """A tool that reads every output after the step and applies it at the
+    next gets the controller's cmd_k held over the step: the 2-SM law one
+    sample late, which tracks to the paper's accuracy.  This master with
+    ``feedthrough = false`` reproduces the tool to 1e-12 m in r (measured:
+    1.2e-14 m; tau to 1.2e-11 N of 200 N).  Not bit for bit: the tools' time
+    grids (libcosim's integer nanoseconds, Ecos's and simulate_ssp's sums of
+    steps, 3e-13 s off k h at 3 s) give the trajectory's t a few ulp apart."""
+    from cosim.bench.exchange import _by_step
+
+    _require(name)
+    job, hold = tracking
+    rec, _ = run_fresh(name, prepared_job(PEERS[name], job, work), work)
+    n = round(TRACK_STOP / STEP)
+    v = _by_step(rec, STEP, n)
+    t = np.arange(n + 1) * STEP
+    steady = ~np.isnan(v[:, 0]) & (t >= TRACK_FROM - 1e-9)
+    assert steady.sum() >= round((TRACK_STOP - TRACK_FROM) / STEP)
+    assert np.max(np.abs(v[steady, 0:3] - v[steady, 3:6])) <= 2e-6
+    h = _by_step(hold, STEP, n)
+    both = ~np.isnan(v[:, 0])
+    assert both.sum() == n
+    assert np.max(np.abs(v[both, 0:3] - h[both, 0:3])) <= 1e-12  # r, m
+    assert np.max(np.abs(v[both, 6:12] - h[both, 6:12])) <= 1e-9  # tau, N
+
+
+def test_ssp_run_chooses_the_exchange(archive, masters, tmp_path):
+    """``auv-cosim ssp run --set controller.feedthrough=false`` runs the
+    exchange of the tools that hold every output; without it the
+    feedthrough is honoured.  The two differ (by the one-sample delay)."""
+    from cosim.cli.main import main
+
+    got = {}
+    for ft, sets in ((True, []), (False, ["--set", "controller.feedthrough=false"])):
+        out = tmp_path / str(ft)
+        assert main(["ssp", "run", str(archive), "--stop", str(STOP), "--step", str(STEP),
+                     "--set", f"experiment.output_interval={STEP}", "--set",
+                     f"experiment.record={SIGNALS!r}".replace("'", '"'), *sets,
+                     "--out", str(out)]) == 0
+        with np.load(out / "result.npz") as z:
+            names = list(z["names"])
+            got[ft] = z["data"][:, [names.index(s) for s in SIGNALS]]
+        ref = masters[ft]
+        k = np.round(ref.t / STEP).astype(int)
+        assert np.array_equal(got[ft][k], ref.values)
+    assert np.max(np.abs(got[True] - got[False])) > 1e-3

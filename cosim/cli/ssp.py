@@ -4,6 +4,7 @@
     auv-cosim ssp validate TEST3.ssp
     auv-cosim ssp run TEST3.ssp --stop 1 --out results/TEST3-ssp
     auv-cosim ssp benchmark --stop 2 --json results/side_by_side.json
+    auv-cosim ssp tracking --stop 20 --json results/tracking.json
 """
 from __future__ import annotations
 
@@ -28,12 +29,15 @@ from .options import (
 DESCRIPTION = """Export a scenario's system as an SSP 1.0 archive, check .ssp / .ssd / .ssv
 files against the SSP 1.0 schemas and their FMUs, run an .ssp, and time the
 exported TEST 3 in this master and in the SSP tools installed (libcosim,
-Ecos, fmpy's simulate_ssp and container, fmu-manipulation-toolbox).
+Ecos, fmpy's simulate_ssp and container, fmu-manipulation-toolbox), and
+compare how it tracks in each.
 
     auv-cosim ssp export scenarios/TEST3.toml TEST3.ssp
     auv-cosim ssp validate TEST3.ssp
     auv-cosim ssp run TEST3.ssp --stop 1 --out results/TEST3-ssp
+    auv-cosim ssp run TEST3.ssp --set controller.feedthrough=false   # the tools' exchange
     auv-cosim ssp benchmark --stop 2 --json results/side_by_side.json
+    auv-cosim ssp tracking --stop 20 --json results/tracking.json
 """
 
 
@@ -78,6 +82,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="alternating rounds (the best of each run is kept), default 3")
     b.add_argument("--json", default="results/side_by_side.json",
                    help="JSON output file (default results/side_by_side.json)")
+    t = sub.add_parser("tracking", help="the exported TEST 3 in this master (both exchanges) "
+                       "and in libcosim, Ecos, simulate_ssp and fmpy's container, against "
+                       "the monolithic model (prints, writes JSON)",
+                       description="Export TEST 3 at the paper's settings and run it, each in "
+                       "a fresh process, in this master with the feedthrough honoured and "
+                       "with every output held for a step (feedthrough = false), and in the "
+                       "SSP tools installed; print for each the steady max |r - r_d| (from "
+                       "half the run on), max |tau - tau_mono| and max |r - r_mono| against "
+                       "the monolithic model, and, for a tool that holds every output, "
+                       "max |r - r_hold| against this master with feedthrough = false.")
+    t.add_argument("--stop", type=float, default=20.0, help="simulated time (s), default 20")
+    t.add_argument("--json", default="results/tracking.json",
+                   help="JSON output file (default results/tracking.json)")
     return p
 
 
@@ -126,6 +143,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             from ..bench.side_by_side import main as bench
 
             bench(stop=args.stop, repeat=args.repeat, json_path=args.json)
+            return 0
+        if args.command == "tracking":
+            from ..bench.exchange import main as tracking
+
+            if not (0 < args.stop < float("inf")):
+                raise CosimError(f"--stop {args.stop:g}: the simulated time must be > 0 s "
+                                 f"(the paper's TEST 3 is 20 s)")
+            tracking(stop=args.stop, json_path=args.json)
             return 0
         sets = parse_sets(args.set)
         flags = experiment_flags(args, sets)
