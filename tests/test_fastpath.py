@@ -356,3 +356,34 @@ def test_fmus_that_do_not_serve_derivatives_say_so(fmu_dir):
         slave.setRealInputDerivatives([vr["cmd[1]"]], [1], [1.0])
     slave.terminate()
     slave.freeInstance()
+
+
+@pytest.mark.parametrize("fast", [True, False], ids=["compiled", "python"])
+def test_controller_holds_cmd_k_across_the_step(fmu_dir, monkeypatch, fast):
+    """``cmd`` read after ``doStep`` is the ``cmd_k`` read before it, on both
+    paths; inputs set again (the same values) recompute it with
+    ``sigma_{k-1} := sigma_k``: the first difference of (76) is then 0 and
+    ``cmd = -a sign(sigma)``, which differs from the held ``cmd_k``."""
+    monkeypatch.setenv("AUV_FMU_FAST", "1" if fast else "0")
+    fmu = fmu_dir / "SMController.fmu"
+    slave, vr = _instance(fmu)
+    ins, _ = _ports(fmu)
+    cmd = [vr[f"cmd[{i}]"] for i in range(1, 7)]
+    sigma = [vr[f"sigma[{i}]"] for i in range(1, 7)]
+    rng = np.random.default_rng(3)
+    t = 0.0
+    for k in range(4):
+        x = rng.normal(size=len(ins))
+        x[3] += 1.0
+        slave.setReal(ins, list(x))
+        held = slave.getReal(cmd)
+        slave.doStep(t, TS)
+        t += TS
+        assert slave.getReal(cmd) == held  # held over the step
+    s = np.array(slave.getReal(sigma))
+    slave.setReal(ins, list(x))  # the inputs of the last sample again
+    again = np.array(slave.getReal(cmd))
+    assert np.array_equal(again, -1200.0 * np.sign(s))
+    assert not np.array_equal(again, np.array(held))
+    slave.terminate()
+    slave.freeInstance()
