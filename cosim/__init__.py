@@ -1,9 +1,10 @@
 """Co-simulation of the AUV loop as FMUs, and its monolithic reference.
 
-One call runs a scenario file::
+One call runs a scenario file, or a shipped scenario by name (the paper's
+TEST1 ... TEST4)::
 
     import cosim
-    res = cosim.simulate("scenarios/TEST3.toml", {"controller.a": 1500}, stop=5.0)
+    res = cosim.simulate("TEST3", {"controller.a": 1500}, stop=5.0)
     res["plant.r"], res.names, res.units
 
 The packages, in the direction of their imports (each uses only those

@@ -11,7 +11,8 @@ from .scenario import apply_overrides, load_scenario
 def simulate(scenario: str | Path, overrides: Mapping[str, Any] | None = None, *,
              out_dir: str | Path | None = None, fmu_dir: str | Path | None = None,
              observers: Sequence[Observer] = (), **settings: Any) -> CosimResult:
-    """Co-simulate the scenario file ``scenario`` and return its result.
+    """Co-simulate the scenario file ``scenario`` (or the shipped scenario of
+    that name: ``"TEST3"``) and return its result.
 
     ``overrides`` are ``--set`` values (``{"controller.a": 1500,
     "experiment.stop": 5}``); keyword arguments are experiment settings
@@ -23,7 +24,7 @@ def simulate(scenario: str | Path, overrides: Mapping[str, Any] | None = None, *
     computed.
 
     >>> import cosim
-    >>> res = cosim.simulate("scenarios/TEST3.toml", stop=1.0)      # doctest: +SKIP
+    >>> res = cosim.simulate("TEST3", stop=1.0)                     # doctest: +SKIP
     >>> res["plant.r"][-1]                                           # doctest: +SKIP
     """
     sc = load_scenario(scenario, fmu_dir=Path(fmu_dir) if fmu_dir is not None else None)

@@ -23,7 +23,8 @@ from typing import Any, Sequence
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from .build import DEFAULT_OUT, FMUS
+from .build import FMUS
+from .location import default_fmu_dir
 
 TS = 2e-4
 
@@ -101,10 +102,10 @@ def build_parser(prog: str = "auv-cosim fmu-benchmark") -> argparse.ArgumentPars
         description="Call cost of each FMU through fmpy's FMU2Slave: one co-simulation step "
         "as a master makes it (set all inputs, doStep, get all outputs), in microseconds, "
         "with fmpy's setReal/getReal and with preallocated ctypes arrays.")
-    parser.add_argument("--fmus", type=Path,
-                        default=Path(os.environ.get("AUV_FMU_DIR") or DEFAULT_OUT),
+    parser.add_argument("--fmus", type=Path, default=None,
                         help="folder with the built FMUs (auv-cosim build-fmus; default: "
-                        "$AUV_FMU_DIR, else build/fmus)")
+                        "$AUV_FMU_DIR, else build/fmus of the checkout, else "
+                        "~/.cache/auv2sm/fmus)")
     parser.add_argument("--steps", type=int, default=5000,
                         help="timed steps per FMU (default 5000)")
     parser.add_argument("--json", type=Path, default=None,
@@ -114,6 +115,7 @@ def build_parser(prog: str = "auv-cosim fmu-benchmark") -> argparse.ArgumentPars
 
 def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim fmu-benchmark") -> int:
     args = build_parser(prog).parse_args(argv)
+    args.fmus = args.fmus or default_fmu_dir()
     results = {}
     for name in FMUS:
         fmu = args.fmus / f"{name}.fmu"

@@ -41,10 +41,10 @@ import fmpy
 import pythonfmu
 from pythonfmu import FmuBuilder
 
+from .location import default_fmu_dir
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-DEFAULT_OUT = ROOT / "build" / "fmus"
-
 #: model identifier -> slave module (unique top-level names: pythonfmu FMUs
 #: share one interpreter and ``sys.modules``)
 FMUS = {
@@ -326,16 +326,17 @@ def stage_support(tmp: Path) -> list[Path]:
     return [ROOT / "plant", ROOT / "controller", support, req]
 
 
-def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS),
+def build(out: Path | None = None, names: Sequence[str] = tuple(FMUS),
           force: bool = False) -> list[Path]:
-    """Build the FMUs ``names`` into ``out``; returns their paths.
+    """Build the FMUs ``names`` into ``out`` (default
+    :func:`fmus.location.default_fmu_dir`); returns their paths.
 
     Builders into one folder take turns (a lock in ``out``); an FMU that
     passes :func:`fmu_problems` with the current :func:`sources_digests` is
     kept unless ``force``.  Each FMU is written to a file of its own and
     checked before it replaces the old one in one step, so a reader sees
     either the old FMU or the new one, whole."""
-    out = Path(out)
+    out = Path(out) if out is not None else default_fmu_dir()
     out.mkdir(parents=True, exist_ok=True)
     with build_lock(out):
         for part in out.glob(f"{PART_PREFIX}*"):  # left by a builder that was killed
@@ -379,8 +380,9 @@ def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
         description="Build the AUVPlant, Actuator, SMController, Trajectory and Disturbance "
                     "FMUs (FMI 2.0 co-simulation, pythonfmu) and check each with "
                     "fmpy.validation.validate_fmu.")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT,
-                        help=f"output folder (default: {DEFAULT_OUT.relative_to(ROOT)})")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output folder (default: $AUV_FMU_DIR, else build/fmus of the "
+                        "checkout, else ~/.cache/auv2sm/fmus for an installed package)")
     parser.add_argument("--only", nargs="+", choices=list(FMUS), default=list(FMUS),
                         metavar="NAME", help=f"build only these ({', '.join(FMUS)})")
     parser.add_argument("--force", action="store_true",

@@ -27,9 +27,9 @@ from typing import Any, Sequence
 from ..fmi import load_component
 from ..master import CallTimer, CosimResult, Execution
 from ..reference.monolithic import simulate
-from ..scenario import apply_overrides, ensure_project_fmus, load_scenario
+from ..scenario import apply_overrides, ensure_project_fmus, load_scenario, scenarios_dir
 
-SCENARIO = Path(__file__).resolve().parents[2] / "scenarios" / "TEST3.toml"
+SCENARIO = scenarios_dir() / "TEST3.toml"
 
 
 def hand_loop(fmu_dir: Path, stop: float, h: float = 2e-4) -> float:

@@ -25,10 +25,11 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..errors import CosimError
+from ..scenario.resolver import scenarios_dir
 from .ssp import PEERS, Job, Peer, Recording, prepared_job, run_master
 
 ROOT = Path(__file__).resolve().parents[2]
-SCENARIO = ROOT / "scenarios" / "TEST3.toml"
+SCENARIO = scenarios_dir() / "TEST3.toml"
 #: what every run of the exported system records at every step
 SIGNALS = [f"plant.r[{i}]" for i in range(1, 4)]
 

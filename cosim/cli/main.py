@@ -245,7 +245,8 @@ def build_parser() -> argparse.ArgumentParser:
                          description="Co-simulate the system of FMUs a scenario file describes; "
                          "write result.npz, result.csv (written as it runs) and the paper's "
                          "plots.  Scenarios of the paper's TESTs are in scenarios/.")
-    run.add_argument("scenario", help="scenario file, e.g. scenarios/TEST3.toml")
+    run.add_argument("scenario", help="scenario file, or the name of a shipped one: TEST1, "
+                     "TEST2, TEST3, TEST4 (the paper's TESTs)")
     add_experiment_options(run, "the scenario's")
     run.add_argument("--out", help="output folder (default results/<scenario>)")
     run.add_argument("--no-plots", action="store_true", help="skip the PNG panels")

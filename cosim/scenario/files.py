@@ -20,7 +20,7 @@ from ..ssp.reader import ssp_document
 from ..system.description import Scenario
 from ..system.settings import Event, Settings
 from ..system.structure import ComponentSpec, SystemStructureError, got, parse_connection, shown
-from .resolver import PROJECT_FMUS, Resolver, project_resolver
+from .resolver import PROJECT_FMUS, SCENARIO_NAMES, Resolver, project_resolver, shipped_scenario
 
 
 class ScenarioError(CosimError):
@@ -176,10 +176,21 @@ def _read(path: Path, what: str = "scenario file") -> str:
             f"{exc.start}); a scenario is a TOML text file: save it as UTF-8") from None
 
 
+def scenario_file(ref: str | Path) -> Path:
+    """The file a scenario reference names: the path itself if it exists,
+    else the shipped scenario of that name (``TEST3``, ``TEST3.toml``); a
+    path that is neither is returned as it is (and refused when read)."""
+    p = Path(ref)
+    if p.exists():
+        return p
+    return shipped_scenario(ref) or p
+
+
 def load_scenario(path: str | Path | None = None, text: str | None = None,
                   fmu_dir: Path | None = None, resolver: Resolver | None = None) -> Scenario:
-    """Read a scenario from ``path`` (or from ``text``, FMU paths then
-    relative to the working directory).  ``fmu = "NAME"`` is first offered
+    """Read a scenario from ``path`` (a file, or the name of a shipped
+    scenario: ``"TEST3"``; or from ``text``, FMU paths then relative to the
+    working directory).  ``fmu = "NAME"`` is first offered
     to ``resolver`` (default: the project's FMUs, built into ``fmu_dir``).
 
     Every value is checked here, before an FMU is opened, except what only
@@ -187,10 +198,13 @@ def load_scenario(path: str | Path | None = None, text: str | None = None,
     are made when the system is built, with the same key, which
     :func:`where_from` turns into the file and line."""
     resolver = resolver or project_resolver(fmu_dir)
-    p = Path(path) if path is not None else None
+    p = scenario_file(path) if path is not None else None
     if text is None:
         if p is None:
             raise ScenarioError("no scenario: give a file or its text")
+        if not p.exists() and not p.is_symlink():
+            raise ScenarioError(f"scenario file {p} does not exist (the shipped scenarios, "
+                                f"by name: {', '.join(SCENARIO_NAMES)})")
         text = _read(p)
     at = _Locator()
     at.add(p, text)
@@ -355,6 +369,8 @@ def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
         raise ScenarioError(f"{_where(p, line)}: extends must be the path of a scenario "
                             f"file in quotes, {got(ref)}")
     parent_path = (base / ref).resolve()
+    if not parent_path.exists() and shipped_scenario(ref) is not None:
+        parent_path = shipped_scenario(ref).resolve()  # extends = "TEST3" from anywhere
     if parent_path in seen:
         raise ScenarioError(f"{_where(p, line)}: extends {parent_path} again (a cycle)")
     if not parent_path.exists():

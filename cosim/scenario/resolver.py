@@ -1,5 +1,6 @@
-"""Names of FMUs a scenario may use instead of paths: the project's own five,
-built into ``build/fmus`` on first use.
+"""Names a scenario may use instead of paths: the project's own five FMUs,
+built on first use (into ``build/fmus`` of a checkout, else a user cache),
+and the paper's scenarios shipped with the package (``TEST3``).
 
 A scenario reader asks a *resolver* (``name -> Path | None``) before it
 takes ``fmu = "..."`` as a path; this is the only place that knows the
@@ -18,13 +19,36 @@ PROJECT_FMUS = ("AUVPlant", "Actuator", "SMController", "Trajectory", "Disturban
 Resolver = Callable[[str], "Path | None"]
 
 _ROOT = Path(__file__).resolve().parents[2]
+#: the paper's TESTs, shipped with the package (``scenarios/`` of a checkout)
+SCENARIO_NAMES = ("TEST1", "TEST2", "TEST3", "TEST4")
+
+
+def scenarios_dir() -> Path:
+    """The folder of the shipped scenarios: ``cosim/scenarios`` of an
+    installed wheel (``pyproject.toml`` maps the checkout's ``scenarios/``
+    there), else the checkout's ``scenarios/``."""
+    installed = Path(__file__).resolve().parents[1] / "scenarios"
+    return installed if (installed / "TEST3.toml").is_file() else _ROOT / "scenarios"
+
+
+def shipped_scenario(ref: str | Path) -> Path | None:
+    """The shipped scenario file that ``ref`` names (``TEST3`` or
+    ``TEST3.toml``, any case), or None."""
+    stem = str(ref)
+    if stem.lower().endswith(".toml"):
+        stem = stem[:-5]
+    for name in SCENARIO_NAMES:
+        if stem.upper() == name:
+            return scenarios_dir() / f"{name}.toml"
+    return None
 
 
 def project_fmu_dir() -> Path:
-    """Where the project's FMUs are built: ``$AUV_FMU_DIR`` or ``build/fmus``
-    in the project folder."""
-    env = os.environ.get("AUV_FMU_DIR")
-    return Path(env) if env else _ROOT / "build" / "fmus"
+    """Where the project's FMUs are built: :func:`fmus.location.default_fmu_dir`
+    (``$AUV_FMU_DIR``, ``build/fmus`` of a checkout, else the user cache)."""
+    from fmus.location import default_fmu_dir
+
+    return default_fmu_dir()
 
 
 #: FMUs found whole and built from the sources of the digest, by

@@ -69,7 +69,6 @@ from ..errors import CosimError
 
 Arr = NDArray[np.float64]
 
-ROOT = Path(__file__).resolve().parents[2]
 FIXED = ("euler", "heun", "rk4", "dopri5")
 EXPECTED_ORDER = {"euler": 1, "heun": 2, "rk4": 4, "dopri5": 5}
 #: communication steps (s) of the plant-order study, in each solver's asymptotic range
@@ -551,8 +550,9 @@ def build_parser() -> argparse.ArgumentParser:
         "sliding accuracy vs Ts.  Writes tables (CSV, Markdown) and PNG plots.")
     p.add_argument("--parts", type=_names, default=list(PARTS),
                    help=f"comma-separated subset of {','.join(PARTS)} (default all)")
-    p.add_argument("--scenario", type=Path, default=ROOT / "scenarios" / "TEST3.toml",
-                   help="closed-loop scenario (default scenarios/TEST3.toml)")
+    p.add_argument("--scenario", type=Path, default=Path("TEST3"),
+                   help="closed-loop scenario: a file or a shipped scenario's name (default "
+                   "TEST3)")
     p.add_argument("--test", default="TEST3",
                    help="the monolithic experiment the scenario corresponds to (default TEST3)")
     p.add_argument("--steps", type=_floats, default=[8e-4, 4e-4, 2e-4],
