@@ -102,7 +102,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     try:
         res = ex.run()
     except SimulationError as exc:
-        refused = refused_at_start(exc, str(args.scenario), sets)
+        refused = refused_at_start(exc, str(args.scenario), sets, out)
         if refused:
             print(f"error: {refused}", file=sys.stderr)
             return 2
@@ -114,13 +114,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"{res.wall_time:.2f} s with loading and initialization")
     if res.paths:
         print(f"  results: {', '.join(str(p) for p in res.paths.values())}")
-    steady = res.t >= 10.0 - 1e-9
+    steady = res.t >= st.start + 10.0 - 1e-9  # the TESTs settle within 10 s of the start
     if steady.any() and {"controller.e_r[1]", "controller.eta_tilde"} <= set(res.names):
         import numpy as np
 
         pos = np.max(np.linalg.norm(res["controller.e_r"][steady], axis=1))
         eta = np.max(1.0 - np.abs(res["controller.eta_tilde"][steady]))
-        print(f"  steady state (t >= 10 s): max |r - r_d| = {pos:.3g} m, "
+        print(f"  steady state (t >= {st.start + 10.0:g} s): max |r - r_d| = {pos:.3g} m, "
               f"max 1 - |eta~| = {eta:.3g}")
     if not args.no_plots and len(res.t) > 1:
         from ..studies.plots import PaperSignals, plot_result

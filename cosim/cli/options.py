@@ -98,13 +98,14 @@ def experiment_flags(args: argparse.Namespace,
     return flags
 
 
-def refused_at_start(exc: Exception, source: str, sets: dict[str, Any]) -> str | None:
+def refused_at_start(exc: Exception, source: str, sets: dict[str, Any],
+                     out: Path | None = None) -> str | None:
     """For a run that failed before its first row and was not stopped by a
     signal, the ``error:`` text: an FMU refused what it was given (a
     parameter, a start value) or could not be instantiated.  That is bad
     input (exit code 2), not a failed run; the ``--set`` values of the
-    component it names are shown with the scenario.  None for a run that
-    failed later."""
+    component it names are shown with the scenario, and what the output
+    folder ``out`` still holds.  None for a run that failed later."""
     from ..master.result import Interrupted
     from ..system.structure import shown
 
@@ -113,4 +114,14 @@ def refused_at_start(exc: Exception, source: str, sets: dict[str, Any]) -> str |
     comp = re.search(r"component (\w+)", str(exc))
     given = [f"--set {k}={shown(v)}" for k, v in sets.items()
              if comp and k.startswith(comp.group(1) + ".")]
-    return f"{source}{' with ' + ', '.join(given) if given else ''}: {exc}"
+    return (f"{source}{' with ' + ', '.join(given) if given else ''}: {exc}"
+            f"{kept_note(out)}")
+
+
+def kept_note(out: Any) -> str:
+    """What a folder holds after a run that never started: whatever it held."""
+    if out is None:
+        return ""
+    held = sorted(p.name for p in Path(out).glob("result.*")) if Path(out).is_dir() else []
+    return (f"\n  {out} is as it was (it holds the earlier {', '.join(held)})" if held
+            else "")

@@ -167,7 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             res = ex.run()
         except SimulationError as exc:
-            refused = refused_at_start(exc, str(args.path), sets)
+            refused = refused_at_start(exc, str(args.path), sets, out)
             if refused:
                 print(f"error: {refused}", file=sys.stderr)
                 return 2

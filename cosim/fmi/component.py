@@ -365,6 +365,7 @@ class Component:
         self.sizes: dict[str, list[str]] = {}
         for v in self.md.modelVariables:
             self._declare(v)
+        self._check_value_references()
         self.log: deque[str] = deque(maxlen=200)
         self.time = 0.0
         self.fmu: Any = None
@@ -403,6 +404,25 @@ class Component:
         for i, (n, start) in enumerate(zip(names, self._array_start(v, kind, shape))):
             self._add(Variable(name=n, start=start, array=v.name, index=i, **common))
         self.arrays[v.name] = (shape, names)
+
+    def _check_value_references(self) -> None:
+        """Variables that share a value reference share one value (FMI 2.0
+        aliases, within a type; FMI 3.0 gives every variable its own).  Two
+        inputs, or an input and an output, of one value cannot be right:
+        setting one sets the other, and the run would be silently wrong."""
+        shared: dict[tuple[int, str | None], list[Any]] = {}
+        v2 = self.md.fmiVersion.startswith("2")
+        for v in self.md.modelVariables:
+            shared.setdefault((int(v.valueReference), v.type if v2 else None), []).append(v)
+        for (vr, kind), group in shared.items():
+            ports = [v for v in group if v.causality in ("input", "output")]
+            if len(ports) > 1 and any(v.causality == "input" for v in ports):
+                names = " and ".join(f"{v.causality} {v.name!r}" for v in ports[:2])
+                raise ComponentError(
+                    f"component {self.name}: {self.path.name} gives {names} the same value "
+                    f"reference {vr}{f' ({kind})' if kind else ''}: setting one would set the "
+                    f"other; its modelDescription.xml is wrong (give each its own "
+                    f"valueReference)")
 
     def _add(self, var: Variable) -> None:
         if var.name in self.variables:

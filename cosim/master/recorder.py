@@ -120,13 +120,19 @@ class Recorder:
         self._lock: IO[str] | None = None
         self._csv_size = 0  # bytes of whole rows in the CSV
         self._csv_t: float | None = None  # time of its last row
+        self._pending = False  # the folder is taken over with the first row
         if self.out_dir is not None:
             self.csv_path = self.out_dir / f"{stem}.csv"
             self.npz_path = self.out_dir / f"{stem}.npz"
             self._format_rows = native_csv_rows()
-            self._open()
+            self._claim()
+            self._pending = True
 
-    def _open(self) -> None:
+    def _claim(self) -> None:
+        """Make and lock the folder (refusing one another run holds) before
+        any work.  Its results are taken over (:meth:`_take_over`) only with
+        the first row: after the run has started, so a run that fails to
+        initialize leaves an earlier result as it was."""
         try:
             self.out_dir.mkdir(parents=True, exist_ok=True)
             self._lock = lock_folder(self.out_dir)
@@ -136,6 +142,9 @@ class Recorder:
         except OSError as exc:
             raise RecordingError(f"cannot write results into {self.out_dir}: "
                                  f"{_reason(exc)}") from None
+
+    def _take_over(self) -> None:
+        """Replace the earlier run's results by this run's CSV (its header)."""
         try:
             self._clear_earlier_run()
             self._csv = open(self.csv_path, "wb", buffering=0)
@@ -179,6 +188,9 @@ class Recorder:
         """The next ``m`` rows of :meth:`free_rows` are filled."""
         if m <= 0:
             return
+        if self._pending:
+            self._pending = False
+            self._take_over()
         self._n += m
         if self._n == self.chunk:
             full, written = self._cur, self._written
@@ -261,8 +273,9 @@ class Recorder:
 
     @property
     def paths(self) -> dict[str, Path]:
-        """The files that hold results (the ``.npz`` once it is written)."""
-        if self.csv_path is None:
+        """The files that hold results (the ``.npz`` once it is written);
+        none before the first row (the folder is not taken over)."""
+        if self.csv_path is None or self._pending:
             return {}
         out = {"csv": self.csv_path}
         if self.npz_path.exists():
@@ -274,6 +287,9 @@ class Recorder:
         rows.  What cannot be written is listed in ``close_failures``, not
         raised: the rows in memory are what the caller still has."""
         data = self.data()
+        if self._pending:  # the run never started: the folder keeps what it held
+            self._pending = False
+            self._unlock()
         if self._lock is None:
             return data
         metadata = dict(metadata or {})
@@ -300,7 +316,9 @@ class Recorder:
 
 def recorded_signals(texts: Sequence[str], slots: dict[str, Slot]) -> list[tuple[str, str]]:
     """``experiment.record`` as ``(component, variable)`` pairs, vectors
-    expanded; every entry checked against the FMUs' declarations."""
+    expanded; every entry checked against the FMUs' declarations.  A signal
+    named twice (``plant.r`` and ``plant.r[1]``) is recorded once, where it
+    is first named."""
     out: list[tuple[str, str]] = []
     for text in texts:
         if "." not in text:
@@ -323,7 +341,8 @@ def recorded_signals(texts: Sequence[str], slots: dict[str, Slot]) -> list[tuple
                 raise SystemStructureError(
                     f"experiment.record: {c}.{e} is a {var.causality}; inputs and outputs are "
                     f"recorded (a parameter's value is in the scenario)")
-            out.append((c, e))
+            if (c, e) not in out:
+                out.append((c, e))
     return out
 
 

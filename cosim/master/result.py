@@ -11,6 +11,16 @@ import numpy as np
 from ..errors import CosimError
 
 
+def _index(suffix: str) -> tuple[int, ...] | None:
+    """``(1,)`` of ``"[1]"``, ``(2, 3)`` of ``"[2,3]"``; None for anything else."""
+    if not (suffix.startswith("[") and suffix.endswith("]")):
+        return None
+    try:
+        return tuple(int(x) for x in suffix[1:-1].split(","))
+    except ValueError:
+        return None
+
+
 @dataclass
 class CosimResult:
     """Recorded signals of a co-simulation: ``data[:, 0]`` is time."""
@@ -34,12 +44,16 @@ class CosimResult:
 
     def __getitem__(self, name: str) -> np.ndarray:
         """One signal (``"plant.r[1]"``) or a vector (``"plant.r"``, rows x elements)."""
+        if not isinstance(name, str):
+            raise KeyError(f"{name!r}: a signal is named by a string (\"plant.r\", "
+                           f"\"plant.r[1]\")")
         if name in self.names:
             return self.data[:, self.names.index(name)]
-        cols = [i for i, n in enumerate(self.names) if n.startswith(name + "[")]
+        cols = sorted((_index(n[len(name):]), i) for i, n in enumerate(self.names)
+                      if n.startswith(name + "[") and _index(n[len(name):]) is not None)
         if not cols:
             raise KeyError(f"{name!r} was not recorded (recorded: {', '.join(self.names[1:])})")
-        return self.data[:, cols]
+        return self.data[:, [i for _, i in cols]]
 
 
 class SimulationError(CosimError):

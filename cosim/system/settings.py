@@ -131,7 +131,10 @@ class Settings:
 
     def _check_steps(self) -> None:
         """The run is a whole number of steps, at least one and at most
-        ``max_steps``; the estimate is printed when it is too long."""
+        ``max_steps``; the estimate is printed when it is too long.  The
+        times of the grid must be representable: where floating point
+        resolves less than a thousandth of the step, ``start + k h`` would lose
+        the grid to rounding (at 1e15 s the spacing of doubles is 0.125 s)."""
         span = self.stop - self.start
         n = span / self.step
         if not n <= self.max_steps:  # also an overflow to inf
@@ -150,6 +153,15 @@ class Settings:
                                f"of steps of {shown(self.step)} s ({n:.6g}); choose a stop "
                                f"time of {shown(self.start + round(n) * self.step)} s or a "
                                f"step that divides the run")
+        far = max(abs(self.start), abs(self.stop))
+        resolution = math.ulp(far)
+        if resolution > 1e-3 * self.step:
+            key = "start" if abs(self.start) >= abs(self.stop) else "stop"
+            raise _bad(key, f"{shown(getattr(self, key))} s: floating point resolves times "
+                            f"there only to {resolution:.3g} s, more than a thousandth of the "
+                            f"step {shown(self.step)} s, so the time grid would be lost to "
+                            f"rounding; move the time origin (start at 0) or choose a step of "
+                            f"at least {resolution * 1e3:.3g} s")
 
     def _check_output_interval(self) -> None:
         v = self.output_interval

@@ -1,0 +1,98 @@
+"""Inputs that would make a result silently wrong are refused, with the
+reason: a model description whose ports share a value, a time grid that
+floating point cannot represent; a signal recorded twice is recorded once,
+and ``res[...]`` has the variable's shape and order."""
+from __future__ import annotations
+
+import re
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS, run
+from cosim import CosimError
+from cosim.system.settings import Settings
+from cosim.system.structure import SystemStructureError
+
+
+def _with_shared_value_reference(src: Path, dst: Path) -> Path:
+    """A copy of the C actuator whose input cmd[2] has cmd[1]'s value reference."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "modelDescription.xml":
+                text = data.decode()
+                vr1 = re.search(r'name="cmd\[1\]" valueReference="(\d+)"', text)[1]
+                text, n = re.subn(r'(name="cmd\[2\]" valueReference=")\d+', rf"\g<1>{vr1}", text)
+                assert n == 1
+                data = text.encode()
+            zout.writestr(info, data)
+    return dst
+
+
+def test_two_inputs_with_one_value_reference_are_refused(fmu_dir, tmp_path):
+    """Setting cmd[2] would overwrite cmd[1]: the run was thousands of
+    newtons off and exited 0; now the FMU is refused, naming both inputs."""
+    bad = _with_shared_value_reference(fmu_dir / "CActuator.fmu", tmp_path / "CActuator.fmu")
+    extra = f'[components.actuator]\nfmu = "{bad}"\ninterface = "co-simulation"\n'
+    with pytest.raises(CosimError, match=r"input 'cmd\[1\]' and input 'cmd\[2\]' the same value "
+                       r"reference \d+ \(Real\): setting one would set the other"):
+        run(fmu_dir, extra, stop=0.01)
+    good = f'[components.actuator]\nfmu = "{fmu_dir / "CActuator.fmu"}"\n' \
+           f'interface = "co-simulation"\n'
+    assert run(fmu_dir, good, stop=0.01).stats["steps"] == 50  # the unedited FMU runs
+
+
+@pytest.mark.parametrize("start, stop, step, key", [
+    (1e15, 1e15 + 1.0, 2e-4, "stop"),      # doubles 0.125 s apart there
+    (-1e12, -1e12 + 1.0, 1e-6, "start"),   # 1.2e-4 s apart
+])
+def test_a_time_grid_that_floating_point_cannot_hold_is_refused(start, stop, step, key):
+    with pytest.raises(SystemStructureError, match=rf"experiment.{key}: .* floating point "
+                       r"resolves times there only to .* more than a thousandth of the step"):
+        Settings(start=start, stop=stop, step=step, max_steps=10**12)
+
+
+def test_a_late_start_that_floating_point_holds_is_accepted():
+    s = Settings(start=1e6, stop=1e6 + 0.01, step=2e-4)  # 1.2e-10 s apart: fine
+    assert s.n_steps == 50
+
+
+def test_a_signal_named_twice_is_recorded_once_and_vectors_keep_their_order(fmu_dir):
+    res = run(fmu_dir, stop=0.01, record=["plant.r[3]", "plant.r", "plant.r", "plant.r[1]",
+                                          "controller.cmd"])
+    assert res.names[1:4] == ["plant.r[3]", "plant.r[1]", "plant.r[2]"]
+    assert len(res.names) == len(set(res.names)) == 1 + 3 + 6
+    r = res["plant.r"]
+    assert r.shape == (len(res.t), 3)
+    for i in range(3):
+        assert np.array_equal(r[:, i], res[f"plant.r[{i + 1}]"])
+    assert not np.array_equal(r[:, 0], r[:, 2])
+    with pytest.raises(KeyError, match="a signal is named by a string"):
+        res[3]
+
+
+def test_a_run_refused_at_initialization_leaves_the_earlier_results(fmu_dir, tmp_path,
+                                                                     monkeypatch, capsys):
+    """A parameter the FMU rejects at initialization (``plant.W = -5``) used
+    to replace a good result by an empty one; the folder is now taken over
+    only when the run has started, and the message says what it holds."""
+    from cosim.cli import main
+
+    monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
+    out = tmp_path / "out"
+    base = ["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.01", "--out", str(out)]
+    assert main([*base, "--no-plots"]) == 0
+    (out / "attitude.png").write_bytes(b"a plot of the good run")
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.name != ".lock"}
+    assert {"result.csv", "result.npz"} <= set(before)
+    capsys.readouterr()
+    assert main([*base, "--set", "plant.W=-5"]) == 2
+    err = capsys.readouterr().err
+    assert "invalid parameter: W: must be > 0, got -5.0" in err
+    assert f"{out} is as it was (it holds the earlier result.csv, result.npz)" in err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.name != ".lock"} == before
+    assert main([*base, "--no-plots", "--set", "controller.a=1500"]) == 0  # a good rerun
+    assert not (out / "attitude.png").exists()  # replaces the earlier run's plots
