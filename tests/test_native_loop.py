@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -275,7 +276,38 @@ def test_the_loop_is_compiled_once_per_source_into_a_shared_cache(tmp_path):
     assert [p.returncode for p in procs] == [0, 0, 0], [e for _, e in outs]
     folder = tmp_path / build.digest()
     assert {o.strip() for o, _ in outs} == {str(folder / build.LIBRARY_NAME)}
-    assert sorted(p.name for p in folder.iterdir()) == [".lock", build.LIBRARY_NAME]
+    assert sorted(p.name for p in folder.iterdir()) == [".lock", build.LIBRARY_NAME,
+                                                        build.LIBRARY_NAME + ".sha256"]
+
+
+@pytest.mark.parametrize("damage", ["truncated", "garbage", "no checksum"])
+def test_a_damaged_cached_loop_is_compiled_again_with_one_line(tmp_path, damage):
+    """A truncated library used to kill the process (SIGBUS), an overwritten
+    one to turn every later run to the slow loop; now the cache is checked
+    against its checksum, the damaged file replaced, and the run is native."""
+    code = ("from cosim.master.native import build; lib = build.library(); "
+            "assert lib is not None, build.unavailable(); "
+            "assert lib.format_csv_rows is not None; print(lib._name)")
+    env = dict(os.environ, **{build.CACHE_ENV: str(tmp_path)})
+    first = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=120)
+    assert first.returncode == 0 and first.stderr == "", first.stderr
+    lib = Path(first.stdout.strip())
+    good = lib.read_bytes()
+    if damage == "truncated":
+        lib.write_bytes(good[:len(good) // 3])
+    elif damage == "garbage":
+        lib.write_bytes(b"\x7fELF" + bytes(range(256)) * 40)
+    else:
+        lib.with_name(lib.name + ".sha256").unlink()
+    again = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    assert again.stderr.count("\n") == 1 and "does not match its checksum" in again.stderr
+    assert lib.read_bytes() == good  # the same compiler output, whole again
+    quiet = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                           text=True, timeout=120)
+    assert quiet.returncode == 0 and quiet.stderr == ""
 
 
 def test_without_a_compiler_the_run_takes_the_python_loop_with_the_reason(fmu_dir, tmp_path):

@@ -10,6 +10,11 @@ can be written).  Two processes compiling at once take turns on a lock in
 the folder; the library is written under a temporary name and renamed into
 place, so a reader sees it whole or not at all.
 
+Beside the library its SHA-256 (``loop.so.sha256``) is kept; a library that
+does not match it (truncated, overwritten, its checksum lost) is never
+loaded: it is removed and compiled again, with one line on standard error
+saying so.
+
 When it cannot be built (no ``gcc``, a compiler error, no platform support)
 :func:`library` returns None with the reason in :func:`unavailable`, the
 master runs its Python loop and the recorder formats its rows in Python.
@@ -75,22 +80,46 @@ def _locked(folder: Path) -> Iterator[None]:
         yield
 
 
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _intact(lib: Path) -> bool | None:
+    """Whether the cached ``lib`` matches its checksum (None: no library)."""
+    if not lib.is_file():
+        return None
+    try:
+        return lib.with_name(lib.name + ".sha256").read_text().strip() == _sha256(lib)
+    except OSError:
+        return False
+
+
 def compile_loop(folder: Path) -> Path:
-    """``folder/loop.so``, compiled unless it is there (under the folder's
-    lock).  Raises OSError or CalledProcessError."""
+    """``folder/loop.so``, compiled unless it is there and intact (under the
+    folder's lock); a damaged one is compiled again.  Raises OSError or
+    CalledProcessError."""
     folder.mkdir(parents=True, exist_ok=True)
     lib = folder / LIBRARY_NAME
-    if lib.is_file():
+    if _intact(lib):
         return lib
     with _locked(folder):
-        if lib.is_file():  # another process compiled it while this one waited
+        state = _intact(lib)
+        if state:  # another process compiled it while this one waited
             return lib
+        if state is False:
+            print(f"auv-cosim: the cached compiled loop {lib} does not match its checksum "
+                  f"(damaged); compiling it again", file=sys.stderr)
+            lib.unlink(missing_ok=True)
         part = folder / f"{LIBRARY_NAME}.{os.getpid()}.part"
+        check = folder / f"{LIBRARY_NAME}.sha256.{os.getpid()}.part"
         try:
             subprocess.run(command(SOURCES, part), check=True, capture_output=True, text=True)
+            check.write_text(_sha256(part) + "\n")
+            os.replace(check, lib.with_name(lib.name + ".sha256"))
             os.replace(part, lib)
         finally:
             part.unlink(missing_ok=True)
+            check.unlink(missing_ok=True)
     return lib
 
 
