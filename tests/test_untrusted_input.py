@@ -96,3 +96,29 @@ def test_a_run_refused_at_initialization_leaves_the_earlier_results(fmu_dir, tmp
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.name != ".lock"} == before
     assert main([*base, "--no-plots", "--set", "controller.a=1500"]) == 0  # a good rerun
     assert not (out / "attitude.png").exists()  # replaces the earlier run's plots
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["sweep", "TEST3", "--grid", "plant.solver=rk4,dopri5", "--set", "plant.solver=euler"],
+     "error: --set plant.solver: the grid also sweeps plant.solver"),
+    (["sweep", "TEST3", "--grid", "plant.solver=rk4,dopri5", "--error-floor", "nan"],
+     "error: --error-floor nan: must be a finite number >= 0"),
+    (["sweep", "TEST3", "--grid", "plant.solver=rk4,dopri5", "--error-floor", "-1"],
+     "error: --error-floor -1.0: must be a finite number >= 0"),
+    (["campaign", "run", "--scenario", "TEST3", "--set", "experiment.stop=0.02", "--param",
+      "plant.W=normal:0.05", "--metric", "late=max:controller.e_r:30:40", "--seeds", "0:2"],
+     "error: metric late: window [30, 40] s lies outside the run (0 to 0.02 s)"),
+])
+def test_study_options_that_could_give_no_value_are_refused(fmu_dir, tmp_path, monkeypatch,
+                                                            capsys, argv, says):
+    """A --set the grid overrides was silently ignored, a NaN floor left the
+    order column empty, a metric window outside the run gave no values; all
+    exited 0.  Now refused before any run, nothing written."""
+    from cosim.cli import main
+
+    monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
+    out = tmp_path / "out"
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(says) and err.count("\n") == 1, err
+    assert not (out / "runs").exists()

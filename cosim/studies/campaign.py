@@ -221,6 +221,13 @@ class CampaignPlan:
         if check:
             values, _ = draw(plan.distributions, nominals, 0)
             system.check(values, record)
+            st = system.settings_with(values)
+            for m in metrics:
+                if m.window is not None and (m.window[1] < st.start or m.window[0] > st.stop):
+                    raise CampaignError(
+                        f"metric {m.name}: window [{m.window[0]:g}, {m.window[1]:g}] s lies "
+                        f"outside the run ({st.start:g} to {st.stop:g} s): it would have no "
+                        f"value; choose a window within the run")
         return plan
 
     def describe(self) -> dict[str, Any]:

@@ -802,8 +802,17 @@ def _run(args: argparse.Namespace) -> int:
     if not args.grid:
         raise SweepError("no --grid: give at least one axis, e.g. --grid experiment.step=2e-4,"
                          "1e-4")
+    if not (math.isfinite(args.error_floor) and args.error_floor >= 0):
+        raise SweepError(f"--error-floor {args.error_floor}: must be a finite number >= 0 (the "
+                         f"errors at or below it are left out of the fitted orders)")
     axes = parse_grid(args.grid)
-    system = load_system(args.scenario, parse_sets(args.set), args.fmu_dir)
+    sets = parse_sets(args.set)
+    both = [k for k in sets if k in axes]
+    if both:
+        raise SweepError(f"--set {both[0]}: the grid also sweeps {both[0]} (--grid "
+                         f"{both[0]}=...), which would override the --set; give it once, in "
+                         f"the grid or as a --set")
+    system = load_system(args.scenario, sets, args.fmu_dir)
     reference = parse_reference(args.reference, system, args.fmu_dir)
     signals = args.signals
     if signals is None:
