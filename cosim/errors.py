@@ -8,3 +8,8 @@ from __future__ import annotations
 class CosimError(Exception):
     """A scenario, system, FMU, SSP file, study or campaign that cannot be used
     as given; the message says what, where and what to do."""
+
+
+class ArgumentError(CosimError, TypeError):
+    """A function of the package's Python API given an argument of the wrong
+    kind (also a ``TypeError``, as Python's own would be)."""

@@ -122,3 +122,49 @@ def test_study_options_that_could_give_no_value_are_refused(fmu_dir, tmp_path, m
     err = capsys.readouterr().err
     assert err.startswith(says) and err.count("\n") == 1, err
     assert not (out / "runs").exists()
+
+
+# -- the Python API given anything ---------------------------------------------------------
+
+import os  # noqa: E402
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+EXAMPLES = int(os.environ.get("AUV_FUZZ_EXAMPLES", "150"))
+_scalars = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+                     st.floats(allow_nan=True), st.text(max_size=8), st.binary(max_size=4))
+_values = st.one_of(_scalars, st.lists(_scalars, max_size=3),
+                    st.dictionaries(st.text(max_size=4), _scalars, max_size=2))
+_keys = st.one_of(st.sampled_from(["experiment.stop", "experiment.step", "controller.a",
+                                   "plant.solver", "experiment.record", "plant.nope",
+                                   "controller.feedthrough", "components.plant.rate",
+                                   "experiment.output_interval", "nodot"]),
+                  st.text(max_size=12), st.integers())
+_settings = st.dictionaries(st.sampled_from(["stop", "step", "algorithm", "record",
+                                            "output_interval", "progress", "start",
+                                            "max_steps", "bogus"]), _values, max_size=3)
+
+
+@settings(max_examples=EXAMPLES, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(scenario=st.one_of(st.sampled_from(["TEST3", "TEST1.toml", "test4"]), _scalars),
+       overrides=st.one_of(st.none(), st.dictionaries(_keys, _values, max_size=3), _values),
+       kwargs=_settings,
+       out_dir=st.one_of(st.none(), st.integers(), st.lists(st.text(max_size=2), max_size=1)),
+       observers=st.one_of(st.just(()), st.lists(_scalars, max_size=1), _scalars))
+def test_the_api_given_anything_runs_or_raises_the_packages_error(fmu_dir, scenario, overrides,
+                                                                  kwargs, out_dir, observers):
+    """``cosim.simulate`` either runs or raises a ``CosimError`` (of which
+    ``ArgumentError`` is also a ``TypeError``): never a raw ``TypeError``,
+    ``ValueError`` or ``AttributeError`` from inside the package."""
+    import cosim
+
+    kwargs = {"stop": 0.002, "max_steps": 100, **kwargs}
+    try:
+        res = cosim.simulate(scenario, overrides, out_dir=out_dir, fmu_dir=fmu_dir,
+                             observers=observers, **kwargs)
+    except CosimError:
+        return
+    assert res.stats["steps"] >= 1 and res.t[-1] == pytest.approx(res.t[0] + res.stats["steps"]
+                                                                  * res.stats["step"])
