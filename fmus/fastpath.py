@@ -25,11 +25,11 @@ paths give bit-identical results.
 from __future__ import annotations
 
 import ctypes
-import os
 from typing import Any, Optional
 
 from plant.ckernels import (DERIVATIVES, DSTALE, ENABLED, N_CTX, ORDER, REFRESH, STALE, STEP,
                              TIME, Table)
+from plant.env import flag
 from plant.jit import HAVE_NUMBA
 
 __all__ = ["DERIVATIVES", "DSTALE", "ENABLED", "N_CTX", "ORDER", "REFRESH", "STALE", "STEP",
@@ -48,7 +48,7 @@ MAX_ORDER = 3
 def enabled() -> bool:
     """Whether the compiled path is on: numba present and ``AUV_FMU_FAST``
     not ``0`` (set it to ``0`` to run every call through Python)."""
-    return HAVE_NUMBA and os.environ.get("AUV_FMU_FAST", "1") != "0"
+    return HAVE_NUMBA and flag("AUV_FMU_FAST")
 
 
 class FastTable(ctypes.Structure):

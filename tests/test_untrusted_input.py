@@ -168,3 +168,106 @@ def test_the_api_given_anything_runs_or_raises_the_packages_error(fmu_dir, scena
         return
     assert res.stats["steps"] >= 1 and res.t[-1] == pytest.approx(res.t[0] + res.stats["steps"]
                                                                   * res.stats["step"])
+
+
+# -- paths, files and environment variables ------------------------------------------------
+
+def _cli(argv, capsys, monkeypatch, fmu_dir):
+    from cosim.cli import main
+
+    monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
+    rc = main(argv)
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_a_name_longer_than_the_file_system_takes_is_refused_in_one_line(fmu_dir, tmp_path,
+                                                                        capsys, monkeypatch):
+    long = tmp_path / ("x" * 300)
+    rc, _, err = _cli(["run", "TEST3", "--stop", "0.01", "--no-plots", "--out", str(long)],
+                      capsys, monkeypatch, fmu_dir)
+    assert rc == 2 and err.count("\n") == 1
+    assert "(3" in err and "a name in it is longer than the file system allows" in err
+
+
+def test_links_that_lead_nowhere_are_named_for_what_they_are(fmu_dir, tmp_path, capsys,
+                                                             monkeypatch):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    (tmp_path / "d").symlink_to(tmp_path / "missing.toml")
+    rc, _, err = _cli(["run", str(tmp_path / "a")], capsys, monkeypatch, fmu_dir)
+    assert rc == 2 and "is a loop of symbolic links" in err
+    rc, _, err = _cli(["run", str(tmp_path / "d")], capsys, monkeypatch, fmu_dir)
+    assert rc == 2 and f"is a symbolic link to {tmp_path / 'missing.toml'}, which does not " \
+                       f"exist" in err
+
+
+def _npz_cases(tmp_path, good: Path) -> dict[str, Path]:
+    cases = {}
+    (tmp_path / "text.npz").write_text("not an archive")
+    cases["text.npz"] = tmp_path / "text.npz"
+    (tmp_path / "cut.npz").write_bytes(good.read_bytes()[:200])
+    cases["cut.npz"] = tmp_path / "cut.npz"
+    np.savez(tmp_path / "objects.npz", names=np.array([object()], dtype=object))
+    cases["objects.npz"] = tmp_path / "objects.npz"
+    with np.load(good) as z:
+        np.savez(tmp_path / "edited.npz", names=z["names"][:-1], units=z["units"], data=z["data"])
+    cases["edited.npz"] = tmp_path / "edited.npz"
+    return cases
+
+
+def test_compare_given_damaged_or_edited_results_says_so(fmu_dir, tmp_path, capsys,
+                                                         monkeypatch):
+    """A damaged ``.npz`` was a traceback (a text file: "pickled data")."""
+    rc, _, _ = _cli(["run", "TEST3", "--stop", "0.01", "--no-plots", "--out",
+                     str(tmp_path / "good")], capsys, monkeypatch, fmu_dir)
+    good = tmp_path / "good" / "result.npz"
+    assert rc == 0
+    says = {"text.npz": "it is not an .npz archive", "cut.npz": "not a readable result",
+            "objects.npz": "Object arrays cannot be loaded",
+            "edited.npz": "do not match its"}
+    for name, path in _npz_cases(tmp_path, good).items():
+        rc, _, err = _cli(["compare", str(good), str(path), "--out", str(tmp_path / "c.png")],
+                          capsys, monkeypatch, fmu_dir)
+        assert rc == 2 and err.startswith(f"error: {path}: ") and says[name] in err, err
+        assert err.count("\n") == 1
+    assert not (tmp_path / "c.png").exists()
+
+
+def test_an_fmu_folder_variable_naming_a_file_is_refused(tmp_path, capsys, monkeypatch):
+    from cosim.cli import main
+
+    f = tmp_path / "file"
+    f.write_text("")
+    monkeypatch.setenv("AUV_FMU_DIR", str(f))
+    assert main(["run", "TEST3", "--stop", "0.01", "--no-plots", "--out",
+                 str(tmp_path / "o")]) == 2
+    assert f"$AUV_FMU_DIR = {f} is a file, not a folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("raw, on", [("0", False), ("false", False), (" Off ", False),
+                                     ("NO", False), ("1", True), ("yes", True), ("", True),
+                                     ("True", True)])
+def test_switch_variables_take_the_usual_spellings(monkeypatch, raw, on):
+    from plant.env import flag
+
+    monkeypatch.setenv("AUV_TEST_SWITCH", raw)
+    assert flag("AUV_TEST_SWITCH") is on
+
+
+def test_a_switch_variable_with_another_value_keeps_its_default_and_says_so(monkeypatch,
+                                                                            capsys):
+    from plant import env
+
+    monkeypatch.setattr(env, "_warned", set())
+    monkeypatch.setenv("AUV_TEST_SWITCH", "maybe")
+    assert env.flag("AUV_TEST_SWITCH") is True and env.flag("AUV_TEST_SWITCH", False) is False
+    err = capsys.readouterr().err
+    assert err.count("AUV_TEST_SWITCH='maybe' is not a switch") == 1
+
+
+def test_the_native_loop_switch_reads_false_as_off(fmu_dir, monkeypatch):
+    monkeypatch.setenv("AUV_NATIVE_LOOP", "false")
+    assert run(fmu_dir, stop=0.01).stats["loop"] == "python"
+    monkeypatch.setenv("AUV_NATIVE_LOOP", "on")
+    assert run(fmu_dir, stop=0.01).stats["loop"] == "native"

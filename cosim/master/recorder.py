@@ -37,6 +37,8 @@ from typing import IO, Any, Callable, Sequence
 
 import numpy as np
 
+from plant.env import flag
+
 from ..errors import CosimError
 from ..system.structure import SystemStructureError, vector_elements
 from .observers import Observer
@@ -89,7 +91,7 @@ def native_csv_rows() -> Callable[..., int] | None:
     off (``$AUV_NATIVE_LOOP = 0``) or cannot be built: rows are then
     formatted in Python, to the same bytes."""
     from .native import ENV, build  # here, not above: the native package imports this module
-    if os.environ.get(ENV, "1").strip() == "0":
+    if not flag(ENV):
         return None
     lib = build.library()
     return None if lib is None else lib.format_csv_rows

@@ -6,6 +6,7 @@ any FMU is stepped and reports problems with the file's line.
 """
 from __future__ import annotations
 
+import errno
 import json
 import os
 import re
@@ -156,8 +157,19 @@ def _find(lines: list[str], key: tuple[Any, ...]) -> tuple[int | None, int | Non
 def _read(path: Path, what: str = "scenario file") -> str:
     """The text of a scenario file; anything but a regular UTF-8 text file is
     refused by what it is."""
-    if not path.exists():
-        raise ScenarioError(f"{what} {path} does not exist")
+    try:
+        os.stat(path)
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise ScenarioError(f"{what} {path} is a loop of symbolic links; point it at a "
+                                f".toml file") from None
+        if exc.errno == errno.ENAMETOOLONG:
+            raise ScenarioError(f"{what} {str(path)[:60]}...: a name in the path is longer "
+                                f"than the file system allows") from None
+        if path.is_symlink():
+            raise ScenarioError(f"{what} {path} is a symbolic link to {os.readlink(path)}, "
+                                f"which does not exist") from None
+        raise ScenarioError(f"{what} {path} does not exist") from None
     if path.is_dir():
         raise ScenarioError(f"{what} {path} is a directory; give the .toml file")
     if not path.is_file():
@@ -181,7 +193,10 @@ def scenario_file(ref: str | Path) -> Path:
     else the shipped scenario of that name (``TEST3``, ``TEST3.toml``); a
     path that is neither is returned as it is (and refused when read)."""
     p = Path(ref)
-    if p.exists():
+    try:
+        if p.exists() or p.is_symlink():
+            return p
+    except OSError:  # a name too long: refused by what it is when read
         return p
     return shipped_scenario(ref) or p
 
@@ -202,10 +217,13 @@ def load_scenario(path: str | Path | None = None, text: str | None = None,
     if text is None:
         if p is None:
             raise ScenarioError("no scenario: give a file or its text")
-        if not p.exists() and not p.is_symlink():
-            raise ScenarioError(f"scenario file {p} does not exist (the shipped scenarios, "
-                                f"by name: {', '.join(SCENARIO_NAMES)})")
-        text = _read(p)
+        try:
+            text = _read(p)
+        except ScenarioError as exc:
+            if str(exc) == f"scenario file {p} does not exist":
+                raise ScenarioError(f"{exc} (the shipped scenarios, by name: "
+                                    f"{', '.join(SCENARIO_NAMES)})") from None
+            raise
     at = _Locator()
     at.add(p, text)
     doc = _parse_toml(text, p)

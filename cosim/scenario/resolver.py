@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from ..errors import CosimError
+
 PROJECT_FMUS = ("AUVPlant", "Actuator", "SMController", "Trajectory", "Disturbance")
 
 #: ``resolve(reference) -> path``, or None when the reference is not a name it knows
@@ -48,7 +50,12 @@ def project_fmu_dir() -> Path:
     (``$AUV_FMU_DIR``, ``build/fmus`` of a checkout, else the user cache)."""
     from fmus.location import default_fmu_dir
 
-    return default_fmu_dir()
+    d = default_fmu_dir()
+    if d.exists() and not d.is_dir():
+        where = "$AUV_FMU_DIR" if os.environ.get("AUV_FMU_DIR") else "the FMU folder"
+        raise CosimError(f"{where} = {d} is a file, not a folder: point it at a folder for the "
+                         f"project's FMUs (it is made if missing)")
+    return d
 
 
 #: FMUs found whole and built from the sources of the digest, by

@@ -9,6 +9,7 @@ labels, scales, limits, legends), for checks that a plot is the right one.
 """
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -63,22 +64,44 @@ def load_run(path: str | Path) -> Any:
         p = p / "result.npz"
     if not p.exists():
         raise FileNotFoundError(f"{p}: no such result (give a result.npz or its folder)")
-    d = np.load(p)
-    if "names" in d:
-        from ..master import CosimResult
-
-        res = CosimResult(names=list(d["names"]), units=list(d["units"]), data=d["data"])
-        sig = PaperSignals.from_result(res)
-    else:
-        sig = PaperSignals()
-        sig.t = d["t"]
-        for k in COSIM_SIGNALS:
-            setattr(sig, k, d[k] if k in d else None)
-            if k not in d and k not in OPTIONAL:
-                sig.missing.append(k)
+    try:
+        sig = _read_run(p)
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
+        raise CosimError(f"{p}: not a readable result ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else 'damaged'}); give a "
+                         f"result.npz written by 'auv-cosim run' or 'auv-cosim reference'"
+                         ) from None
     if sig.missing:
         raise CosimError(f"{p}: not recorded: {', '.join(sig.missing)}")
     return sig
+
+
+def _read_run(p: Path) -> Any:
+    """The signals of the ``.npz`` at ``p`` (no pickled objects are read);
+    raises ValueError for arrays that do not fit together."""
+    if not zipfile.is_zipfile(p):
+        raise ValueError("it is not an .npz archive (a zip of arrays)")
+    with np.load(p, allow_pickle=False) as d:
+        if "names" in d:
+            from ..master import CosimResult
+
+            names, units, data = list(map(str, d["names"])), list(map(str, d["units"])), d["data"]
+            if data.ndim != 2 or data.shape[1] != len(names) or len(units) != len(names) \
+                    or not np.issubdtype(data.dtype, np.floating) or not len(data):
+                raise ValueError(f"its data ({data.shape}, {data.dtype}) do not match its "
+                                 f"{len(names)} names and {len(units)} units")
+            res = CosimResult(names=names, units=units, data=np.asarray(data, float))
+            return PaperSignals.from_result(res)
+        sig = PaperSignals()
+        sig.t = np.asarray(d["t"], float)
+        for k in COSIM_SIGNALS:
+            x = np.asarray(d[k], float) if k in d else None
+            if x is not None and len(x) != len(sig.t):
+                raise ValueError(f"{k} has {len(x)} rows, t has {len(sig.t)}")
+            setattr(sig, k, x)
+            if x is None and k not in OPTIONAL:
+                sig.missing.append(k)
+        return sig
 
 
 _ANGLES = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")

@@ -131,8 +131,13 @@ def _folder(key: str) -> Path:
         folder.mkdir(parents=True, exist_ok=True)
         if os.access(folder, os.W_OK):
             return folder
-    except OSError:
-        pass
+        why = "it is not writable"
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+    source = (f"${CACHE_ENV}" if os.environ.get(CACHE_ENV) else
+              "$XDG_CACHE_HOME" if os.environ.get("XDG_CACHE_HOME") else "~/.cache")
+    print(f"warning: the compiled loop cannot be cached in {folder} ({why}; set by {source}); "
+          f"it is compiled into a temporary folder for this process", file=sys.stderr)
     private = Path(tempfile.mkdtemp(prefix="auv2sm-native-"))
     atexit.register(shutil.rmtree, private, ignore_errors=True)
     return private

@@ -21,10 +21,11 @@ Derivatives extrapolated from past samples run in the Python loop.
 from __future__ import annotations
 
 import ctypes
-import os
 from typing import Any, NamedTuple, Sequence
 
 import numpy as np
+
+from plant.env import flag
 
 from ...fmi import Component, ComponentError
 from ...fmi.fmi2 import FMI2CoSimulation
@@ -85,7 +86,7 @@ def fmi_version(comp: Component) -> int | None:
 def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
                        observers: Sequence[Observer]) -> str | None:
     """Why this system runs in the Python loop (None: the compiled loop runs it)."""
-    if os.environ.get(ENV, "1").strip() == "0":
+    if not flag(ENV):
         return f"${ENV} = 0"
     wrapping = [type(ob).__name__ for ob in observers
                 if ob.wrap_call is not None and type(ob) not in (CallCounter, CallTimer)]
