@@ -4,6 +4,8 @@ import math
 import numpy as np
 import pytest
 
+from conftest import SCENARIOS
+
 from cosim.studies.metrics import (
     Signals, reaching_time, rotation_angle, run_metrics, total_variation, window_stats,
     write_table,
@@ -79,11 +81,11 @@ def test_closed_loop_monolithic_dopri5_repeats_the_references_steps_and_gets_no_
     """The adaptive reference takes one Dormand-Prince step per sample at
     these steps, so monolithic dopri5 differs from it by round-off only (below
     the floor, no order), while Euler converges at first order."""
-    from cosim.studies.study import ERROR_FLOOR, ROOT, closed_loop_orders, closed_loop_study, \
+    from cosim.studies.study import ERROR_FLOOR, closed_loop_orders, closed_loop_study, \
         describe_order, sweep_cases
 
     cases = sweep_cases((8e-4, 4e-4), ("euler", "dopri5"), (1,), (), cosim=False)
-    rows = closed_loop_study(ROOT / "scenarios" / "TEST3.toml", "TEST3", fmu_dir, cases,
+    rows = closed_loop_study(SCENARIOS / "TEST3.toml", "TEST3", fmu_dir, cases,
                              t_end=2.0, output_interval=8e-4)
     assert all(r["ref_rejected_steps"] == 0 for r in rows)
     fits = closed_loop_orders(rows)
@@ -180,10 +182,10 @@ def test_metrics_read_a_cosimulation_and_compare_it_with_the_monolithic_referenc
 
     from cosim.reference.monolithic import simulate
     from cosim.scenario import apply_overrides, load_scenario
-    from cosim.studies.study import CLOSED_RECORD, ROOT, run_counted
+    from cosim.studies.study import CLOSED_RECORD, run_counted
     from cosim.master import Execution
 
-    sc = load_scenario(ROOT / "scenarios" / "TEST3.toml", fmu_dir=fmu_dir)
+    sc = load_scenario(SCENARIOS / "TEST3.toml", fmu_dir=fmu_dir)
     sc = apply_overrides(copy.deepcopy(sc), {"experiment.stop": 0.4,
                                              "experiment.output_interval": 1e-3,
                                              "experiment.record": CLOSED_RECORD})

@@ -271,3 +271,51 @@ def test_the_native_loop_switch_reads_false_as_off(fmu_dir, monkeypatch):
     assert run(fmu_dir, stop=0.01).stats["loop"] == "python"
     monkeypatch.setenv("AUV_NATIVE_LOOP", "on")
     assert run(fmu_dir, stop=0.01).stats["loop"] == "native"
+
+
+def test_a_chain_of_extends_deeper_than_the_limit_is_refused(tmp_path):
+    """Two thousand files deep was a RecursionError traceback."""
+    from cosim.scenario import ScenarioError, load_scenario
+    from cosim.scenario.files import MAX_EXTENDS
+
+    (tmp_path / "s0.toml").write_text('extends = "TEST3"\n')
+    for i in range(1, MAX_EXTENDS + 5):
+        (tmp_path / f"s{i}.toml").write_text(f'extends = "s{i - 1}.toml"\n')
+    assert load_scenario(tmp_path / f"s{MAX_EXTENDS - 2}.toml").settings.stop == 20.0
+    with pytest.raises(ScenarioError, match=rf"the chain of extends is deeper than {MAX_EXTENDS} "
+                       r"files; merge some of them"):
+        load_scenario(tmp_path / f"s{MAX_EXTENDS + 4}.toml")
+
+
+def test_perturb_refuses_a_negative_seed(capsys):
+    from cosim.cli import main
+
+    assert main(["perturb", "--seed", "-1"]) == 2
+    assert "error: --seed -1: a seed is a whole number >= 0" in capsys.readouterr().err
+
+
+def test_a_scenario_file_of_megabytes_is_refused_at_once(tmp_path):
+    """15 MB asking for a million recorded signals took 80 s to fail."""
+    from cosim.scenario import ScenarioError, load_scenario
+
+    big = tmp_path / "big.toml"
+    big.write_text('extends = "TEST3"\n[experiment]\nrecord = ['
+                   + ", ".join(['"plant.r"'] * 600_000) + "]\n")
+    with pytest.raises(ScenarioError, match=r"big.toml is \d+\.\d MiB: a scenario is text of a "
+                       r"few kilobytes"):
+        load_scenario(big)
+
+
+def test_a_recording_larger_than_half_the_memory_is_refused_before_any_work(fmu_dir, tmp_path,
+                                                                            monkeypatch):
+    from cosim.master import recorder
+
+    with pytest.raises(SystemStructureError, match=r"1000000 signals x 20001 rows would take "
+                       r"149 GiB of memory"):
+        recorder.check_recording_size(10**6, 20001)
+    recorder.check_recording_size(100, 100001)  # 80 MB: fine
+    monkeypatch.setattr(recorder, "memory_bytes", lambda: 64 << 10)  # a 64 KiB machine
+    with pytest.raises(SystemStructureError, match=r"experiment.record: 16 signals x 502 rows"):
+        run(fmu_dir, stop=0.1, output_interval=2e-4, out_dir=tmp_path / "o",
+            record=["plant.r", "plant.nu", "controller.cmd", "controller.eta_tilde"])
+    assert not (tmp_path / "o").exists()

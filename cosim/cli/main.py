@@ -12,7 +12,7 @@ from ..errors import CosimError
 from ..scenario import parse_sets
 from .options import (
     Parser, add_experiment_options, add_progress_option, experiment_flags, output_folder,
-    refused_at_start,
+    UsageError, refused_at_start,
     say_if_kernels_compile, with_progress,
 )
 
@@ -162,6 +162,9 @@ def plant_parameters_toml(seed: int, buoyancy: str = "joint") -> str:
 
 
 def _cmd_perturb(args: argparse.Namespace) -> int:
+    if args.seed < 0:
+        raise UsageError(f"--seed {args.seed}: a seed is a whole number >= 0 (numpy's "
+                         f"generators take no negative seed), as in a campaign's --seeds")
     print(plant_parameters_toml(args.seed, args.buoyancy), end="")
     return 0
 

@@ -105,7 +105,8 @@ class Recorder:
                  stem: str = "result") -> None:
         self.names = ["time"] + list(names)
         self.units = ["s"] + [u or "" for u in units]
-        self.chunk = int(chunk)
+        # a chunk of at most about 32 MiB however wide the rows are
+        self.chunk = max(16, min(int(chunk), (32 << 20) // (8 * len(self.names))))
         self._chunks: list[np.ndarray] = []
         self._cur = np.empty((self.chunk, len(self.names)))
         self._n = 0  # rows in the current chunk
@@ -322,6 +323,7 @@ def recorded_signals(texts: Sequence[str], slots: dict[str, Slot]) -> list[tuple
     named twice (``plant.r`` and ``plant.r[1]``) is recorded once, where it
     is first named."""
     out: list[tuple[str, str]] = []
+    have: set[tuple[str, str]] = set()
     for text in texts:
         if "." not in text:
             raise SystemStructureError(f"experiment.record: {text!r} is not component.variable")
@@ -343,9 +345,31 @@ def recorded_signals(texts: Sequence[str], slots: dict[str, Slot]) -> list[tuple
                 raise SystemStructureError(
                     f"experiment.record: {c}.{e} is a {var.causality}; inputs and outputs are "
                     f"recorded (a parameter's value is in the scenario)")
-            if (c, e) not in out:
+            if (c, e) not in have:
+                have.add((c, e))
                 out.append((c, e))
     return out
+
+
+def memory_bytes() -> int | None:
+    """This machine's physical memory (None where it cannot be read)."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def check_recording_size(n_signals: int, n_rows: int) -> None:
+    """Refuse a recording that would take more than half of this machine's
+    memory (the rows are kept in memory for the result), before any work."""
+    need = (n_signals + 1) * n_rows * 8
+    total = memory_bytes()
+    if total is not None and need > total // 2:
+        raise SystemStructureError(
+            f"experiment.record: {n_signals} signals x {n_rows} rows would take "
+            f"{need / 2**30:.3g} GiB of memory, more than half of this machine's "
+            f"{total / 2**30:.3g} GiB; record fewer signals or a longer "
+            f"experiment.output_interval", ("experiment", "record"))
 
 
 class RecordingObserver(Observer):
@@ -363,6 +387,7 @@ class RecordingObserver(Observer):
     def __init__(self, signals: Sequence[tuple[str, str]], slots: dict[str, Slot],
                  values: np.ndarray, out_dir: str | Path | None, every: int, n: int) -> None:
         self.every, self.n = every, n
+        check_recording_size(len(signals), n // every + 2)
         units = [slots[c].comp.variables[v].unit for c, v in signals]
         self.recorder = Recorder([f"{c}.{v}" for c, v in signals], units, out_dir)
         self._values = values

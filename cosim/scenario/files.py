@@ -35,6 +35,10 @@ _COMPONENT_KEYS = {"fmu", "parameters", "start", "rate", "interface", "integrato
 #: (the exchange) also as ``C.feedthrough``; an FMU parameter of one of these
 #: names is ``components.C.parameters.NAME``
 COMPONENT_SETTINGS = ("rate", "interface", "integrator", "substeps", "feedthrough")
+#: the deepest chain of ``extends`` a scenario may have
+MAX_EXTENDS = 64
+#: the largest scenario file read (TOML is parsed in Python: 15 MB take 15 s)
+MAX_SCENARIO_BYTES = 4 << 20
 _TOP_KEYS = {"description", "connections", "experiment", "components", "events", "plot"}
 _EVENT_KEYS = ("time", "set", "add")
 
@@ -175,6 +179,11 @@ def _read(path: Path, what: str = "scenario file") -> str:
     if not path.is_file():
         raise ScenarioError(f"{what} {path} is not a regular file (a device, FIFO or "
                             f"socket); give a .toml file")
+    size = path.stat().st_size
+    if size > MAX_SCENARIO_BYTES:
+        raise ScenarioError(f"{what} {path} is {size / 2**20:.1f} MiB: a scenario is text of a "
+                            f"few kilobytes (at most {MAX_SCENARIO_BYTES >> 20} MiB are read); "
+                            f"is it the right file?")
     try:
         data = path.read_bytes()
     except OSError as exc:
@@ -386,6 +395,9 @@ def _resolve_extends(doc: dict[str, Any], base: Path, p: Path | None, text: str,
     if not isinstance(ref, str):
         raise ScenarioError(f"{_where(p, line)}: extends must be the path of a scenario "
                             f"file in quotes, {got(ref)}")
+    if len(seen) >= MAX_EXTENDS:
+        raise ScenarioError(f"{_where(p, line)}: extends {ref}: the chain of extends is "
+                            f"deeper than {MAX_EXTENDS} files; merge some of them")
     parent_path = (base / ref).resolve()
     if not parent_path.exists() and shipped_scenario(ref) is not None:
         parent_path = shipped_scenario(ref).resolve()  # extends = "TEST3" from anywhere
@@ -534,7 +546,7 @@ def _chain(path: Path) -> list[tuple[Path, str, Mapping[str, Any]]]:
     read once already; a file that no longer parses has an empty document)."""
     out: list[tuple[Path, str, Mapping[str, Any]]] = []
     p, seen = Path(path), set()
-    while p not in seen and len(out) < 64:
+    while p not in seen and len(out) < MAX_EXTENDS + 1:
         seen.add(p)
         try:
             text = p.read_text(encoding="utf-8")
