@@ -204,10 +204,9 @@ def test_fmpy_simulate_ssp_runs_the_export_and_matches_the_master(exported):
     The master reproduces that exchange when the controller's feedthrough is
     declared false; the only remaining difference is fmpy's communication
     time (a running sum, a few ulps from k h), so r, quat, nu, tau agree to
-    1e-12 (measured: 3e-20 m, 5e-20, 3e-18, 0).  With its feedthrough honoured
-    the master evaluates the twisting law (55) on fresh measurements; fmpy's
-    reading of cmd after doStep sees sigma_k - sigma_{k-1} = 0 (inputs held),
-    so its loop runs cmd = -a sign(sigma): the two then differ by O(b)."""
+    1e-12 (measured: 3e-20 m, 5e-20, 3e-18, 0).  fmpy reads cmd after doStep:
+    the controller holds the cmd_k of its last inputs, so the twisting law (55)
+    acts whole, b term included, one sample late."""
     from fmpy.ssp.simulation import simulate_ssp
 
     from cosim.bench.ssp import fmpy_parameter_set
@@ -229,10 +228,16 @@ def test_fmpy_simulate_ssp_runs_the_export_and_matches_the_master(exported):
     for signal in ("plant.r", "plant.quat", "plant.nu", "actuator.tau", "controller.cmd"):
         assert np.max(np.abs(fm(signal) - res[signal][1:n + 1])) < 1e-12, signal
     assert np.max(np.abs(res["actuator.tau"])) > 50.0
-    # fmpy's loop: the b term of (55) never acts
-    a = 1200.0
-    assert np.array_equal(fm("controller.cmd"), -a * np.sign(fm("controller.sigma")))
-    assert np.max(np.abs(fm("actuator.tau") - honoured["actuator.tau"][1:n + 1])) > 10.0
+    # fmpy's loop: cmd_k = -a sign(sigma_k) - b sign(sigma_k - sigma_{k-1}), held
+    a, b = 1200.0, 1000.0
+    cmd, s = fm("controller.cmd"), fm("controller.sigma")
+    law = -a * np.sign(s[2:]) - b * np.sign(s[2:] - s[1:-1])
+    assert np.array_equal(cmd[2:], law)
+    assert np.any(np.abs(cmd[2:]) == a - b) and np.any(np.abs(cmd[2:]) == a + b)
+    # one sample later than the feedthrough exchange: 1.9 N apart (the law
+    # without its b term, which these tools ran before, was tens of newtons off)
+    late = np.max(np.abs(fm("actuator.tau") - honoured["actuator.tau"][1:n + 1]))
+    assert 0.5 < late < 5.0
 
 
 def _hand_written_ssd(actuator_source: str) -> str:

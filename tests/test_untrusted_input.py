@@ -319,3 +319,67 @@ def test_a_recording_larger_than_half_the_memory_is_refused_before_any_work(fmu_
         run(fmu_dir, stop=0.1, output_interval=2e-4, out_dir=tmp_path / "o",
             record=["plant.r", "plant.nu", "controller.cmd", "controller.eta_tilde"])
     assert not (tmp_path / "o").exists()
+
+
+def test_a_truncated_ssp_is_named_cut_short_not_described_by_an_fmu_inside_it(fmu_dir,
+                                                                              tmp_path):
+    """Cut inside its last FMU, an .ssp used to be reported by the members
+    of that FMU ("no SystemStructure.ssd ... members: resources/plant/...")."""
+    from cosim.scenario import apply_overrides, load_scenario
+    from cosim.ssp import export_ssp, load_ssp
+
+    sc = apply_overrides(load_scenario(SCENARIOS / "TEST3.toml", fmu_dir=fmu_dir),
+                         {"experiment.stop": 0.01})
+    whole = export_ssp(sc, tmp_path / "t.ssp")
+    data = whole.read_bytes()
+    assert load_ssp(whole).settings.stop == 0.01
+    for cut in (len(data) // 4, len(data) // 2, len(data) - 100):
+        part = tmp_path / f"cut{cut}.ssp"
+        part.write_bytes(data[:cut])
+        with pytest.raises(CosimError) as err:
+            load_ssp(part)
+        assert "resources/plant" not in str(err.value)
+        assert str(part) in str(err.value)
+
+
+def test_a_multi_line_failure_stays_one_row_of_the_markdown_table(tmp_path):
+    """An FMU's log in a failed run's error used to break the sweep's table."""
+    from cosim.studies.metrics import write_table
+
+    rows = [{"key": "a", "status": "failed", "error": "initialization failed\n  FMU log:\n"
+             "    [error] W: must be > 0 | got -5"}, {"key": "b", "status": "ok", "error": None}]
+    write_table(rows, tmp_path / "t.csv", tmp_path / "t.md")
+    lines = (tmp_path / "t.md").read_text().splitlines()
+    assert len(lines) == 4 and all(line.count(" | ") == 2 for line in (lines[0], lines[3]))
+    assert lines[2] == ("| a | failed | initialization failed FMU log: [error] W: must be > 0 "
+                        "\\| got -5 |")
+    import csv
+    with open(tmp_path / "t.csv", newline="") as fh:
+        assert next(csv.DictReader(fh))["error"] == rows[0]["error"]  # the CSV keeps it whole
+
+
+def _edited_md(src: Path, dst: Path, edit) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for info in zin.infolist():
+            data = zin.read(info)
+            if info.filename == "modelDescription.xml":
+                data = edit(data.decode()).encode()
+            zout.writestr(info, data)
+    return dst
+
+
+@pytest.mark.parametrize("edit, says", [
+    (lambda t: t.replace('fmiVersion="2.0"', 'fmiVersion="3.0"'),
+     r'says fmiVersion="3.0" but its variables are written as FMI 2.0 declares them'),
+    (lambda t: re.sub(r'guid="[^"]*"', 'guid="{00000000-0000-0000-0000-000000000000}"', t),
+     r"fmi2Instantiate returned error\n  FMU log:\n.*does not match this binary's.*\n  \(the FMU "
+     r"made no instance: most often its modelDescription.xml guid '\{0{8}-"),
+], ids=["wrong FMI version", "GUID of another build"])
+def test_an_fmu_whose_description_does_not_fit_its_binary_is_named(fmu_dir, tmp_path, edit,
+                                                                   says):
+    """A mislabelled version gave "KeyError: 'ScalarVariable'", a foreign GUID
+    fmpy's bare "Failed to instantiate model" traceback."""
+    bad = _edited_md(fmu_dir / "CActuator.fmu", tmp_path / "CActuator.fmu", edit)
+    extra = f'[components.actuator]\nfmu = "{bad}"\ninterface = "co-simulation"\n'
+    with pytest.raises(CosimError, match=says):
+        run(fmu_dir, extra, stop=0.01)

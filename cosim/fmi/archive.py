@@ -105,12 +105,21 @@ def _escape_reason(info: zipfile.ZipInfo) -> str | None:
 
 def open_zip(path: Path, what: str = "archive") -> zipfile.ZipFile:
     """The zip archive at ``path`` (a regular file), opened."""
-    regular_file(path, what)
+    st = regular_file(path, what)
     try:
-        return zipfile.ZipFile(path)
+        zf = zipfile.ZipFile(path)
     except Exception as exc:  # noqa: BLE001 - a damaged central directory surfaces as many types
         raise ArchiveError(f"{path} is not a readable {what} (a zip archive): "
                            f"{type(exc).__name__}: {exc}") from None
+    first = min((i.header_offset for i in zf.infolist()), default=0)
+    if first != 0:
+        # the directory found is not the file's own: a truncated archive ends
+        # inside a member that is itself a zip (an FMU in an SSP)
+        zf.close()
+        raise ArchiveError(f"{path} is not a readable {what}: it is cut short or damaged (its "
+                           f"{st.st_size} bytes end inside a member; the directory found "
+                           f"there is an archive inside it); copy the {what} again")
+    return zf
 
 
 def check_members(zf: zipfile.ZipFile, path: Path, what: str = "archive") -> list[zipfile.ZipInfo]:

@@ -43,7 +43,7 @@ from fmpy import read_model_description
 from ..errors import CosimError
 from . import status as fmi_status
 from .archive import ArchiveError, extract_checked, member_names, regular_file
-from .status import OK, WARNING
+from .status import ERROR, OK, WARNING
 
 
 class ComponentError(CosimError):
@@ -342,9 +342,30 @@ def model_description(name: str, path: Path) -> Any:
     try:
         return read_model_description(str(path), validate=False)
     except Exception as exc:  # a broken archive or XML surfaces as many types
-        raise ComponentError(
-            f"component {name}: {path} is not a readable FMU ({type(exc).__name__}: {exc})"
-        ) from None
+        why = _mislabelled(path) or f"{type(exc).__name__}: {exc}"
+        raise ComponentError(f"component {name}: {path} is not a readable FMU ({why})") from None
+
+
+def _mislabelled(path: Path) -> str | None:
+    """Why the model description's ``fmiVersion`` does not fit the way it is
+    written (FMI 2.0 ``ScalarVariable`` elements, FMI 3.0 typed ones), or None."""
+    import zipfile
+    from xml.etree import ElementTree
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            root = ElementTree.fromstring(zf.read("modelDescription.xml"))
+    except Exception:  # noqa: BLE001 - unreadable: the caller's reason stands
+        return None
+    version = root.get("fmiVersion") or ""
+    variables = root.find("ModelVariables")
+    tags = {child.tag for child in variables} if variables is not None else set()
+    written = "2.0" if "ScalarVariable" in tags else "3.0" if tags else None
+    if written is None or version.startswith(written[0]):
+        return None
+    return (f"its modelDescription.xml says fmiVersion=\"{version}\" but its variables are "
+            f"written as FMI {written} declares them; the version attribute is wrong, or the "
+            f"file is not the FMU's own")
 
 
 class Component:
@@ -590,6 +611,22 @@ class Component:
 
     #: fmpy's setter and getter for each variable type, per FMI version
     ACCESSORS: dict[str, tuple[str, str]] = {}
+
+    def _instantiate(self, fn: Callable[[], Any], function: str) -> None:
+        """``fn`` instantiates; fmpy raises a bare ``Exception`` when the FMU
+        returns no instance, which becomes the FMU's log and the usual causes."""
+        try:
+            self._call(fn)
+        except ComponentError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - fmpy: Exception("Failed to instantiate model")
+            if "instantiate" not in str(exc):
+                raise
+            token = "instantiationToken" if function.startswith("fmi3") else "guid"
+            raise ComponentError(
+                f"{self.fail(function, ERROR)}\n  (the FMU made no instance: most often its "
+                f"modelDescription.xml {token} {getattr(self.md, token, None)!r} is not the one "
+                f"its binary was built with, or a file under resources/ is missing)") from None
 
     def _call(self, fn: Callable[[], Any], t: float | None = None) -> Any:
         from fmpy.fmi1 import FMICallException

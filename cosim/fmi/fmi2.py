@@ -110,8 +110,8 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
         self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=self.name)
-        self._call(lambda: self.fmu.instantiate(
-            callbacks=self._callbacks(), loggingOn=logging))
+        self._instantiate(lambda: self.fmu.instantiate(
+            callbacks=self._callbacks(), loggingOn=logging), "fmi2Instantiate")
         if not self.fmu.component:
             raise self.fail("fmi2Instantiate", ERROR)
         self._bind()
@@ -211,8 +211,8 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
         self.fmu = FMU2Model(guid=self.md.guid, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.modelExchange.modelIdentifier,
                              instanceName=self.name)
-        self._call(lambda: self.fmu.instantiate(
-            callbacks=self._callbacks(), loggingOn=logging))
+        self._instantiate(lambda: self.fmu.instantiate(
+            callbacks=self._callbacks(), loggingOn=logging), "fmi2Instantiate")
         self._bind()
         f = self.fmu._functions
         self._f_time = f["fmi2SetTime"]

@@ -280,8 +280,8 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
         self.fmu = FMU3Slave(guid=self.md.instantiationToken, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.coSimulation.modelIdentifier,
                              instanceName=self.name)
-        self._call(lambda: self.fmu.instantiate(
-            loggingOn=logging, logMessage=self._logger()))
+        self._instantiate(lambda: self.fmu.instantiate(
+            loggingOn=logging, logMessage=self._logger()), "fmi3InstantiateCoSimulation")
         if not self.fmu.component:
             raise self.fail("fmi3InstantiateCoSimulation", ERROR)
         self._bind()
@@ -333,8 +333,8 @@ class FMI3ModelExchange(_FMI3Mixin, FMI2ModelExchange):
         self.fmu = FMU3Model(guid=self.md.instantiationToken, unzipDirectory=str(self.unzip_dir),
                              modelIdentifier=self.md.modelExchange.modelIdentifier,
                              instanceName=self.name)
-        self._call(lambda: self.fmu.instantiate(
-            loggingOn=logging, logMessage=self._logger()))
+        self._instantiate(lambda: self.fmu.instantiate(
+            loggingOn=logging, logMessage=self._logger()), "fmi3InstantiateModelExchange")
         _FMI3Mixin._bind(self)
         f = self.fmu._functions
         self._f_time = f["fmi3SetTime"]

@@ -332,11 +332,13 @@ def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 
 def _fmt(v: Any) -> str:
+    """A Markdown table cell: a line of its own kind (a multi-line error
+    message would end the row, a ``|`` split it)."""
     if v is None:
         return ""
     if isinstance(v, float):
         return "nan" if math.isnan(v) else f"{v:.4g}"
-    return str(v)
+    return " ".join(str(v).split()).replace("|", "\\|")
 
 
 def write_table(rows: Iterable[Mapping[str, Any]], csv_path: str | Path,
@@ -361,7 +363,7 @@ def write_table(rows: Iterable[Mapping[str, Any]], csv_path: str | Path,
             lines += [f"## {title}", ""]
         if note:
             lines += [note, ""]
-        lines.append("| " + " | ".join(md_cols) + " |")
+        lines.append("| " + " | ".join(map(_fmt, md_cols)) + " |")
         lines.append("|" + "---|" * len(md_cols))
         for r in rows:
             lines.append("| " + " | ".join(_fmt(r.get(c)) for c in md_cols) + " |")
