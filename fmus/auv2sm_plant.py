@@ -24,7 +24,7 @@ from fmus.slave import INPUT, MAX_ORDER, OUTPUT, PARAMETER, PortSlave  # noqa: E
 from plant import ckernels  # noqa: E402
 from plant.integrators import TABLEAUS  # noqa: E402
 from plant.parameters import PAPER_M, ParameterError, VehicleParameters  # noqa: E402
-from plant.stepping import PLANT, Stepper  # noqa: E402
+from plant.stepping import MAX_SUBSTEPS, PLANT, WORK_LIMIT, Stepper  # noqa: E402
 
 FORCE_UNITS = ["N"] * 3 + ["N.m"] * 3
 VELOCITY_UNITS = ["m/s"] * 3 + ["rad/s"] * 3
@@ -76,6 +76,9 @@ class AUVPlant(PortSlave):
                     + ", ".join(TABLEAUS) + " (adaptive: Dormand-Prince 5(4) with error control)")
         self.integer("substeps", 1, "equal integrator steps per communication step "
                      "(fixed-step solvers, >= 1)", min=1)
+        self.integer("max_substeps", MAX_SUBSTEPS, "the most integrator steps one communication "
+                     "step may take (fixed-step: substeps may not exceed it; adaptive: a step "
+                     "that needs more is refused); bounds the time of one step", min=1)
         self.real("rtol", PARAMETER, "1", "relative tolerance of the adaptive solver (> 0)",
                   1e-10, min=0.0)
         self.real("atol", PARAMETER, "1", "absolute tolerance of the adaptive solver (> 0)",
@@ -105,7 +108,10 @@ class AUVPlant(PortSlave):
         if bad is not None:
             raise ParameterError(f"initial state {bad} is not finite")
         self.p = self.vehicle.packed()
-        self.stepper = Stepper(PLANT, 13, solver, substeps, self.value("rtol"), self.value("atol"))
+        if self.value("max_substeps") < 1:
+            raise ParameterError(f"max_substeps: must be >= 1, got {self.value('max_substeps')}")
+        self.stepper = Stepper(PLANT, 13, solver, substeps, self.value("rtol"), self.value("atol"),
+                               self.value("max_substeps"))
         self.stepper.h_adaptive = self.h_adaptive  # saved with the FMU state
 
     def step(self, t: float, h: float) -> bool:
@@ -118,6 +124,12 @@ class AUVPlant(PortSlave):
             return self.refuse("an input derivative is not finite; the step is refused (set "
                                "finite derivatives and step again)")
         if not self.stepper.advance(self.y, t, h, self.u, self.p, du, order):
+            if self.stepper.status == WORK_LIMIT:
+                return self.refuse(
+                    f"the adaptive solver took max_substeps = {self.stepper.max_substeps} steps "
+                    f"without reaching t + h (rtol = {self.stepper.rtol:g}, atol = "
+                    f"{self.stepper.atol:g} ask more than floating point gives?); the state is "
+                    f"left as before the step: loosen the tolerances or raise max_substeps")
             return self.refuse(
                 "the state became non-finite; it is left as before the step: step again "
                 "with a smaller step or more substeps")

@@ -115,12 +115,14 @@ if HAVE_NUMBA:
     def stepper_step(t, h, table):
         """:meth:`plant.stepping.Stepper.advance` of the plant or the actuator.
 
-        Section: ``[system, n_sub, adaptive, floats (rtol, atol, err_exp), ctx,
+        Section: ``[system, n_sub, adaptive, floats (rtol, atol, err_exp,
+        max_substeps), ctx,
         y, u, p, A, B, C, E, K, y_new, h_ad, y_backup, h_backup, din, u0,
         work]`` (``din`` the input derivatives ``[order][n]``, ``u0`` the
         value reference of ``u[0]``).  Refuses (1) when an input or an input
-        derivative is not finite or the state becomes non-finite, leaving
-        the state as it was."""
+        derivative is not finite, the state becomes non-finite or the
+        adaptive solver takes ``max_substeps`` steps without reaching
+        ``t + h``, leaving the state as it was."""
         i = table[STEP]
         system, n_sub, adaptive = table[i], table[i + 1], table[i + 2] != 0
         fl, i = vec(table, i + 3)
@@ -151,13 +153,14 @@ if HAVE_NUMBA:
         h_backup[:] = h_ad
         if h_ad[0] <= 0.0:
             h_ad[0] = h / n_sub
+        max_steps = np.int64(fl[3])
         if order > 0:
-            ok = advance_taylor(system, y, t, h, n_sub, u, du, order, p, adaptive, fl[0], fl[1],
-                                A, B, C, E, fl[2], K, y_new, h_ad, work)
+            status = advance_taylor(system, y, t, h, n_sub, u, du, order, p, adaptive, fl[0],
+                                    fl[1], A, B, C, E, fl[2], K, y_new, h_ad, work, max_steps)
         else:
-            ok = advance(system, y, t, h, n_sub, u, p, adaptive, fl[0], fl[1], A, B, C, E,
-                         fl[2], K, y_new, h_ad)
-        if not ok:
+            status = advance(system, y, t, h, n_sub, u, p, adaptive, fl[0], fl[1], A, B, C, E,
+                             fl[2], K, y_new, h_ad, max_steps)
+        if status != 0:
             y[:] = y_backup
             h_ad[:] = h_backup
             return 1

@@ -125,16 +125,21 @@ def rk_fixed(fun, t, y, h, n_sub, u, p, A, B, C, K, y_new):
 
 
 @njit(inline=True)
-def rk_adaptive(fun, t, y, t_end, h, rtol, atol, u, p, A, B, C, E, err_exp, K, y_new):
+def rk_adaptive(fun, t, y, t_end, h, rtol, atol, u, p, A, B, C, E, err_exp, K, y_new,
+                max_steps=2**62):
     """Integrate from ``t`` to ``t_end`` in place on ``y`` with error control
     (embedded pair, error weights ``E``); ``h`` is the first trial step.
-    Returns ``(h_next, n_accepted, n_rejected)``."""
+    Returns ``(h_next, n_accepted, n_rejected)``; ``n_accepted = -1`` when
+    ``max_steps`` trial steps did not reach ``t_end`` (``y`` is then part of
+    the way: a tolerance that asks more than floating point gives)."""
     n = y.shape[0]
     s = B.shape[0]
     n_acc = 0
     n_rej = 0
     h_min = 1e-14 * max(1.0, abs(t_end))
     while t < t_end:
+        if n_acc + n_rej >= max_steps:
+            return h, -1, n_rej
         if t + h > t_end:
             h = t_end - t
         rk_step(fun, t, y, h, u, p, A, B, C, K, y_new)

@@ -262,3 +262,24 @@ def test_a_run_off_the_main_thread_runs_without_signal_handlers(fmu_dir):
     worker.start()
     worker.join(timeout=120)
     assert len(results) == 1 and len(results[0].t) == 101
+
+
+def test_sigterm_during_long_steps_ends_the_run_after_the_step_with_its_rows(fmu_dir,
+                                                                             tmp_path):
+    """Each macro step does max_substeps = 100000 rk4 substeps (a fraction of
+    a second, the most one step may take): SIGTERM sent while it steps ends
+    the run at the end of a step, with every row before it in the CSV and the
+    .npz.  A step could once take hours (substeps = 1e9) and deaf to it."""
+    out, tmpdir = tmp_path / "out", tmp_path / "tmp"
+    proc = start_run(fmu_dir, out, tmpdir, "--stop", "2", "--set", "plant.solver=rk4",
+                     "--set", "plant.substeps=100000", "--set",
+                     "experiment.output_interval=2e-4")
+    wait_for_rows(proc, out / "result.csv")
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode > 0, err
+    m = re.search(r"error: terminated by SIGTERM at t = ([0-9.e+-]+) s", err)
+    assert m, err
+    data = np.load(out / "result.npz")["data"]
+    assert 10 < data.shape[0] < 10000 and data[-1, 0] == pytest.approx(float(m[1]), abs=1e-12)
+    assert np.allclose(read_csv(out / "result.csv"), data, rtol=1e-11, atol=1e-300)

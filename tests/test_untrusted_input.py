@@ -383,3 +383,41 @@ def test_an_fmu_whose_description_does_not_fit_its_binary_is_named(fmu_dir, tmp_
     extra = f'[components.actuator]\nfmu = "{bad}"\ninterface = "co-simulation"\n'
     with pytest.raises(CosimError, match=says):
         run(fmu_dir, extra, stop=0.01)
+
+
+# -- a step that cannot finish ----------------------------------------------------------------
+
+def test_a_step_of_a_billion_substeps_is_refused_at_initialization(fmu_dir):
+    """``plant.substeps = 1e9`` used to run for hours, deaf to SIGTERM."""
+    with pytest.raises(CosimError, match=r"substeps: 1000000000 is more than max_substeps = "
+                       r"100000, the most integrator steps one communication step may take"):
+        run(fmu_dir, stop=0.01, extra='[components.plant.parameters]\nsubsteps = 1000000000\n')
+    res = run(fmu_dir, stop=0.0004, output_interval=2e-4,
+              extra='[components.plant.parameters]\nsubsteps = 200000\n'
+              'max_substeps = 200000\n')  # raised on purpose: allowed
+    assert res.stats["steps"] == 2
+
+
+@pytest.mark.parametrize("fast", ["1", "0"], ids=["compiled", "python"])
+def test_an_adaptive_step_that_cannot_meet_its_tolerance_is_refused(fmu_dir, monkeypatch, fast):
+    """``rtol = atol = 1e-300`` asked for steps of 1e-14 s, 2e10 of them a
+    step; the solver now gives up after max_substeps and the step is refused
+    with the reason, the state as before it."""
+    monkeypatch.setenv("AUV_FMU_FAST", fast)
+    extra = ('[components.plant.parameters]\nsolver = "adaptive"\nrtol = 1e-300\n'
+             'atol = 1e-300\nmax_substeps = 2000\n')
+    from cosim.master import SimulationError
+
+    with pytest.raises(SimulationError, match=r"the adaptive solver took max_substeps = 2000 "
+                       r"steps without reaching t \+ h") as err:
+        run(fmu_dir, stop=0.01, extra=extra)
+    res = err.value.result
+    assert len(res.t) == 1 and res.t[0] == 0.0  # the start is kept, the failed step is not
+
+
+def test_the_stepper_refuses_more_substeps_than_its_limit():
+    from plant.stepping import PLANT, Stepper
+
+    with pytest.raises(ValueError, match="substeps: 11 is more than max_substeps = 10"):
+        Stepper(PLANT, 13, "rk4", substeps=11, max_substeps=10)
+    assert Stepper(PLANT, 13, "adaptive", substeps=11, max_substeps=10).max_substeps == 10
