@@ -1,7 +1,7 @@
 """Scenario files (TOML): a system of FMUs, the experiment and timed events.
 
 An annotated example is ``scenarios/TEST3.toml``; the format is documented
-in the README ("Scenario files").  Loading checks everything it can before
+in docs/scenarios.md.  Loading checks everything it can before
 any FMU is stepped and reports problems with the file's line.
 """
 from __future__ import annotations

@@ -304,7 +304,7 @@ def _line(text: str, key: str) -> int | None:
 
 
 def load_campaign_file(path: str | Path) -> dict[str, Any]:
-    """A campaign file (TOML, see the README): ``scenario`` (relative to the
+    """A campaign file (TOML, see docs/campaigns.md): ``scenario`` (relative to the
     file) or ``test``, ``seeds``, ``[set]``, ``[parameters]`` and
     ``[metrics]``; every value checked, a bad one named with its line."""
     p = Path(path)
@@ -556,7 +556,7 @@ def _add_plan_options(p: argparse.ArgumentParser) -> None:
     """The options that say what a campaign of any system runs."""
     p.add_argument("file", nargs="?", type=Path, default=None,
                    help="campaign file (TOML: scenario or test, seeds, [set], [parameters], "
-                   "[metrics]; see the README); the options below add to it or replace it")
+                   "[metrics]; see docs/campaigns.md); the options below add to it or replace it")
     p.add_argument("--scenario", type=Path, default=None,
                    help="co-simulate this scenario file through its FMUs (default: the "
                    "monolithic model of --test)")
