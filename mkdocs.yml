@@ -1,5 +1,9 @@
 # The documentation site: `mkdocs build --strict` (tests/test_docs.py builds it
 # into a temporary folder; `mkdocs serve` shows it while editing).
+# MkDocs rather than Sphinx: the pages are the Markdown the README and
+# docs/design.md were already written in (GitHub shows them as they are, and the
+# tests read their code blocks), one plain config, and mkdocstrings renders
+# the API reference from the docstrings without importing the package.
 site_name: AUV 2-SM co-simulation
 site_description: Second-order sliding-mode AUV tracking (Bartolini & Pisano) as FMI co-simulation components
 docs_dir: docs

@@ -1,18 +1,34 @@
-"""The documents name what exists.
+"""The documents name what exists, the site builds, and what its pages say to
+run runs.
 
-Every repository path and Python name that the README and the design
-document mention (in backticks, links or code blocks) is in the repository,
-and every reference to the design document points to a file of the
-repository and to one of its numbered sections.
+Every repository path and Python name that the README and the pages of
+``docs/`` mention (in backticks, links or code blocks) is in the repository,
+every reference to the design document points to a file of the repository
+and to one of its numbered sections, ``mkdocs build --strict`` builds the
+site without a warning, and every ``sh`` and ``python`` block of a page is
+run: the ``auv-cosim`` commands in this process (shortened: see
+:func:`shortened`), other commands in a shell, the Python blocks as they
+stand, all in a temporary folder with copies of ``scenarios/`` and
+``examples/`` and the FMUs of the ``fmu_dir`` fixture.  A comment
+``# exit N`` on a command is the exit code it must end with (0 without).
 """
+import contextlib
 import importlib
+import io
+import os
 import re
+import shutil
+import socket
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-DOCUMENTS = ("README.md", "docs/design.md")
+PAGES = sorted(p.name for p in (ROOT / "docs").glob("*.md"))
+DOCUMENTS = ("README.md", *(f"docs/{p}" for p in PAGES))
 
 #: what a run writes: the documents name these folders, the repository does not hold them
 OUTPUTS = ("results/", "build/")
@@ -63,11 +79,18 @@ def repository_paths(text: str) -> list[str]:
     return out
 
 
-def exists(path: str) -> bool:
-    if "*" in path:
-        return any(ROOT.glob(path))
-    p = ROOT / path
-    return p.is_dir() if path.endswith("/") else p.exists()
+def exists(path: str, base: Path = ROOT) -> bool:
+    """Whether ``path`` is in the repository: from its top, or from ``base``
+    (a page's folder: its links and pictures are relative to it)."""
+    for top in dict.fromkeys((ROOT, base)):
+        if "*" in path:
+            if any(top.glob(path)):
+                return True
+            continue
+        p = top / path
+        if p.is_dir() if path.endswith("/") else p.exists():
+            return True
+    return False
 
 
 def python_name_resolves(name: str) -> bool:
@@ -113,15 +136,24 @@ def numbered_sections(path: Path) -> set[int]:
 @pytest.mark.parametrize("doc", DOCUMENTS)
 def test_every_repository_path_a_document_names_exists(doc):
     paths = repository_paths((ROOT / doc).read_text(encoding="utf-8"))
-    assert len(paths) >= 10, f"{doc}: only {paths} recognised as paths"
-    missing = sorted({p for p in paths if not exists(p)})
+    missing = sorted({p for p in paths if not exists(p, (ROOT / doc).parent)})
     assert not missing, f"{doc} names paths that do not exist: {missing}"
+
+
+def test_the_path_and_name_checks_recognise_what_the_documents_name():
+    """The checks above find something to check (a pattern that matched
+    nothing would pass them all)."""
+    for doc in ("docs/design.md", "docs/getting-started.md"):
+        text = (ROOT / doc).read_text(encoding="utf-8")
+        assert len(repository_paths(text)) >= 10, doc
+        assert [t for t in mentions(text) if _NAME.match(t)], doc
 
 
 @pytest.mark.parametrize("doc", DOCUMENTS)
 def test_every_python_name_a_document_gives_resolves(doc):
-    names = [t for t in mentions((ROOT / doc).read_text(encoding="utf-8")) if _NAME.match(t)]
-    assert names, f"{doc}: no Python names recognised"
+    text = (ROOT / doc).read_text(encoding="utf-8")
+    names = [t for t in mentions(text) if _NAME.match(t)]
+    names += re.findall(r"^::: ([\w.]+)", text, flags=re.M)  # the API reference's objects
     unresolved = sorted({n for n in names if not python_name_resolves(n)})
     assert not unresolved, f"{doc} names modules or objects that do not exist: {unresolved}"
 
@@ -132,6 +164,8 @@ def test_every_reference_to_the_design_document_points_to_a_file_and_section_of_
     bad = []
     for where, line, path, sections in refs:
         target = (ROOT / path).resolve()
+        if not target.is_file():  # a page's link, relative to its folder
+            target = ((ROOT / where).parent / path).resolve()
         if not target.is_relative_to(ROOT) or not target.is_file():
             bad.append(f"{where}:{line}: {path} is not a file of the repository")
             continue
@@ -145,3 +179,318 @@ def test_path_check_refuses_a_path_that_does_not_exist():
     text = "See `cosim/master/execution.py` and `cosim/master/no_such_module.py`."
     assert repository_paths(text) == ["cosim/master/execution.py", "cosim/master/no_such_module.py"]
     assert [exists(p) for p in repository_paths(text)] == [True, False]
+
+
+# -- the site ---------------------------------------------------------------------------
+
+
+def test_the_site_builds_without_a_warning(tmp_path):
+    """``mkdocs build --strict``: a broken link, a page left out of the nav, an
+    API object that does not resolve or a docstring that does not render fail
+    the build."""
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    done = subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "--site-dir",
+                           str(tmp_path / "site")], cwd=ROOT, env=env, capture_output=True,
+                          text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    for page in PAGES:
+        html = tmp_path / "site" / ("index.html" if page == "index.md" else
+                                    f"{page[:-3]}/index.html")
+        assert html.is_file(), f"{page} is not in the site"
+    api = (tmp_path / "site" / "api" / "index.html").read_text(encoding="utf-8")
+    assert "Co-simulate the scenario file" in api  # cosim.simulate's docstring
+
+
+# -- what the pages say to run ----------------------------------------------------------
+
+_BLOCK = re.compile(r"^```(\w*)[^\n]*\n(.*?)^```", flags=re.S | re.M)
+#: the fences of blocks that are run; the others are data (toml), output or
+#: pictures (text, none) and must not look like commands
+RUN = ("sh", "python")
+_COMMAND = re.compile(r"^\s*(auv-cosim|python|pip|dask|apt-get|mkdocs)\b", re.M)
+#: the stop time every shortened co-simulation or reference run gets (s)
+STOP = "0.048"
+
+
+def blocks(page: str) -> list[tuple[str, str]]:
+    """``(language, text)`` of the fenced blocks of a page, in order."""
+    return _BLOCK.findall((ROOT / "docs" / page).read_text(encoding="utf-8"))
+
+
+def commands(text: str) -> list[tuple[str, int]]:
+    """The command lines of an ``sh`` block (continuations joined, comments
+    and blank lines left out) with the exit code each must end with."""
+    out = []
+    for line in text.replace("\\\n", " ").splitlines():
+        code = line.split("#", 1)[0].strip()
+        if code:
+            m = re.search(r"#\s*exit (\d+)", line)
+            out.append((code, int(m.group(1)) if m else 0))
+    return out
+
+
+def shortened(args: list[str]) -> list[str]:
+    """An ``auv-cosim`` command as the tests run it: every co-simulation and
+    reference run stopped at :data:`STOP` without plots, two seeds of a
+    campaign (whole runs: its metrics have windows; the first two of its
+    seeds, or seeds 0 and 1 where it gives none), the first two values of
+    each grid axis, one repetition and two runs of a benchmark, a few
+    steps of the study and of the FMU call benchmark, the controller
+    comparison just past its steady window at a coarser step.  What the command
+    reads and writes, its options and its exit code are the page's."""
+    sub = [a for a in args[:2] if not a.startswith("-")]
+    head = sub[0]
+    out: list[str] = []
+    it = iter(args)
+    for a in it:
+        if a in ("--stop", "--t-end", "--repeat", "--steps", "--runs", "--sliding-ts", "--Ts",
+                 "--solvers"):
+            next(it)
+            continue
+        if a == "--set":
+            value = next(it)
+            if value.split("=")[0] not in ("experiment.stop", "t_end"):
+                out += [a, value]
+            continue
+        if a == "--seeds":
+            lo = int(next(it).split(":")[0])
+            out += [a, f"{lo}:{lo + 2}"]
+            continue
+        if a == "--grid":
+            key, values = next(it).split("=", 1)
+            out += [a, f"{key}={','.join(values.split(',')[:2])}"]
+            continue
+        if a == "--workers":
+            out += [a, ",".join(str(min(int(n), 2)) for n in next(it).split(","))]
+            continue
+        out.append(a)
+    if sub[:2] == ["campaign", "run"] and "--seeds" not in args:
+        out += ["--seeds", "0:2"]  # a file's seeds, or the default 100
+    if "local" in args and "--dask" in args and "--workers" not in args:
+        out += ["--workers", "1"]  # a LocalCluster of one process
+    no_plots = [] if "--no-plots" in out else ["--no-plots"]
+    if head == "run" or sub[:2] == ["ssp", "run"]:
+        out += ["--stop", STOP] + (no_plots if head == "run" else [])
+    elif head == "reference":
+        out += ["--set", f"t_end={STOP}"] + no_plots
+    elif head == "sweep":
+        out += ["--set", f"experiment.stop={STOP}"] + no_plots
+    elif head == "benchmark" or sub[:2] == ["ssp", "benchmark"]:
+        out += ["--t-end" if head == "benchmark" else "--stop", STOP, "--repeat", "1"]
+    elif sub[:2] == ["campaign", "bench"]:
+        out += ["--t-end", STOP, "--runs", "2"]
+    elif head == "study":
+        out += ["--t-end", STOP, "--steps", "4e-4,2e-4", "--sliding-ts", "4e-4,2e-4",
+                "--solvers", "euler,rk4"]
+    elif head == "compare-laws":
+        out += ["--t-end", "10.2", "--Ts", "1e-3"]  # its disturbance response is from 10 s on
+    elif head == "fmu-benchmark":
+        out += ["--steps", "20"]
+    return out
+
+
+#: commands that a test of their own runs (as the page gives them, shortened),
+#: by the start of the command: ``file::test`` and the arguments it passes
+RUN_BY_OTHER_TESTS = {
+    # every tool in a fresh process, half a minute even shortened
+    "auv-cosim benchmark --side-by-side": (
+        "tests/test_ssp_peers.py::test_side_by_side_benchmark_runs_everything_and_writes_"
+        "consistent_json", 'main(["benchmark", "--side-by-side"'),
+    # the C FMUs: the fmu_dir fixture builds them with the function the script runs
+    "python tests/cfmus/cbuild.py": ("tests/conftest.py::fmu_dir", "build_c_fmus(d)"),
+}
+
+
+def assert_runs_elsewhere(line: str, where: tuple[str, str]) -> None:
+    """The function ``where`` names exists and makes the command's call."""
+    test, call = where
+    path, name = test.split("::")
+    source = (ROOT / path).read_text(encoding="utf-8")
+    body = source[source.index(f"def {name}("):]
+    end = body.find("\ndef ", 1)
+    assert call in (body if end < 0 else body[:end]), f"{line}: {test} does not run it"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class PageRun:
+    """Runs the blocks of one page in ``work``; a ``dask scheduler`` or
+    ``dask worker`` it starts runs in the background until :meth:`close`,
+    on a free port that replaces the page's ``scheduler:8786``."""
+
+    def __init__(self, work: Path, env: dict[str, str]) -> None:
+        self.work, self.env = work, env
+        self.background: list[subprocess.Popen] = []
+        self.address = f"127.0.0.1:{_free_port()}"
+        self.namespace: dict = {}
+
+    def close(self) -> None:
+        for p in self.background:
+            p.terminate()
+        for p in self.background:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+    def command(self, line: str, expected: int) -> None:
+        t0 = time.perf_counter()
+        try:
+            self._command(line, expected)
+        finally:
+            print(f"{time.perf_counter() - t0:6.2f} s  {line}")
+
+    def _command(self, line: str, expected: int) -> None:
+        if "scheduler:8786" in line and not line.startswith("dask") and not self.background:
+            # a command for the cluster the page starts further down: start it now
+            self._one("dask scheduler --port 8786", 0)
+            self._one("dask worker tcp://scheduler:8786 --nworkers 1 --nthreads 1", 0)
+        line = line.replace("scheduler:8786", self.address)
+        for part in line.split(" && "):
+            self._one(part.strip(), expected if part is line.split(" && ")[-1] else 0)
+
+    def _one(self, line: str, expected: int) -> None:
+        import shlex
+
+        line = line.replace("scheduler:8786", self.address)
+        argv = shlex.split(line)
+        if argv[0] in ("apt-get",) or argv[:4] == ["python", "-m", "pip", "install"] or \
+                argv[:3] == ["python", "-m", "pytest"]:
+            # the install and test commands: the README's, which CI runs (.ci/run)
+            readme = (ROOT / "README.md").read_text(encoding="utf-8")
+            assert line in readme, f"{line!r} is not one of the README's commands"
+            return
+        elsewhere = [test for prefix, test in RUN_BY_OTHER_TESTS.items() if line.startswith(prefix)]
+        if elsewhere:
+            assert_runs_elsewhere(line, elsewhere[0])
+            return
+        if argv[:2] == ["dask", "scheduler"]:
+            if self.background:
+                return  # started for an earlier command
+            port = self.address.rsplit(":", 1)[1]
+            self._start(["dask", "scheduler", "--host", "127.0.0.1", "--port", port,
+                         "--no-dashboard"])
+            return
+        if argv[:2] == ["dask", "worker"]:
+            if len(self.background) > 1:
+                return
+            args = argv.copy()
+            if "--nworkers" in args:
+                args[args.index("--nworkers") + 1] = "1"
+            self._start(args + ["--no-dashboard"])
+            self._wait_for_workers()
+            return
+        if argv[0] == "auv-cosim" and not set(argv) & {"|", "<", "$("}:
+            self._in_process(argv, expected)
+            return
+        if argv[:3] == ["python", "-m", "cosim.bench.master"]:
+            line = shlex.join(argv[:3] + shortened(["benchmark"] + argv[3:])[1:]).replace(
+                "--t-end", "--stop")
+        done = subprocess.run(["bash", "-c", line], cwd=self.work, env=self.env,
+                              capture_output=True, text=True, timeout=300)
+        assert done.returncode == expected, f"{line}: exit {done.returncode}\n{done.stdout}{done.stderr}"
+
+    def _in_process(self, argv: list[str], expected: int) -> None:
+        from cosim.cli import main
+
+        target, mode = None, "w"
+        for redirect in (">>", ">"):
+            if redirect in argv:
+                i = argv.index(redirect)
+                target, mode, argv = self.work / argv[i + 1], "a" if redirect == ">>" else "w", argv[:i]
+                break
+        args = shortened(argv[1:])
+        buf, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(buf), contextlib.redirect_stderr(err):
+            try:
+                code = main(args)
+            except SystemExit as exc:
+                code = exc.code if isinstance(exc.code, int) else 1
+        if target is not None:
+            with open(target, mode) as fh:
+                fh.write(buf.getvalue())
+        assert code == expected, (f"auv-cosim {' '.join(args)}: exit {code}, expected "
+                                  f"{expected}\n{buf.getvalue()}{err.getvalue()}")
+
+    def _start(self, argv: list[str]) -> None:
+        self.background.append(subprocess.Popen(argv, cwd=self.work, env=self.env,
+                                                stdout=subprocess.DEVNULL,
+                                                stderr=subprocess.DEVNULL))
+
+    def _wait_for_workers(self) -> None:
+        from distributed import Client
+
+        with Client(f"tcp://{self.address}", timeout=60) as client:
+            client.wait_for_workers(1, timeout=120)
+
+    def python(self, code: str) -> None:
+        t0 = time.perf_counter()
+        exec(compile(code, "<page block>", "exec"), self.namespace)
+        print(f"{time.perf_counter() - t0:6.2f} s  python: {code.splitlines()[0]}")
+
+
+def runnable_pages() -> list[str]:
+    return [p for p in PAGES if any(lang in RUN for lang, _ in blocks(p))]
+
+
+def test_every_block_that_looks_like_commands_is_run():
+    """A command in a block of another language would not be run."""
+    for page in PAGES:
+        for lang, text in blocks(page):
+            if lang not in RUN:
+                assert not _COMMAND.search(text), f"{page}: a ```{lang} block holds a command"
+    assert {"getting-started.md", "changing-the-code.md", "campaigns.md"} <= set(runnable_pages())
+
+
+def test_the_pages_install_and_test_commands_are_the_readmes_and_ci_runs_the_test_command():
+    text = (ROOT / "docs" / "getting-started.md").read_text(encoding="utf-8")
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    two = [line for lang, block in _BLOCK.findall(readme) if lang == "sh"
+           for line, _ in commands(block)]
+    assert len(two) == 2 and all(line in text for line in two), two
+    ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    assert "python -m pip install -e '.[test]' && python -m pytest -q" in ci
+
+
+def test_shortened_commands_keep_the_pages_options():
+    args = shortened("campaign run examples/campaign-CActuator3.toml --seeds 0:1000 --param "
+                     "actuator.H=uniform:0.5 --workers 4".split())
+    assert args == ["campaign", "run", "examples/campaign-CActuator3.toml", "--seeds", "0:2",
+                    "--param", "actuator.H=uniform:0.5", "--workers", "2"]
+    args = shortened("run scenarios/TEST3.toml --set experiment.stop=5 --set controller.a=1500 "
+                     "--out results/short".split())
+    assert args == ["run", "scenarios/TEST3.toml", "--set", "controller.a=1500", "--out",
+                    "results/short", "--stop", STOP, "--no-plots"]
+    assert commands("auv-cosim run a.toml \\\n    --stop 1   # exit 2: why\n\n# a comment\n") == [
+        ("auv-cosim run a.toml      --stop 1", 2)]
+
+
+@pytest.mark.parametrize("page", runnable_pages())
+def test_the_commands_and_python_blocks_of_a_page_run(page, fmu_dir, tmp_path, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    for folder in ("scenarios", "examples"):
+        shutil.copytree(ROOT / folder, work / folder)
+    (work / "tests").symlink_to(ROOT / "tests")
+    (work / "build" / "cfmus").mkdir(parents=True)
+    for f in fmu_dir.glob("C*.fmu"):
+        shutil.copy(f, work / "build" / "cfmus" / f.name)
+    env = {**os.environ, "AUV_FMU_DIR": str(fmu_dir),
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
+           "PATH": os.pathsep.join([str(Path(sys.executable).parent), os.environ["PATH"]])}
+    monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
+    monkeypatch.chdir(work)
+    run = PageRun(work, env)
+    try:
+        for lang, text in blocks(page):
+            if lang == "sh":
+                for line, expected in commands(text):
+                    run.command(line, expected)
+            elif lang == "python":
+                run.python(text)
+    finally:
+        run.close()

@@ -17,7 +17,7 @@ from cosim.scenario import ScenarioError, apply_overrides, load_scenario
 
 from conftest import SCENARIOS
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+SCENARIO_PAGE = Path(__file__).resolve().parents[1] / "docs" / "scenarios.md"
 TEST3 = SCENARIOS / "TEST3.toml"
 #: TEST 3's connections without the two of the actuator
 OTHER_CONNECTIONS = [
@@ -28,10 +28,10 @@ OTHER_CONNECTIONS = [
 ]
 
 
-def readme_swap_example() -> str:
-    """The TOML of the README's "Swapping in your own FMU"."""
-    text = README.read_text()
-    section = text[text.index("### Swapping in your own FMU"):]
+def page_swap_example() -> str:
+    """The TOML of "Swapping in your own FMU" in docs/scenarios.md."""
+    text = SCENARIO_PAGE.read_text()
+    section = text[text.index("## Swapping in your own FMU"):]
     return re.search(r"```toml\n(.*?)```", section, flags=re.DOTALL).group(1)
 
 
@@ -72,15 +72,15 @@ def refused(fmu_dir: Path, path: Path, monkeypatch) -> str:
 # -- replacing and merging -------------------------------------------------------------
 
 
-def test_the_readmes_swap_example_runs_with_a_c_actuator_and_its_own_parameters_only(
+def test_the_pages_swap_example_runs_with_a_c_actuator_and_its_own_parameters_only(
         fmu_dir, tmp_path):
-    """The README's example with the C actuator (model exchange, dopri5) for
+    """The example of docs/scenarios.md with the C actuator (model exchange, dopri5) for
     MyActuator.fmu: its table is all the component has, so H[1] = -4 and
     the other poles are the FMU's defaults (-2).  The pythonfmu Actuator with
     H = [-4, -2, ...] (a same-FMU override, merged) gives the same forces to
     1e-9 N over 0.3 s (the bound of the plain swap in test_cosim.py), and
     H[1] = -2 would be off by more than 0.1 N."""
-    text = readme_swap_example()
+    text = page_swap_example()
     assert 'fmu = "MyActuator.fmu"' in text and 'extends = "TEST3.toml"' in text
     swap = write(tmp_path, text.replace('"TEST3.toml"', f'"{TEST3}"')
                  .replace('"MyActuator.fmu"', f'"{fmu_dir / "CActuator.fmu"}"'))
