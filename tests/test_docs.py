@@ -494,3 +494,17 @@ def test_the_commands_and_python_blocks_of_a_page_run(page, fmu_dir, tmp_path, m
                 run.python(text)
     finally:
         run.close()
+
+
+def test_the_toml_blocks_of_the_pages_are_toml():
+    """Scenario and campaign fragments parse (an outline with ``...`` is not
+    meant to)."""
+    import tomllib
+
+    seen = 0
+    for page in PAGES:
+        for lang, text in blocks(page):
+            if lang == "toml" and "..." not in text:
+                tomllib.loads(text)
+                seen += 1
+    assert seen >= 3
