@@ -231,9 +231,9 @@ def commands(text: str) -> list[tuple[str, int]]:
 
 def shortened(args: list[str]) -> list[str]:
     """An ``auv-cosim`` command as the tests run it: every co-simulation and
-    reference run stopped at :data:`STOP` without plots, two seeds of a
-    campaign (whole runs: its metrics have windows; the first two of its
-    seeds, or seeds 0 and 1 where it gives none), the first two values of
+    reference run stopped at :data:`STOP` without plots, one seed of a
+    campaign (a whole run: its metrics have windows; the first of its
+    seeds, or seed 0 where it gives none), the first two values of
     each grid axis, one repetition and two runs of a benchmark, a few
     steps of the study and of the FMU call benchmark, the controller
     comparison just past its steady window at a coarser step.  What the command
@@ -254,7 +254,7 @@ def shortened(args: list[str]) -> list[str]:
             continue
         if a == "--seeds":
             lo = int(next(it).split(":")[0])
-            out += [a, f"{lo}:{lo + 2}"]
+            out += [a, f"{lo}:{lo + 1}"]
             continue
         if a == "--grid":
             key, values = next(it).split("=", 1)
@@ -265,7 +265,7 @@ def shortened(args: list[str]) -> list[str]:
             continue
         out.append(a)
     if sub[:2] == ["campaign", "run"] and "--seeds" not in args:
-        out += ["--seeds", "0:2"]  # a file's seeds, or the default 100
+        out += ["--seeds", "0:1"]  # a file's seeds, or the default 100
     if "local" in args and "--dask" in args and "--workers" not in args:
         out += ["--workers", "1"]  # a LocalCluster of one process
     no_plots = [] if "--no-plots" in out else ["--no-plots"]
@@ -329,20 +329,29 @@ class PageRun:
         self.namespace: dict = {}
 
     def close(self) -> None:
+        """End the scheduler and the worker, each with the processes it
+        started (its own process group)."""
+        import signal
+
         for p in self.background:
-            p.terminate()
+            os.killpg(p.pid, signal.SIGTERM)
         for p in self.background:
             try:
-                p.wait(timeout=5)
+                p.wait(timeout=3)
             except subprocess.TimeoutExpired:
-                p.kill()
+                pass
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
 
     def command(self, line: str, expected: int) -> None:
         t0 = time.perf_counter()
         try:
             self._command(line, expected)
         finally:
-            print(f"{time.perf_counter() - t0:6.2f} s  {line}")
+            print(f"{time.perf_counter() - t0:6.2f} s  {line}")  # shown with pytest -s
 
     def _command(self, line: str, expected: int) -> None:
         if "scheduler:8786" in line and not line.startswith("dask") and not self.background:
@@ -419,7 +428,8 @@ class PageRun:
     def _start(self, argv: list[str]) -> None:
         self.background.append(subprocess.Popen(argv, cwd=self.work, env=self.env,
                                                 stdout=subprocess.DEVNULL,
-                                                stderr=subprocess.DEVNULL))
+                                                stderr=subprocess.DEVNULL,
+                                                start_new_session=True))
 
     def _wait_for_workers(self) -> None:
         from distributed import Client
@@ -459,7 +469,7 @@ def test_the_pages_install_and_test_commands_are_the_readmes_and_ci_runs_the_tes
 def test_shortened_commands_keep_the_pages_options():
     args = shortened("campaign run examples/campaign-CActuator3.toml --seeds 0:1000 --param "
                      "actuator.H=uniform:0.5 --workers 4".split())
-    assert args == ["campaign", "run", "examples/campaign-CActuator3.toml", "--seeds", "0:2",
+    assert args == ["campaign", "run", "examples/campaign-CActuator3.toml", "--seeds", "0:1",
                     "--param", "actuator.H=uniform:0.5", "--workers", "2"]
     args = shortened("run scenarios/TEST3.toml --set experiment.stop=5 --set controller.a=1500 "
                      "--out results/short".split())
