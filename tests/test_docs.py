@@ -10,7 +10,9 @@ run: the ``auv-cosim`` commands in this process (shortened: see
 :func:`shortened`), other commands in a shell, the Python blocks as they
 stand, all in a temporary folder with copies of ``scenarios/`` and
 ``examples/`` and the FMUs of the ``fmu_dir`` fixture.  A comment
-``# exit N`` on a command is the exit code it must end with (0 without).
+``# exit N`` on a command is the exit code it must end with (0 without); a
+value shown as the comment of a Python expression (``r[-1]  # [0.0054 ...]``,
+``unit  # 'm'``) is the value it gives.
 """
 import contextlib
 import importlib
@@ -441,6 +443,44 @@ class PageRun:
         t0 = time.perf_counter()
         exec(compile(code, "<page block>", "exec"), self.namespace)
         print(f"{time.perf_counter() - t0:6.2f} s  python: {code.splitlines()[0]}")
+        for expr, shown in shown_values(code):
+            assert_shows(eval(expr, self.namespace), shown, expr)
+
+
+def shown_values(code: str) -> list[tuple[str, str]]:
+    """``(expression, value)`` of the lines of a Python block that are an
+    expression followed by the value it gives as a comment: ``x  # 'm'``,
+    ``r[-1]  # [0.0054 0.0081]``, ``n  # 3``."""
+    import ast
+
+    out = []
+    for line in code.splitlines():
+        expr, sep, comment = line.partition("  #")
+        comment = comment.strip()
+        if not sep or not expr.strip() or expr.startswith((" ", "\t")):
+            continue
+        if not re.fullmatch(r"'[^']*'|\[[-+0-9.e ]+\]|[-+0-9.e]+", comment):
+            continue
+        try:
+            ast.parse(expr.strip(), mode="eval")
+        except SyntaxError:
+            continue
+        out.append((expr.strip(), comment))
+    return out
+
+
+def assert_shows(value, shown: str, expr: str) -> None:
+    """``value`` is what the page shows: the same text, or the numbers to the
+    digits printed."""
+    import numpy as np
+
+    if shown.startswith("'"):
+        assert value == shown[1:-1], f"{expr} is {value!r}, the page shows {shown}"
+        return
+    numbers = np.array(shown.strip("[]").split(), dtype=float)
+    got = np.ravel(np.asarray(value, dtype=float))
+    assert got.shape == numbers.shape and np.allclose(got, numbers, rtol=5e-6, atol=0), \
+        f"{expr} is {got}, the page shows {shown}"
 
 
 def runnable_pages() -> list[str]:
@@ -464,6 +504,16 @@ def test_the_pages_install_and_test_commands_are_the_readmes_and_ci_runs_the_tes
     assert len(two) == 2 and all(line in text for line in two), two
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     assert "python -m pip install -e '.[test]' && python -m pytest -q" in ci
+
+
+def test_a_value_a_page_shows_is_checked():
+    code = 'x = 2.0\nx * 3  # 6.0\nname = "m"\nname  # \'m\'\nprint(x)  # a comment\n'
+    assert shown_values(code) == [("x * 3", "6.0"), ("name", "'m'")]
+    assert_shows([0.00545431, 0.0081906], "[0.00545431 0.0081906]", "r")
+    with pytest.raises(AssertionError):
+        assert_shows([0.00545431, 0.0081916], "[0.00545431 0.0081906]", "r")
+    with pytest.raises(AssertionError):
+        assert_shows("s", "'m'", "unit")
 
 
 def test_shortened_commands_keep_the_pages_options():
