@@ -42,11 +42,15 @@ plugins:
         python:
           paths: [.]
           options:
+            extensions:
+              - docs/_ext/docstrings.py:SphinxMarkup
             docstring_style: sphinx
             show_source: false
             show_root_heading: true
             members_order: source
             filters: ["!^_"]
+exclude_docs: |
+  _ext/
 validation:
   omitted_files: warn
   absolute_links: warn

@@ -22,9 +22,9 @@ def simulate(scenario: str | Path, overrides: Mapping[str, Any] | None = None, *
     :class:`cosim.master.SimulationError`, whose ``result`` keeps what was
     computed.
 
-        >>> import cosim
-        >>> res = cosim.simulate("scenarios/TEST3.toml", stop=1.0)      # doctest: +SKIP
-        >>> res["plant.r"][-1]                                           # doctest: +SKIP
+    >>> import cosim
+    >>> res = cosim.simulate("scenarios/TEST3.toml", stop=1.0)      # doctest: +SKIP
+    >>> res["plant.r"][-1]                                           # doctest: +SKIP
     """
     sc = load_scenario(scenario, fmu_dir=Path(fmu_dir) if fmu_dir is not None else None)
     sets = dict(overrides or {})
