@@ -421,3 +421,12 @@ def test_the_stepper_refuses_more_substeps_than_its_limit():
     with pytest.raises(ValueError, match="substeps: 11 is more than max_substeps = 10"):
         Stepper(PLANT, 13, "rk4", substeps=11, max_substeps=10)
     assert Stepper(PLANT, 13, "adaptive", substeps=11, max_substeps=10).max_substeps == 10
+
+
+def test_compare_laws_refuses_a_run_too_short_for_its_windows(capsys):
+    """``--t-end 5`` ended in a traceback (an empty steady window)."""
+    from cosim.cli import main
+
+    assert main(["compare-laws", "--t-end", "5"]) == 2
+    assert "error: --t-end 5: the comparison takes its steady figures from 10 s on" in \
+        capsys.readouterr().err

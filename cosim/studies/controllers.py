@@ -110,6 +110,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="output folder of the tables and the force plot "
                    "(default results/controllers)")
     args = p.parse_args(argv)
+    if not args.t_end >= 12.05:  # also NaN
+        print(f"error: --t-end {args.t_end:g}: the comparison takes its steady figures from "
+              f"10 s on and the force plot over 12-12.05 s; give --t-end 12.05 or more "
+              f"(default 20)", file=sys.stderr)
+        return 2
     args.out.mkdir(parents=True, exist_ok=True)
     rows, results = compare_laws(args.test, args.t_end, args.Ts)
     write_table(rows, args.out / "controllers.csv", args.out / "controllers.md", columns=COLUMNS,
