@@ -428,5 +428,5 @@ def test_compare_laws_refuses_a_run_too_short_for_its_windows(capsys):
     from cosim.cli import main
 
     assert main(["compare-laws", "--t-end", "5"]) == 2
-    assert "error: --t-end 5: the comparison takes its steady figures from 10 s on" in \
+    assert "error: --t-end 5: the comparison takes its steady figures from 10 s on; give --t-end 10.05" in \
         capsys.readouterr().err

@@ -110,10 +110,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                    help="output folder of the tables and the force plot "
                    "(default results/controllers)")
     args = p.parse_args(argv)
-    if not args.t_end >= 12.05:  # also NaN
+    if not args.t_end >= 10.05:  # also NaN
         print(f"error: --t-end {args.t_end:g}: the comparison takes its steady figures from "
-              f"10 s on and the force plot over 12-12.05 s; give --t-end 12.05 or more "
-              f"(default 20)", file=sys.stderr)
+              f"10 s on; give --t-end 10.05 or more (default 20)", file=sys.stderr)
         return 2
     args.out.mkdir(parents=True, exist_ok=True)
     rows, results = compare_laws(args.test, args.t_end, args.Ts)
@@ -122,7 +121,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                 note="Windows: transient 0-5 s, steady 10-20 s; recorded every Ts.  "
                 "disturbance_response = max over 10-20 s of |e_r(with) - e_r(without disturbance)| (m); "
                 "per newton: divided by the peak disturbance force.")
-    plot_forces(results, args.out / "forces.png", test=args.test)
+    # 12-12.05 s, or the last 0.05 s of a shorter run
+    start = min(12.0, args.t_end - 0.05)
+    plot_forces(results, args.out / "forces.png", (start, start + 0.05), test=args.test)
     for r in rows:
         print(f"{r['law']:15s} dist {r['disturbance']:3s}: steady |e_r| {r['pos_peak_steady']:.3g} m, "
               f"att {r['att_peak_steady']:.3g} rad, sup|sigma| {r['sliding_accuracy_steady']:.3g}, "
