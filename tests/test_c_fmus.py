@@ -367,3 +367,48 @@ def test_gain_output_follows_its_input_without_a_step(fmus, tmp_path):
         slave.terminate()
     finally:
         slave.freeInstance()
+
+
+# -- FMI 2.0 Integer and Boolean ports (CCounter) ------------------------------------------
+
+def _counters(fmus, algorithm: str, connections: str):
+    from cosim.master import Execution
+    from cosim.scenario import load_scenario
+
+    text = f"""connections = [{connections}]
+[experiment]
+stop = 0.01
+step = 0.001
+algorithm = "{algorithm}"
+record = ["c1.count", "c1.odd", "c1.level", "c2.count", "c2.increment", "c2.enable"]
+[components.c1]
+fmu = "{fmus['CCounter']}"
+[components.c2]
+fmu = "{fmus['CCounter']}"
+"""
+    sc = load_scenario(text=text)
+    return Execution(sc.components, sc.connections, sc.settings, sc.events).run()
+
+
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_fmi2_integer_and_boolean_ports_are_connected_and_recorded(fmus, algorithm):
+    """c1 counts 0, 1, 2, ...; c2 adds c1.count while c1.odd: with Jacobi the
+    values of t_k (c2 sums the odd k below its step), with Gauss-Seidel those
+    after c1's step.  Once refused ("the master exchanges only Real")."""
+    assert validate_fmu(str(fmus["CCounter"])) == []
+    res = _counters(fmus, algorithm, '"c1.count -> c2.increment", "c1.odd -> c2.enable"')
+    k = np.arange(11)
+    assert np.array_equal(res["c1.count"], k) and np.array_equal(res["c1.level"], k / 2)
+    assert np.array_equal(res["c1.odd"], k % 2)
+    lag = 0 if algorithm == "jacobi" else 1  # the c1 value c2's step k sees: k or k + 1
+    expected = [sum(j for j in range(lag, n + lag) if j % 2) for n in k]
+    assert np.array_equal(res["c2.count"], expected)
+    assert np.array_equal(res["c2.increment"], k)  # an input as it stands at t_k
+    assert set(np.unique(res["c2.enable"])) == {0.0, 1.0}
+
+
+def test_a_boolean_into_an_integer_input_is_refused(fmus):
+    from cosim import CosimError
+
+    with pytest.raises(CosimError, match="FMI defines no conversion between Boolean and numbers"):
+        _counters(fmus, "jacobi", '"c1.odd -> c2.increment"')

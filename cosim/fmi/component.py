@@ -523,7 +523,8 @@ class Component:
                 f" ({causality + 's' if causality else 'variables'}: {summarise(cands)})")
 
     #: the FMI types whose values the master exchanges, by FMI major version
-    EXCHANGED: dict[str, tuple[str, ...]] = {"2": ("Real",), "3": tuple(EXCHANGE_TYPES)}
+    EXCHANGED: dict[str, tuple[str, ...]] = {"2": ("Real", "Integer", "Boolean"),
+                                             "3": tuple(EXCHANGE_TYPES)}
 
     def exchange_problem(self, name: str) -> str | None:
         """Why variable ``name`` cannot be exchanged (connected, recorded),
@@ -533,9 +534,10 @@ class Component:
         exchanged = self.EXCHANGED.get(self.fmi_version.split(".")[0], ())
         if v.fmi_type in exchanged:
             return None
-        if len(exchanged) == 1:
-            return (f"is {v.fmi_type}, and the master exchanges only {exchanged[0]} "
-                    f"signals of FMI {self.fmi_version} components")
+        if exchanged[0] == "Real":
+            return (f"is {v.fmi_type}, and the master exchanges Real, Integer and Boolean "
+                    f"signals of FMI 2.0 components ({v.fmi_type} variables take parameters "
+                    f"and start values)")
         return (f"is {v.fmi_type}, and the master exchanges numbers (Float32, Float64, "
                 f"Int8..UInt64) and Booleans only ({v.fmi_type} variables take parameters and "
                 f"start values)")

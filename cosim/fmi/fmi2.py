@@ -16,7 +16,7 @@ from plant.jit import py_func
 from .component import Component, ComponentError, DerivativeBuffer, RealBuffer
 from .events import (DiscreteStatesUpdate, TerminationRequested, crossed, locate_crossing,
                      time_tolerance)
-from .status import ERROR, WARNING
+from .status import ERROR, OK, WARNING
 
 
 #: FMI 2 log messages are routed to their component by the environment
@@ -83,10 +83,56 @@ class _FMI2Mixin:
         super().free()  # type: ignore[misc]
 
     def raw_reader(self, buf: RealBuffer) -> Callable[[], int]:
-        return functools.partial(self._f_get, self._c, buf.c_vr, buf.n, buf.c_values)
+        if self.scalar_exchange(buf.names):
+            return functools.partial(self._f_get, self._c, buf.c_vr, buf.n, buf.c_values)
+        return self._typed(buf, "Get")
 
     def raw_writer(self, buf: RealBuffer) -> Callable[[], int]:
-        return functools.partial(self._f_set, self._c, buf.c_vr, buf.n, buf.c_values)
+        if self.scalar_exchange(buf.names):
+            return functools.partial(self._f_set, self._c, buf.c_vr, buf.n, buf.c_values)
+        return self._typed(buf, "Set")
+
+    def _typed(self, buf: RealBuffer, verb: str) -> Callable[[], int]:
+        """``verb`` (Get or Set) of a buffer that holds Integer or Boolean
+        variables too: one fmi2<verb>Real/Integer/Boolean call per type,
+        the values converted from and to the buffer's Float64 (an fmi2Integer
+        and an fmi2Boolean are C ints; every one has an exact Float64)."""
+        calls = []
+        for kind in ("Real", "Integer", "Boolean"):
+            slots = [i for i, n in enumerate(buf.names) if self.variables[n].fmi_type == kind]
+            if not slots:
+                continue
+            ctype = ctypes.c_double if kind == "Real" else ctypes.c_int
+            c_values = (ctype * len(slots))()
+            vrs = (ctypes.c_uint32 * len(slots))(*(self.variables[buf.names[i]].vr
+                                                   for i in slots))
+            function = f"fmi2{verb}{kind}"
+            calls.append((function, self.fmu._functions[function], vrs, len(slots), c_values,
+                          np.ctypeslib.as_array(c_values), np.array(slots, dtype=np.intp),
+                          kind == "Boolean"))
+        values, c = buf.values, self._c
+
+        def read() -> int:
+            worst = OK
+            for function, call, vrs, n, c_values, view, slots, boolean in calls:
+                st = call(c, vrs, n, c_values)
+                if st > WARNING:
+                    raise self.fail(function, st, self.time)
+                worst = max(worst, st)
+                values[slots] = (view != 0) if boolean else view
+            return worst
+
+        def write() -> int:
+            worst = OK
+            for function, call, vrs, n, c_values, view, slots, boolean in calls:
+                view[:] = (values[slots] != 0) if boolean else values[slots]
+                st = call(c, vrs, n, c_values)
+                if st > WARNING:
+                    raise self.fail(function, st, self.time)
+                worst = max(worst, st)
+            return worst
+
+        return read if verb == "Get" else write
 
     def setup(self, t0: float, t_end: float) -> None:
         self.time = t0

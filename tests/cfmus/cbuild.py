@@ -28,6 +28,9 @@ value references (``tau[i]`` 1..6, ``der(tau[i])`` 7..12, ``cmd[i]``
     FMI 3.0 Co-Simulation whose ports are FMI 3.0 arrays (``y = K u`` with
     ``K`` n x n, its integral ``x``) and Float32, Int32, Int64 and Boolean
     scalars, from ``array_fmi3.c``.
+``CCounter.fmu``
+    FMI 2.0 Co-Simulation with Integer and Boolean inputs and outputs (a
+    counter that adds ``increment`` while ``enable``), from ``counter_fmi2.c``.
 
 The FMI 2.0 FMUs are compiled with ``fmi2_common.c``, the FMI calls
 that do not depend on the model.  Each FMU's ``modelDescription.xml`` (and
@@ -96,6 +99,8 @@ C_FMUS = (
     CFmu("CBouncingBall3", 3, ("ball_fmi3.c",), "INSTANTIATION_TOKEN", "instantiationToken",
          headers=("ball_model.h",)),
     CFmu("CArray3", 3, ("array_fmi3.c",), "INSTANTIATION_TOKEN", "instantiationToken"),
+    CFmu("CCounter", 2, ("counter_fmi2.c", "fmi2_common.c"), "MODEL_GUID", "guid",
+         headers=("fmi2_common.h",)),
 )
 
 #: ``platform.machine()`` -> FMI 3.0 architecture name (FMI 3.0 spec, 2.5.1.1)

@@ -204,8 +204,10 @@ fmi2Status fmi2Reset(fmi2Component comp)
 }
 
 /* ------------------------------------------------------------------------
- * Integer, Boolean and String variables: the models have none, so an
- * empty request succeeds and any value reference is an error.
+ * Integer, Boolean and String variables: most models have none, so an
+ * empty request succeeds and any value reference is an error.  The Integer
+ * and Boolean ones are weak: a model that has such variables (CCounter)
+ * defines its own.
  * --------------------------------------------------------------------- */
 
 #define NO_VARIABLES_OF_TYPE(function, type_name)                                                  \
@@ -218,13 +220,13 @@ fmi2Status fmi2Reset(fmi2Component comp)
     }                                                                                              \
     return fmi2OK
 
-fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+__attribute__((weak)) fmi2Status fmi2GetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Integer value[])
 {
     NO_VARIABLES_OF_TYPE("fmi2GetInteger", "Integer");
 }
 
-fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+__attribute__((weak)) fmi2Status fmi2GetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                           fmi2Boolean value[])
 {
     NO_VARIABLES_OF_TYPE("fmi2GetBoolean", "Boolean");
@@ -236,13 +238,13 @@ fmi2Status fmi2GetString(fmi2Component comp, const fmi2ValueReference vr[], size
     NO_VARIABLES_OF_TYPE("fmi2GetString", "String");
 }
 
-fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+__attribute__((weak)) fmi2Status fmi2SetInteger(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Integer value[])
 {
     NO_VARIABLES_OF_TYPE("fmi2SetInteger", "Integer");
 }
 
-fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
+__attribute__((weak)) fmi2Status fmi2SetBoolean(fmi2Component comp, const fmi2ValueReference vr[], size_t nvr,
                           const fmi2Boolean value[])
 {
     NO_VARIABLES_OF_TYPE("fmi2SetBoolean", "Boolean");
