@@ -1,0 +1,166 @@
+/*
+ * The status shim: the front of a pythonfmu co-simulation binary for FMI 2.0
+ * hosts.
+ *
+ * pythonfmu's binary (<model>.pythonfmu.so, shipped next to this one) runs
+ * the slave class in the host's interpreter or in one it starts.  This shim
+ * finds a Python runtime for it, loads it and stands in front of every call.
+ * One file a concern, all behind this header:
+ *
+ *   runtime.c      finding and loading a Python runtime in a host without one
+ *   load.c         loading pythonfmu's binary, releasing it at exit, the GUID
+ *   log.c          the host's logger, the statuses the slaves log
+ *   front.c        the state machine: every FMI call checked, then forwarded
+ *   instances.c    fmi2Instantiate, fmi2FreeInstance, reuse of freed instances
+ *   fastpath.c     calls served from the slave's arrays without Python
+ *   derivatives.c  fmi2SetRealInputDerivatives, fmi2GetRealOutputDerivatives
+ *   fmustate.c     FMU states, their registry and their serialized form
+ *
+ * and fast_layout.h, the layout shared with Python, generated from
+ * fmus/fastpath.py by fmus/build.py.
+ *
+ * Call sequence.  Each function is checked against the states of the FMI 2.0
+ * co-simulation state machine (standard section 4.2.4) in which it may be
+ * called: instantiated, initializationMode, stepComplete, stepFailed,
+ * terminated, error, fatal (stepInProgress and stepCanceled never occur: a
+ * step returns when it is done).  Called elsewhere it returns fmi2Error with a
+ * message naming the call and the state.  fmi2DoStep also checks its
+ * arguments: h > 0 and the communication point is the FMU's time.  A refused
+ * call changes nothing, neither the model nor the state of the call sequence,
+ * and a refused step leaves the model as it was before the step, so that a
+ * master can correct the call (a smaller step, the right time) and go on;
+ * fmi2SetFMUstate, fmi2Reset and fmi2FreeInstance work as well.  The error
+ * state is entered when initialization fails or the slave reports an
+ * internal error; from there the standard's ways out apply.
+ *
+ * Interrupts.  A KeyboardInterrupt raised inside the slave (Ctrl-C in a
+ * Python host) is caught there and logged with category "interrupt": the
+ * call returns fmi2Error and the shim raises the interrupt again in the host
+ * (PyErr_SetInterrupt), where it belongs (end() in log.c).
+ */
+#ifndef AUV2SM_SHIM_H
+#define AUV2SM_SHIM_H
+
+#define _GNU_SOURCE
+#include <stddef.h>
+#include <stdint.h>
+
+#include "fast_layout.h"
+#include "fmi2Functions.h"
+
+/* The states of FMI 2.0 co-simulation, one bit each. */
+enum {
+    INSTANTIATED = 1 << 0,
+    INITIALIZATION_MODE = 1 << 1,
+    STEP_COMPLETE = 1 << 2,
+    STEP_IN_PROGRESS = 1 << 3,
+    STEP_FAILED = 1 << 4,
+    STEP_CANCELED = 1 << 5,
+    TERMINATED = 1 << 6,
+    ERROR = 1 << 7,
+    FATAL = 1 << 8,
+};
+#define N_STATES 9
+
+/* States in which each function may be called (FMI 2.0, section 4.2.4). */
+#define ALIVE (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE | STEP_FAILED | \
+               STEP_CANCELED | TERMINATED | ERROR)
+#define MASK_SetDebugLogging (ALIVE | STEP_IN_PROGRESS)
+#define MASK_SetupExperiment INSTANTIATED
+#define MASK_EnterInitializationMode INSTANTIATED
+#define MASK_ExitInitializationMode INITIALIZATION_MODE
+#define MASK_Terminate (STEP_COMPLETE | STEP_FAILED)
+#define MASK_Reset ALIVE
+#define MASK_Get (INITIALIZATION_MODE | STEP_COMPLETE | STEP_FAILED | STEP_CANCELED | \
+                  TERMINATED | ERROR)
+#define MASK_Set (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE)
+#define MASK_FMUstate ALIVE
+#define MASK_GetDirectionalDerivative MASK_Get
+#define MASK_SetRealInputDerivatives (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE)
+#define MASK_GetRealOutputDerivatives (STEP_COMPLETE | STEP_FAILED | STEP_CANCELED | \
+                                       TERMINATED | ERROR)
+#define MASK_DoStep STEP_COMPLETE
+#define MASK_CancelStep STEP_IN_PROGRESS
+#define MASK_GetStatus (STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | TERMINATED)
+
+/* An FMU state handed out (fmustate.c). */
+typedef struct State {
+    fmi2FMUstate inner;
+    int state;
+    double time;
+    struct State *next;
+} State;
+
+/* An instance: the inner binary's, and what the shim keeps about it. */
+typedef struct Shim {
+    fmi2Component inner;
+    fmi2CallbackFunctions callbacks;  /* given to the inner binary */
+    fmi2CallbackFunctions host;       /* the host's */
+    char *name;
+    char *guid;
+    fmi2Boolean logging;
+    fmi2Status worst;                 /* worst status logged in this call */
+    int internal;                     /* the slave reported an internal error */
+    int interrupted;                  /* the slave caught a KeyboardInterrupt */
+    int state;
+    double time;
+    State *states;
+    char *resources;
+    fmi2Boolean visible;
+    Fast *fast;                       /* the slave's fast table, once announced */
+    int asked;                        /* the slave was asked to announce it */
+    struct Shim *next;
+} Shim;
+
+/* runtime.c */
+int runtime_ensure(char *report, size_t size);
+const char *runtime_chosen(void);
+void runtime_enter(void);
+void runtime_leave(void);
+
+/* load.c */
+void *load_inner(void);
+void *sym(const char *name);
+char *model_guid(void);
+const char *load_error(void);
+int fmu_folder(char *path, size_t size);
+
+/* log.c */
+void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
+                 fmi2String category, fmi2String message, ...);
+void shim_log(Shim *s, fmi2Status status, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+void log_direct(const fmi2CallbackFunctions *f, fmi2String name, const char *fmt, ...)
+    __attribute__((format(printf, 3, 4)));
+fmi2Status refuse(Shim *s, const char *call, int mask);
+void begin(Shim *s);
+fmi2Status end(Shim *s, fmi2Status st);
+
+/* instances.c */
+Shim *find(fmi2Component c);
+
+/* fastpath.c */
+Fast *fast_table(Shim *s);
+Fast *serving(Shim *s);
+int fast_refresh(Fast *f);
+void forget_fast(Shim *s);
+int fast_get_real(Shim *s, const fmi2ValueReference vr[], size_t n, fmi2Real v[]);
+int fast_set_real(Shim *s, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]);
+int fast_do_step(Shim *s, fmi2Real t, fmi2Real h);
+
+/* fmustate.c */
+void free_states(Shim *s);
+
+/* The instance C (declared SHIM S), refused unless it is live and in MASK. */
+#define ENTER(CALL, MASK)                                                      \
+    Shim *s = find(c);                                                         \
+    if (!s) return fmi2Error;                                                  \
+    if (!(s->state & (MASK))) return refuse(s, CALL, MASK);
+
+/* The inner function FN, looked up once. */
+#define INNER(FN) \
+    static FN##TYPE *f = NULL; \
+    if (!f) f = (FN##TYPE *)sym(#FN); \
+    if (!f) return fmi2Error;
+
+#endif
