@@ -8,8 +8,11 @@ write (docs/design.md section 7): ``UnitDefinitions`` and ``unit=`` on every
 physical variable, exact start values, ``ModelStructure`` with the
 dependencies of every output and the ``InitialUnknowns``, and a
 ``DefaultExperiment`` (0-20 s, step 2e-4 s, the paper's ``Ts``).  On Linux
-the status shim (``fmus/shim/status_shim.c``, compiled with ``gcc``) is put
-in front of pythonfmu's binary so that refused calls return ``fmi2Error``.
+the status shim (``fmus/shim/*.c``, compiled with ``gcc`` with the layout
+header :func:`fmus.fastpath.c_header` writes) is put in front of
+pythonfmu's binary: refused calls return ``fmi2Error``, and a host without
+Python gets one loaded (``fmus/shim/runtime.c``; the interpreter of this
+build is recorded in ``resources/auv2sm-python.txt`` as one it may use).
 
 Builders into one folder take turns on a lock there; each FMU is written to
 a file of its own, checked (:func:`fmu_problems`: the zip, unique members,
@@ -175,7 +178,7 @@ def complete_model_description(xml: bytes, slave) -> bytes:
     root.set("guid", "")
     digest.update(ET.tostring(root, encoding="UTF-8"))
     module = HERE / f"{type(slave).__module__.rsplit('.', 1)[-1]}.py"
-    sources = [module, HERE / "shim" / "status_shim.c"]
+    sources = [module, *shim_sources()]
     sources += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py")]
     sources += sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).glob("*.py"))
     for f in sources:
@@ -185,11 +188,23 @@ def complete_model_description(xml: bytes, slave) -> bytes:
     return parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(encoding="UTF-8")
 
 
+def shim_sources() -> list[Path]:
+    """The status shim's sources (``fmus/shim/``: its C files and header)."""
+    return sorted((HERE / "shim").glob("*.[ch]"))
+
+
 def compile_shim(dest: Path) -> None:
-    """Compile the status shim to ``dest`` (gcc, FMI 2.0 headers from fmpy)."""
+    """Compile the status shim to ``dest`` (gcc, FMI 2.0 headers from fmpy, the
+    layout it shares with Python generated into a folder beside ``dest``)."""
+    from fmus.fastpath import c_header
+
     headers = Path(fmpy.__file__).parent / "c-code"
-    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-pthread", f"-I{headers}",
-           "-o", str(dest), str(HERE / "shim" / "status_shim.c"), "-ldl", "-lm"]
+    generated = dest.parent / "shim-include"
+    generated.mkdir(exist_ok=True)
+    (generated / "fast_layout.h").write_text(c_header())
+    sources = [str(f) for f in shim_sources() if f.suffix == ".c"]
+    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-pthread", f"-I{generated}",
+           f"-I{headers}", "-o", str(dest), *sources, "-ldl", "-lm"]
     try:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
     except FileNotFoundError:
@@ -201,22 +216,33 @@ def compile_shim(dest: Path) -> None:
 
 def rewrite_fmu(fmu: Path, slave, shim: Path | None, digest: str | None = None) -> None:
     """Replace the model description (and, with ``shim``, the Linux binary) in
-    ``fmu``, and record ``digest`` (:func:`sources_digests`) in it."""
+    ``fmu``, record ``digest`` (:func:`sources_digests`) and this build's
+    interpreter in it, and write its ``documentation/index.html``."""
+    from fmus.documentation import PYTHON_RECORD, index_html
+
     ident = slave.modelName
     linux = f"binaries/linux64/{ident}.so"
     tmp = part_path(fmu.parent, ident)
+    description, binaries = b"", {}
     try:
         with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "x", zipfile.ZIP_DEFLATED) as dst:
             for item in src.infolist():
                 data = src.read(item.filename)
                 if item.filename == "modelDescription.xml":
-                    data = complete_model_description(data, slave)
+                    data = description = complete_model_description(data, slave)
                 elif item.filename == linux and shim is not None:
-                    dst.writestr(f"binaries/linux64/{ident}.pythonfmu.so", data)
+                    inner = f"binaries/linux64/{ident}.pythonfmu.so"
+                    dst.writestr(inner, data)
+                    binaries[inner] = data
                     data = shim.read_bytes()
-                dst.writestr(item.filename, data)
+                if item.filename.startswith("binaries/") and not item.filename.endswith("/"):
+                    binaries[item.filename] = data
+                if not item.filename.startswith("documentation/"):
+                    dst.writestr(item.filename, data)
             if digest is not None:
                 dst.writestr(SOURCES_MEMBER, digest + "\n")
+            dst.writestr(PYTHON_RECORD, sys.executable + "\n")
+            dst.writestr("documentation/index.html", index_html(description, binaries))
         tmp.replace(fmu)
     finally:
         tmp.unlink(missing_ok=True)
@@ -236,12 +262,12 @@ def _hash_files(h, files: Sequence[Path]) -> None:
 def sources_digests(names: Sequence[str] = tuple(FMUS)) -> dict[str, str]:
     """SHA-256 of what each FMU of ``names`` is made of: the files it bundles
     (``plant/``, ``controller/``, the slave support, its slave module), this
-    build script and the shim's source, pythonfmu's version and the
+    build script and the shim's sources, pythonfmu's version and the
     requirements; an FMU recording another digest is out of date."""
     common = sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).rglob("*")
                     if f.is_file() and "__pycache__" not in f.parts)
     common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py")]
-    common.append(HERE / "shim" / "status_shim.c")
+    common += shim_sources()
     h = hashlib.sha256(
         f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}".encode())
     _hash_files(h, common)

@@ -1,11 +1,15 @@
-"""The environment a non-Python FMI host needs for these FMUs:
+"""The environment that preloads this interpreter into a non-Python FMI host:
 ``python -m fmus.hostenv [--shell]``.
 
 A pythonfmu binary calls the Python C API but does not link libpython
-(docs/design.md section 7): in a C host (fmusim, OMSimulator, Simulink, Dymola...)
-``dlopen`` fails with ``undefined symbol: _Py_NoneStruct`` unless
+(docs/design.md section 7).  The FMUs' status shim finds and loads a Python
+runtime itself (``fmus/shim/runtime.c``: ``AUV2SM_PYTHON``, the build's
+interpreter, ``python3`` on the PATH), so a C host (fmusim, OMSimulator,
+Simulink, Dymola...) needs no setup.  This environment is the other way, for
+a host that must use this very interpreter or an FMU of another build:
 
-- ``LD_PRELOAD`` names this interpreter's shared libpython,
+- ``LD_PRELOAD`` names this interpreter's shared libpython (the shim then
+  finds Python in the process and changes nothing),
 - ``PYTHONHOME`` names its prefix (the standard library), and
 - ``PYTHONPATH`` names the site-packages holding numpy (and numba).
 """
@@ -55,9 +59,11 @@ def build_parser(prog: str = "auv-cosim hostenv") -> argparse.ArgumentParser:
     """The command line of :func:`main`; ``prog`` is how the help names it."""
     parser = argparse.ArgumentParser(
         prog=prog,
-        description="Print the environment a non-Python FMI host (fmusim, OMSimulator, "
-        "Simulink, ...) needs to load these FMUs: LD_PRELOAD (this interpreter's libpython), "
-        "PYTHONHOME and PYTHONPATH (where numpy and numba are).")
+        description="Print the environment that makes a non-Python FMI host (fmusim, "
+        "OMSimulator, Simulink, ...) run these FMUs in this interpreter: LD_PRELOAD (its "
+        "libpython), PYTHONHOME and PYTHONPATH (where numpy and numba are). Not needed: "
+        "without it the FMUs find a Python themselves (AUV2SM_PYTHON, the interpreter they "
+        "were built with, python3 on the PATH).")
     parser.add_argument("--shell", action="store_true",
                         help="print 'export NAME=value' lines (eval \"$(%(prog)s --shell)\")")
     return parser

@@ -16,7 +16,7 @@ refused step leaves the state as it was before the step), an unexpected
 exception is logged with category ``internal`` (the instance then goes to
 the error state) and a ``KeyboardInterrupt`` with category ``interrupt``
 (the host gets it back when the call returns).  The build's status shim
-(``fmus/shim/status_shim.c``) turns an ``fmi2Error`` log into the
+(``fmus/shim/``, ``log.c``) turns an ``fmi2Error`` log into the
 ``fmi2Error`` return status of the call that logged it and checks the FMI
 call sequence before a call gets here.
 

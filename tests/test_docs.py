@@ -18,7 +18,7 @@ DOCUMENTS = ("README.md", "docs/design.md")
 OUTPUTS = ("results/", "build/")
 #: paths that live elsewhere: inside an FMU or .ssp archive, inside the installed
 #: fmpy, or a placeholder for the folder a command is given
-ELSEWHERE = ("resources/", "fmpy/", "OUT/")
+ELSEWHERE = ("resources/", "documentation/", "fmpy/", "OUT/")
 
 #: the project's top-level folders: a path that starts with one is checked even
 #: after the folder is gone

@@ -397,55 +397,8 @@ def test_two_plant_instances_in_one_process_are_independent(fmus):
 
 # -- a C host that never initialised Python --------------------------------------
 
-C_HOST = r"""
-#include <dlfcn.h>
-#include <stdarg.h>
-#include <stdio.h>
-#include <stdlib.h>
-#include "fmi2Functions.h"
-
-static void logger(fmi2ComponentEnvironment e, fmi2String n, fmi2Status s, fmi2String c,
-                   fmi2String m, ...) {
-    va_list ap; va_start(ap, m); fprintf(stderr, "[%d] ", s); vfprintf(stderr, m, ap);
-    fprintf(stderr, "\n"); va_end(ap);
-}
-
-#define LOAD(name) name##TYPE *name = (name##TYPE *)dlsym(lib, #name); \
-    if (!name) { fprintf(stderr, "missing %s\n", #name); return 2; }
-#define CHECK(call) if ((call) != fmi2OK) { fprintf(stderr, "%s failed\n", #call); return 3; }
-
-int main(int argc, char **argv) {
-    /* argv: binary, guid, resource URI, steps, step size */
-    void *lib = dlopen(argv[1], RTLD_NOW | RTLD_LOCAL);
-    if (!lib) { fprintf(stderr, "dlopen: %s\n", dlerror()); return 1; }
-    LOAD(fmi2Instantiate) LOAD(fmi2SetupExperiment) LOAD(fmi2EnterInitializationMode)
-    LOAD(fmi2ExitInitializationMode) LOAD(fmi2DoStep) LOAD(fmi2GetReal) LOAD(fmi2SetReal)
-    LOAD(fmi2Terminate) LOAD(fmi2FreeInstance)
-    fmi2CallbackFunctions cb = {logger, calloc, free, NULL, NULL};
-    fmi2Component c = fmi2Instantiate("chost", fmi2CoSimulation, argv[2], argv[3], &cb,
-                                      fmi2False, fmi2False);
-    if (!c) { fprintf(stderr, "instantiate failed\n"); return 4; }
-    int n = atoi(argv[4]);
-    double h = atof(argv[5]);
-    CHECK(fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0))
-    CHECK(fmi2EnterInitializationMode(c))
-    CHECK(fmi2ExitInitializationMode(c))
-    fmi2ValueReference tau3 = 2;  /* tau[3]: a constant heave force */
-    fmi2Real f = 80.0;
-    CHECK(fmi2SetReal(c, &tau3, 1, &f))
-    for (int k = 0; k < n; k++) CHECK(fmi2DoStep(c, k * h, h, fmi2True))
-    fmi2ValueReference vr[13];
-    fmi2Real y[13];
-    for (int i = 0; i < 13; i++) vr[i] = 12 + i;  /* r, quat, nu */
-    CHECK(fmi2GetReal(c, vr, 13, y))
-    for (int i = 0; i < 13; i++) printf("%.17g\n", y[i]);
-    CHECK(fmi2Terminate(c))
-    fmi2FreeInstance(c);
-    printf("freed\n");
-    fflush(stdout);
-    return 0;
-}
-"""
+#: the C host, compiled by the tests
+C_HOST = Path(__file__).resolve().parent / "c_host.c"
 
 
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None or not sys.platform.startswith("linux"),
@@ -457,11 +410,9 @@ def c_host(fmus, tmp_path_factory):
     """Run the C host on the extracted AUVPlant binary: 100 steps with tau[3] = 80 N."""
     import fmpy
     tmp = tmp_path_factory.mktemp("chost")
-    src = tmp / "host.c"
-    src.write_text(C_HOST)
     exe = tmp / "host"
     subprocess.run(["gcc", "-O1", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(exe),
-                    str(src), "-ldl"], check=True)
+                    str(C_HOST), "-ldl"], check=True)
     md = read_model_description(str(fmus["AUVPlant"]))
     assert [md.modelVariables[12 + i].name for i in (0, 3, 7)] == ["r[1]", "quat[1]", "nu[1]"]
     unzipped = Path(extract(str(fmus["AUVPlant"])))
@@ -492,5 +443,5 @@ def test_c_host_exits_cleanly(c_host):
     """pythonfmu's binary released its interpreter state at exit after the
     static that held it was destroyed; the heap it corrupted made a later
     exit-time free (libgfortran's, loaded by numpy and SciPy) abort the host.
-    The status shim releases that state first (fmus/shim/status_shim.c)."""
+    The status shim releases that state first (fmus/shim/load.c)."""
     assert c_host.returncode == 0, c_host.stderr

@@ -280,7 +280,7 @@ def build_parser() -> argparse.ArgumentParser:
 _DELEGATED = {
     "build-fmus": "build the five FMUs into build/fmus (see build-fmus --help)",
     "fmu-benchmark": "call cost of each FMU through fmpy (see fmu-benchmark --help)",
-    "hostenv": "environment a non-Python FMI host needs (LD_PRELOAD, PYTHONHOME, PYTHONPATH)",
+    "hostenv": "environment that preloads this Python into a non-Python FMI host (optional)",
     "study": "step-size / integrator / coupling studies with orders and plots (see study --help)",
     "sweep": "sweep any scenario over a grid of settings against a reference: errors, orders, "
              "work-precision plots, in parallel or on Dask (see sweep --help)",

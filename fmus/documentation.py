@@ -1,0 +1,160 @@
+"""The ``documentation/index.html`` of each FMU (FMI 2.0, section 2.1: the
+FMU's own documentation).
+
+Written by the build from what it has just made: the completed model
+description (ports, parameters, units, capabilities), the binaries inside
+the FMU (the C library versions they need, read from their ELF version
+references with ``objdump -p``) and the runtime rules of the status shim
+(``fmus/shim/runtime.c``).  Nothing in it is written by hand per FMU.
+"""
+from __future__ import annotations
+
+import html
+import re
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Mapping
+from xml.etree import ElementTree as ET
+
+#: the environment variable that names the interpreter (fmus/shim/runtime.c ENV_VAR)
+ENV_VAR = "AUV2SM_PYTHON"
+#: where the build records its interpreter (fmus/shim/runtime.c RECORD)
+PYTHON_RECORD = "resources/auv2sm-python.txt"
+#: the oldest Python the shim accepts (fmus/shim/runtime.c MIN_MAJOR, MIN_MINOR)
+MIN_PYTHON = (3, 9)
+
+
+def _version_key(v: str) -> tuple[int, ...]:
+    return tuple(int(x) for x in re.findall(r"\d+", v))
+
+
+def library_needs(binary: bytes) -> dict[str, str]:
+    """The newest version of each versioned library ``binary`` (an ELF shared
+    object) needs, e.g. ``{"GLIBC": "2.34", "GLIBCXX": "3.4.30"}``; {} if
+    ``objdump`` cannot read it."""
+    with tempfile.NamedTemporaryFile(suffix=".so") as f:
+        f.write(binary)
+        f.flush()
+        try:
+            out = subprocess.run(["objdump", "-p", f.name], capture_output=True, text=True,
+                                 check=True).stdout
+        except (OSError, subprocess.CalledProcessError):
+            return {}
+    needs: dict[str, str] = {}
+    for name, version in re.findall(r"\b(GLIBC|GLIBCXX|CXXABI|GCC)_([0-9][0-9.]*)\b", out):
+        if name not in needs or _version_key(version) > _version_key(needs[name]):
+            needs[name] = version
+    return needs
+
+
+def _cell(text: str | None) -> str:
+    return f"<td>{html.escape(text or '')}</td>"
+
+
+def _variables_table(root: ET.Element) -> str:
+    rows = []
+    for sv in root.find("ModelVariables").findall("ScalarVariable"):
+        typed = next(iter(sv))
+        rows.append("<tr>" + "".join([
+            _cell(sv.get("name")), _cell(sv.get("causality", "local")),
+            _cell(sv.get("variability", "continuous")), _cell(typed.tag),
+            _cell(typed.get("unit")), _cell(typed.get("start")),
+            _cell(typed.get("min")), _cell(typed.get("max")), _cell(sv.get("description")),
+        ]) + "</tr>")
+    head = "".join(f"<th>{h}</th>" for h in ("name", "causality", "variability", "type",
+                                              "unit", "start", "min", "max", "description"))
+    return f"<table>\n<tr>{head}</tr>\n" + "\n".join(rows) + "\n</table>"
+
+
+def index_html(model_description: bytes, binaries: Mapping[str, bytes]) -> str:
+    """The page for the FMU with ``model_description`` and ``binaries``
+    (member name -> bytes)."""
+    root = ET.fromstring(model_description)
+    cs = root.find("CoSimulation")
+    name = root.get("modelName", "")
+    ident = cs.get("modelIdentifier", name)
+    desc = root.get("description") or ""
+    esc = html.escape
+    platforms = sorted({m.split("/")[1] for m in binaries})
+    needs: dict[str, str] = {}
+    for data in (d for m, d in binaries.items() if m.startswith("binaries/linux64/")):
+        for lib, version in library_needs(data).items():
+            if lib not in needs or _version_key(version) > _version_key(needs[lib]):
+                needs[lib] = version
+    libc = ", ".join(f"{lib} {v}" for lib, v in sorted(needs.items())) or "not measured"
+    caps = "".join(f"<li><code>{esc(k)} = {esc(v)}</code></li>"
+                   for k, v in sorted(cs.attrib.items()))
+    experiment = root.find("DefaultExperiment")
+    default = ", ".join(f"{k} = {v}" for k, v in experiment.attrib.items()) \
+        if experiment is not None else "none"
+    shimmed = "linux64" in platforms and f"binaries/linux64/{ident}.pythonfmu.so" in binaries
+    others = [p for p in platforms if p != "linux64"]
+    other_note = (f"<p>The {', '.join(others)} binary is pythonfmu's own, without this "
+                  f"project's status shim: it does not check the call sequence, serve the "
+                  f"derivative calls, or find a Python runtime by itself.</p>"
+                  if others else "")
+    py = f"{MIN_PYTHON[0]}.{MIN_PYTHON[1]}"
+    return f"""<!DOCTYPE html>
+<html lang="en">
+<head><meta charset="utf-8"><title>{esc(name)}</title>
+<style>body{{font-family:sans-serif;max-width:60em;margin:2em auto}}
+table{{border-collapse:collapse}}td,th{{border:1px solid #ccc;padding:2px 6px;text-align:left}}
+code,pre{{background:#f4f4f4}}</style></head>
+<body>
+<h1>{esc(name)}</h1>
+<p>{esc(desc)}</p>
+<p>FMI {esc(root.get("fmiVersion", ""))} co-simulation FMU, model identifier
+<code>{esc(ident)}</code>, version {esc(root.get("version", ""))}, GUID
+<code>{esc(root.get("guid", ""))}</code>. Made with pythonfmu by the
+<code>auv-2sm-cosim</code> project (<code>auv-cosim build-fmus</code>); the model's
+Python code is inside it, under <code>resources/</code>.</p>
+
+<h2>What it needs from a host</h2>
+<ul>
+<li><b>Platforms:</b> {esc(", ".join(platforms) or "none")}{
+        " (Linux x86-64 with this project's status shim in front of pythonfmu's binary)"
+        if shimmed else ""}.</li>
+<li><b>C library</b> (the newest symbol versions the linux64 binaries need, measured on
+them): {esc(libc)}; that is glibc {esc(needs.get("GLIBC", "?"))} or newer and a
+libstdc++ with GLIBCXX {esc(needs.get("GLIBCXX", "?"))} or newer.</li>
+<li><b>Python:</b> CPython {py} or newer with <code>numpy</code> 1.26 or newer
+(<code>resources/requirements.txt</code>), and <code>numba</code> for speed (without it the
+model runs uncompiled, with the same results, more slowly). In a host that is not written
+in Python the interpreter must have a shared libpython (most distribution, pyenv and conda
+builds do; one built without <code>--enable-shared</code> cannot serve).</li>
+</ul>
+
+<h2>How it finds Python</h2>
+<p>In a Python host (FMPy, libcosimpy, a Python master) the FMU uses the host's
+interpreter: nothing to set. In any other host (fmusim, the FMU Compliance Checker,
+OMSimulator, Simulink, Dymola, a C program) the binary looks, at the first
+<code>fmi2Instantiate</code>, for an interpreter, in this order:</p>
+<ol>
+<li>the one named by the environment variable <code>{ENV_VAR}</code>, if set (and then no
+other), e.g. <code>{ENV_VAR}=/usr/bin/python3</code> or the <code>bin/python</code> of a
+virtual environment;</li>
+<li>the interpreter the FMU was built with, if it is still there (its path is in
+<code>{PYTHON_RECORD}</code>);</li>
+<li><code>python3</code> on the <code>PATH</code>.</li>
+</ol>
+<p>It runs each once to check its version and that numpy imports, loads its libpython
+and starts it with that interpreter's home and module paths (the host's environment is
+left as it was). If none fits, <code>fmi2Instantiate</code> returns NULL and logs, through
+the host's logger, every interpreter it tried, why each did not fit and what to install or
+set. A host started with the environment that <code>python -m fmus.hostenv</code> prints
+(<code>LD_PRELOAD</code>, <code>PYTHONHOME</code>, <code>PYTHONPATH</code>) also works: the
+FMU then uses the preloaded libpython.</p>
+<p>The first instance in a new environment may take some seconds while numba compiles the
+model's kernels into <code>~/.cache/auv2sm-fmus/</code> (<code>$XDG_CACHE_HOME</code> if
+set); later ones start from that cache.</p>
+{other_note}
+<h2>Capabilities</h2>
+<ul>{caps}</ul>
+<p>Default experiment: {esc(default)}.</p>
+
+<h2>Variables</h2>
+{_variables_table(root)}
+</body>
+</html>
+"""

@@ -1,0 +1,167 @@
+"""A C host needs no setup: the status shim finds and loads a Python runtime
+itself (``fmus/shim/runtime.c``), and says what it tried when none fits.
+
+The host is the project's own (``tests/c_host.c``), compiled here, run on an
+FMU extracted outside the checkout with a clean environment: no LD_PRELOAD,
+PYTHONHOME or PYTHONPATH, only HOME (and XDG_CACHE_HOME if set, so that the
+kernels compiled by earlier runs are found) and what each case names.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from fmus.documentation import ENV_VAR, PYTHON_RECORD
+
+ROOT = Path(__file__).resolve().parents[1]
+C_HOST = Path(__file__).resolve().parent / "c_host.c"
+TS = 2e-4
+STEPS = 100
+#: fmi2Instantiate returned NULL (tests/c_host.c)
+INSTANTIATE_FAILED = 4
+
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None or not sys.platform.startswith("linux"),
+                                reason="needs gcc on Linux")
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory) -> Path:
+    import fmpy
+
+    exe = tmp_path_factory.mktemp("chost") / "host"
+    subprocess.run(["gcc", "-O1", f"-I{Path(fmpy.__file__).parent / 'c-code'}", "-o", str(exe),
+                    str(C_HOST), "-ldl"], check=True)
+    return exe
+
+
+@pytest.fixture(scope="module")
+def plant(fmu_dir, tmp_path_factory) -> Path:
+    """AUVPlant.fmu extracted to a folder outside the checkout."""
+    out = tmp_path_factory.mktemp("plant")
+    assert ROOT not in out.parents
+    return Path(extract(str(fmu_dir / "AUVPlant.fmu"), unzipdir=str(out)))
+
+
+def clean_env(**extra: str) -> dict[str, str]:
+    env = {"HOME": os.environ.get("HOME", "/nonexistent")}
+    if "XDG_CACHE_HOME" in os.environ:
+        env["XDG_CACHE_HOME"] = os.environ["XDG_CACHE_HOME"]
+    env.update(extra)
+    return env
+
+
+def run_host(host: Path, unzipped: Path, env: dict[str, str], cwd: Path
+             ) -> subprocess.CompletedProcess:
+    md = read_model_description(str(unzipped / "modelDescription.xml"))
+    binary = unzipped / "binaries" / "linux64" / "AUVPlant.so"
+    return subprocess.run([str(host), str(binary), md.guid, (unzipped / "resources").as_uri(),
+                           str(STEPS), repr(TS)], env=env, cwd=cwd, capture_output=True,
+                          text=True, timeout=300)
+
+
+def fmpy_state(fmu: Path) -> np.ndarray:
+    """r, quat, nu after the C host's run, by fmpy in this process."""
+    md = read_model_description(str(fmu))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                      modelIdentifier="AUVPlant", instanceName="fmpy")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    slave.setReal([vr["tau[3]"]], [80.0])
+    for k in range(STEPS):
+        slave.doStep(k * TS, TS)
+    names = [f"r[{i}]" for i in range(1, 4)] + [f"quat[{i}]" for i in range(1, 5)] + \
+        [f"nu[{i}]" for i in range(1, 7)]
+    y = np.array(slave.getReal([vr[n] for n in names]))
+    slave.terminate()
+    slave.freeInstance()
+    return y
+
+
+def copy_of(unzipped: Path, dest: Path, record: str | None) -> Path:
+    """A copy of the extracted FMU whose recorded build interpreter is
+    ``record`` (None: no record)."""
+    shutil.copytree(unzipped, dest)
+    if record is None:
+        (dest / PYTHON_RECORD).unlink()
+    else:
+        (dest / PYTHON_RECORD).write_text(record + "\n")
+    return dest
+
+
+def test_the_build_records_its_interpreter(plant):
+    assert (plant / PYTHON_RECORD).read_text().strip() == sys.executable
+
+
+@pytest.mark.parametrize("how", ["named", "recorded", "path"])
+def test_a_c_host_with_a_clean_environment_runs_the_plant_like_fmpy(fmu_dir, host, plant,
+                                                                    tmp_path, how):
+    """Found by AUV2SM_PYTHON, as the interpreter of the build, or as python3
+    on the PATH (the record removed): the same state as fmpy's to 1e-15."""
+    bindir = str(Path(sys.executable).parent)
+    if how == "path" and not (Path(bindir) / "python3").exists():
+        pytest.skip(f"no python3 beside {sys.executable}")
+    unzipped = plant if how != "path" else copy_of(plant, tmp_path / "fmu", None)
+    env = {"named": clean_env(**{ENV_VAR: sys.executable}),
+           "recorded": clean_env(),
+           "path": clean_env(PATH=bindir)}[how]
+    done = run_host(host, unzipped, env, tmp_path)
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = done.stdout.split()
+    assert lines[-1] == "freed"
+    y_c = np.array([float(x) for x in lines[:-1]])
+    y_py = fmpy_state(fmu_dir / "AUVPlant.fmu")
+    assert y_c[9] > 0.01  # it moved: heave velocity from W - B and tau[3]
+    np.testing.assert_allclose(y_c, y_py, rtol=0, atol=1e-15)
+
+
+def test_an_interpreter_named_that_is_not_there_is_reported(host, plant, tmp_path):
+    done = run_host(host, plant, clean_env(**{ENV_VAR: "/nonexistent/python3"}), tmp_path)
+    assert done.returncode == INSTANTIATE_FAILED, done.stderr
+    assert "found no usable Python runtime" in done.stderr
+    assert f"{ENV_VAR}=/nonexistent/python3: no such executable file" in done.stderr
+    assert "python3 on the PATH (" not in done.stderr  # a named interpreter is the only one tried
+
+
+def test_with_no_python_reachable_instantiate_says_what_it_tried(host, plant, tmp_path):
+    """No AUV2SM_PYTHON, the build's interpreter gone, nothing on the PATH:
+    fmi2Instantiate returns NULL with the documented message, no crash."""
+    gone = tmp_path / "gone" / "bin" / "python3"
+    unzipped = copy_of(plant, tmp_path / "fmu", str(gone))
+    empty = tmp_path / "empty-bin"
+    empty.mkdir()
+    done = run_host(host, unzipped, clean_env(PATH=str(empty)), tmp_path)
+    assert done.returncode == INSTANTIATE_FAILED, done.stderr
+    err = done.stderr
+    assert "fmi2Instantiate: this FMU runs its model in Python and found no usable Python " \
+           "runtime" in err
+    assert f"{ENV_VAR}: not set" in err
+    assert f"the interpreter this FMU was built with, {gone}: no longer there" in err
+    assert f"python3 on the PATH ({empty}): none" in err
+    assert "CPython 3.9 or newer with numpy 1.26" in err and "documentation/index.html" in err
+
+
+def test_an_interpreter_without_numpy_is_refused_with_the_reason(host, plant, tmp_path):
+    """A Python on the PATH that lacks numpy (a stand-in that answers the
+    probe as such a Python would) is named with what is missing."""
+    fake = tmp_path / "bin" / "python3"
+    fake.parent.mkdir()
+    fake.write_text(f"#!{sys.executable} -S\nimport sys\n"
+                    "sys.stdout.write('version 3.12.0\\nnonumpy ModuleNotFoundError: "
+                    "No module named numpy\\nnumba no\\nend\\n')\n")
+    fake.chmod(0o755)
+    unzipped = copy_of(plant, tmp_path / "fmu", None)
+    done = run_host(host, unzipped, clean_env(PATH=str(fake.parent)), tmp_path)
+    assert done.returncode == INSTANTIATE_FAILED, done.stderr
+    assert f"python3 on the PATH, {fake}: Python 3.12.0 cannot import numpy " \
+           "(ModuleNotFoundError: No module named numpy)" in done.stderr
