@@ -214,10 +214,13 @@ def compile_shim(dest: Path) -> None:
         raise SystemExit(f"fmus.build: compiling the status shim failed:\n{exc.stderr}") from None
 
 
-def rewrite_fmu(fmu: Path, slave, shim: Path | None, digest: str | None = None) -> None:
+def rewrite_fmu(fmu: Path, slave, shim: Path | None, digest: str | None = None,
+                standalone: bool = False) -> None:
     """Replace the model description (and, with ``shim``, the Linux binary) in
     ``fmu``, record ``digest`` (:func:`sources_digests`) and this build's
-    interpreter in it, and write its ``documentation/index.html``."""
+    interpreter in it, write its ``documentation/index.html`` and, if
+    ``standalone``, add this interpreter's runtime (:mod:`fmus.standalone`)."""
+    from fmus import standalone as runtime
     from fmus.documentation import PYTHON_RECORD, index_html
 
     ident = slave.modelName
@@ -242,7 +245,13 @@ def rewrite_fmu(fmu: Path, slave, shim: Path | None, digest: str | None = None) 
             if digest is not None:
                 dst.writestr(SOURCES_MEMBER, digest + "\n")
             dst.writestr(PYTHON_RECORD, sys.executable + "\n")
-            dst.writestr("documentation/index.html", index_html(description, binaries))
+            if standalone:
+                for path, member in runtime.runtime_members():
+                    dst.write(path, member)
+                dst.writestr(runtime.RECORD, runtime.record())
+            dst.writestr("documentation/index.html",
+                         index_html(description, binaries, runtime.record() if standalone
+                                    else None))
         tmp.replace(fmu)
     finally:
         tmp.unlink(missing_ok=True)
@@ -259,17 +268,23 @@ def _hash_files(h, files: Sequence[Path]) -> None:
             h.update(len(part).to_bytes(8, "little") + part)
 
 
-def sources_digests(names: Sequence[str] = tuple(FMUS)) -> dict[str, str]:
+def sources_digests(names: Sequence[str] = tuple(FMUS),
+                    standalone: bool = False) -> dict[str, str]:
     """SHA-256 of what each FMU of ``names`` is made of: the files it bundles
     (``plant/``, ``controller/``, the slave support, its slave module), this
     build script and the shim's sources, pythonfmu's version and the
-    requirements; an FMU recording another digest is out of date."""
+    requirements, and (``standalone``) the runtime it carries, by the
+    interpreter's path and version; an FMU recording another digest is out
+    of date."""
     common = sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).rglob("*")
                     if f.is_file() and "__pycache__" not in f.parts)
     common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py")]
+    common += [HERE / n for n in ("documentation.py", "standalone.py")]
     common += shim_sources()
     h = hashlib.sha256(
         f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}".encode())
+    if standalone:
+        h.update(f"standalone {sys.executable} {sys.version}\n".encode())
     _hash_files(h, common)
     digests = {}
     for name in names:
@@ -353,12 +368,13 @@ def stage_support(tmp: Path) -> list[Path]:
 
 
 def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS),
-          force: bool = False) -> list[Path]:
+          force: bool = False, standalone: bool = False) -> list[Path]:
     """Build the FMUs ``names`` into ``out``; returns their paths.
 
     Builders into one folder take turns (a lock in ``out``); an FMU that
     passes :func:`fmu_problems` with the current :func:`sources_digests` is
-    kept unless ``force``.  Each FMU is written to a file of its own and
+    kept unless ``force``.  ``standalone`` FMUs carry this interpreter's
+    runtime (:mod:`fmus.standalone`).  Each FMU is written to a file of its own and
     checked before it replaces the old one in one step, so a reader sees
     either the old FMU or the new one, whole."""
     out = Path(out)
@@ -366,14 +382,15 @@ def build(out: Path = DEFAULT_OUT, names: Sequence[str] = tuple(FMUS),
     with build_lock(out):
         for part in out.glob(f"{PART_PREFIX}*"):  # left by a builder that was killed
             part.unlink(missing_ok=True)
-        digests = sources_digests(names)
+        digests = sources_digests(names, standalone)
         todo = [n for n in names if force or fmu_problems(out / f"{n}.fmu", n, digests[n])]
         if todo:
-            _build_into(out, todo, digests)
+            _build_into(out, todo, digests, standalone)
     return [out / f"{name}.fmu" for name in names]
 
 
-def _build_into(out: Path, names: Sequence[str], digests: dict[str, str]) -> None:
+def _build_into(out: Path, names: Sequence[str], digests: dict[str, str],
+                standalone: bool = False) -> None:
     with tempfile.TemporaryDirectory(prefix="auv2sm_build_") as tmpdir:
         tmp = Path(tmpdir)
         project = stage_support(tmp)
@@ -387,7 +404,7 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str]) -> Non
             try:
                 FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
                                      canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-                rewrite_fmu(part, slave_instance(module), shim, digests[name])
+                rewrite_fmu(part, slave_instance(module), shim, digests[name], standalone)
                 problems = fmu_problems(part, name, digests[name])
                 if problems:
                     raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "
@@ -412,6 +429,10 @@ def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
     parser.add_argument("--force", action="store_true",
                         help="rebuild even the FMUs that are whole and built from the current "
                              "sources (by default those are kept)")
+    parser.add_argument("--standalone", action="store_true",
+                        help="FMUs that carry this Python's runtime (libpython, the standard "
+                             "library, numpy, numba, llvmlite: about 100 MB each) and run on a "
+                             "Linux x86-64 machine without Python (Linux only)")
     return parser
 
 
@@ -420,7 +441,11 @@ def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim build-fmus") 
     from fmpy.validation import validate_fmu
 
     failed = 0
-    for fmu in build(args.out, args.only, force=args.force):
+    if args.standalone and not sys.platform.startswith("linux"):
+        print("fmus.build: --standalone builds Linux x86-64 FMUs; build them on Linux",
+              file=sys.stderr)
+        return 2
+    for fmu in build(args.out, args.only, force=args.force, standalone=args.standalone):
         problems = validate_fmu(str(fmu))
         failed += bool(problems)
         print(f"{fmu}: {'valid' if not problems else 'INVALID'}")

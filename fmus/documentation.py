@@ -67,9 +67,11 @@ def _variables_table(root: ET.Element) -> str:
     return f"<table>\n<tr>{head}</tr>\n" + "\n".join(rows) + "\n</table>"
 
 
-def index_html(model_description: bytes, binaries: Mapping[str, bytes]) -> str:
+def index_html(model_description: bytes, binaries: Mapping[str, bytes],
+               runtime: str | None = None) -> str:
     """The page for the FMU with ``model_description`` and ``binaries``
-    (member name -> bytes)."""
+    (member name -> bytes); ``runtime`` is the record of the Python runtime
+    a standalone FMU carries (:func:`fmus.standalone.record`)."""
     root = ET.fromstring(model_description)
     cs = root.find("CoSimulation")
     name = root.get("modelName", "")
@@ -95,6 +97,13 @@ def index_html(model_description: bytes, binaries: Mapping[str, bytes]) -> str:
                   f"derivative calls, or find a Python runtime by itself.</p>"
                   if others else "")
     py = f"{MIN_PYTHON[0]}.{MIN_PYTHON[1]}"
+    carried = dict(line.split(" ", 1) for line in (runtime or "").splitlines() if " " in line)
+    standalone = (f"<p><b>This FMU carries its own Python runtime</b> (CPython "
+                  f"{esc(carried.get('version', ''))}, its standard library, numpy, numba and "
+                  f"llvmlite, under <code>resources/python/</code>): in a host without Python "
+                  f"it loads that one before looking for any other, so it runs on a Linux "
+                  f"x86-64 machine where no Python is installed. A Python host runs it in its "
+                  f"own interpreter, which then needs numpy.</p>" if runtime else "")
     return f"""<!DOCTYPE html>
 <html lang="en">
 <head><meta charset="utf-8"><title>{esc(name)}</title>
@@ -112,9 +121,9 @@ Python code is inside it, under <code>resources/</code>.</p>
 
 <h2>What it needs from a host</h2>
 <ul>
-<li><b>Platforms:</b> {esc(", ".join(platforms) or "none")}{
-        " (Linux x86-64 with this project's status shim in front of pythonfmu's binary)"
-        if shimmed else ""}.</li>
+<li><b>Platforms:</b> {esc(", ".join(
+        p + (" (Linux x86-64, this project's status shim in front of pythonfmu's binary)"
+             if p == "linux64" and shimmed else "") for p in platforms) or "none")}.</li>
 <li><b>C library</b> (the newest symbol versions the linux64 binaries need, measured on
 them): {esc(libc)}; that is glibc {esc(needs.get("GLIBC", "?"))} or newer and a
 libstdc++ with GLIBCXX {esc(needs.get("GLIBCXX", "?"))} or newer.</li>
@@ -126,6 +135,7 @@ builds do; one built without <code>--enable-shared</code> cannot serve).</li>
 </ul>
 
 <h2>How it finds Python</h2>
+{standalone}
 <p>In a Python host (FMPy, libcosimpy, a Python master) the FMU uses the host's
 interpreter: nothing to set. In any other host (fmusim, the FMU Compliance Checker,
 OMSimulator, Simulink, Dymola, a C program) the binary looks, at the first

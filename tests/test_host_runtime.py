@@ -165,3 +165,78 @@ def test_an_interpreter_without_numpy_is_refused_with_the_reason(host, plant, tm
     assert done.returncode == INSTANTIATE_FAILED, done.stderr
     assert f"python3 on the PATH, {fake}: Python 3.12.0 cannot import numpy " \
            "(ModuleNotFoundError: No module named numpy)" in done.stderr
+
+
+# -- a standalone FMU where no Python is installed ------------------------------
+
+#: every Python installation of the machine: folders hidden under an empty
+#: tmpfs, files (interpreters, libpython) under /dev/null
+HIDDEN_DIRS = ("/root/.pyenv", "/usr/lib/python3*", "/usr/local/lib/python3*")
+HIDDEN_FILES = ("/usr/bin/python*", "/usr/local/bin/python*",
+                "/usr/lib/x86_64-linux-gnu/libpython*", "/usr/local/lib/libpython*")
+
+
+def _namespace_command() -> list[str] | None:
+    """``unshare`` for a private mount namespace (as root, else in a user
+    namespace), or None if this machine allows neither."""
+    if shutil.which("unshare") is None:
+        return None
+    for cmd in (["unshare", "-m", "--propagation", "private"],
+                ["unshare", "-r", "-m", "--propagation", "private"]):
+        if subprocess.run([*cmd, "true"], capture_output=True).returncode == 0:
+            return cmd
+    return None
+
+
+@pytest.fixture(scope="module")
+def standalone_plant(tmp_path_factory) -> Path:
+    from fmus import build
+
+    out = tmp_path_factory.mktemp("standalone")
+    return build.build(out, ["AUVPlant"], standalone=True)[0]
+
+
+def test_a_standalone_fmu_runs_where_no_python_is_installed(standalone_plant, host, tmp_path):
+    """In a mount namespace that hides every Python installation (and the
+    build's interpreter with them), the C host runs the standalone plant on
+    the runtime it carries, like fmpy to 1e-15."""
+    unshare = _namespace_command()
+    if unshare is None:
+        pytest.skip("no mount namespace here (unshare -m needs root or user namespaces)")
+    hidden = [str(Path(sys.base_prefix)), str(Path(sys.prefix))]
+    hidden = [p for p in hidden if p not in ("/usr", "/usr/local", "/")]
+    unzipped = Path(extract(str(standalone_plant), unzipdir=str(tmp_path / "fmu")))
+    md = read_model_description(str(unzipped / "modelDescription.xml"))
+    binary = unzipped / "binaries" / "linux64" / "AUVPlant.so"
+    env = " ".join(f"{k}={v}" for k, v in clean_env(PATH="/usr/bin:/bin").items())
+    script = "\n".join([
+        "set -e",
+        f"for d in {' '.join(HIDDEN_DIRS + tuple(hidden))}; do",
+        '  if [ -d "$d" ]; then mount -t tmpfs tmpfs "$d"; fi; done',
+        f"for f in {' '.join(HIDDEN_FILES)}; do",
+        '  if [ -e "$f" ]; then mount --bind /dev/null "$f"; fi; done',
+        f"if PATH=/usr/bin:/bin python3 -c 1 2>/dev/null || [ -x {sys.executable} ]; then",
+        "  echo 'a Python is still reachable'; exit 97; fi",
+        f"exec env -i {env} {host} {binary} {md.guid} {(unzipped / 'resources').as_uri()} "
+        f"{STEPS} {TS!r}",
+    ])
+    done = subprocess.run([*unshare, "sh", "-c", script], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    lines = done.stdout.split()
+    assert lines[-1] == "freed"
+    y_c = np.array([float(x) for x in lines[:-1]])
+    np.testing.assert_allclose(y_c, fmpy_state(standalone_plant), rtol=0, atol=1e-15)
+    assert y_c[9] > 0.01
+
+
+def test_a_standalone_fmu_says_so_in_its_documentation(standalone_plant):
+    import zipfile
+
+    with zipfile.ZipFile(standalone_plant) as zf:
+        page = zf.read("documentation/index.html").decode()
+        names = set(zf.namelist())
+    assert "This FMU carries its own Python runtime" in page
+    version = f"python{sys.version_info.major}.{sys.version_info.minor}"
+    assert f"resources/python/lib/{version}/os.py" in names
+    assert any(n.startswith(f"resources/python/lib/{version}/site-packages/numpy/") for n in names)

@@ -9,6 +9,9 @@
  *   - the host process has Python already (fmpy, libcosimpy, a Python
  *     master; or a host started with LD_PRELOAD=libpython, as
  *     `python -m fmus.hostenv` prints): nothing is changed;
+ *   - else the runtime this FMU carries, if it was built --standalone
+ *     (resources/python/, named in resources/auv2sm-runtime.txt: libpython,
+ *     the standard library, numpy, numba): loaded with no interpreter run;
  *   - else, if AUV2SM_PYTHON is set, the interpreter it names and no other
  *     (the user's choice: if it does not fit, the error says why);
  *   - else the interpreter the FMU was built with, if it is still there
@@ -48,6 +51,8 @@ extern char **environ;
 
 #define ENV_VAR "AUV2SM_PYTHON"
 #define RECORD "/resources/auv2sm-python.txt"
+#define CARRIED "/resources/auv2sm-runtime.txt"
+#define CARRIED_HOME "/resources/python"
 #define DEFAULT_PATH "/usr/local/bin:/usr/bin:/bin"
 #define MIN_MAJOR 3
 #define MIN_MINOR 9
@@ -283,8 +288,38 @@ static int executable(const char *path) {
     return stat(path, &st) == 0 && S_ISREG(st.st_mode) && access(path, X_OK) == 0;
 }
 
+/* The runtime this FMU carries (built --standalone): 1 if it has none, 0 if
+ * loaded, -1 (why in TRIED) if it does not load. */
+static int carried_runtime(char *tried, size_t size) {
+    char root[4096], file[4200], line[4096], lib[8400] = "", path[8400] = "", version[64] = "";
+    if (fmu_folder(root, sizeof(root) - sizeof(CARRIED_HOME))) return 1;
+    setf(file, sizeof(file), "%s%s", root, CARRIED);
+    FILE *f = fopen(file, "r");
+    if (!f) return 1;
+    strcat(root, CARRIED_HOME);
+    while (fgets(line, sizeof(line), f)) {
+        line[strcspn(line, "\r\n")] = '\0';
+        if (strncmp(line, "libpython ", 10) == 0) setf(lib, sizeof(lib), "%s/%s", root, line + 10);
+        else if (strncmp(line, "path ", 5) == 0) setf(path, sizeof(path), "%s/%s", root, line + 5);
+        else if (strncmp(line, "version ", 8) == 0) copy(version, sizeof(version), line + 8);
+    }
+    fclose(f);
+    if (!lib[0] || !dlopen(lib, RTLD_NOW | RTLD_GLOBAL)) {
+        const char *why = lib[0] ? dlerror() : "no libpython line";
+        appendf(tried, size, "\n  - the runtime this FMU carries, %s: does not load (%s)",
+                lib[0] ? lib : file, why ? why : "");
+        return -1;
+    }
+    copy(home, sizeof(home), root);
+    copy(pypath, sizeof(pypath), path);
+    set_env = 1;
+    setf(chosen, sizeof(chosen), "Python %s carried by this FMU, home %s", version, root);
+    return 0;
+}
+
 static int find_runtime(char *tried, size_t size) {
     char exe[4096];
+    if (carried_runtime(tried, size) == 0) return 0;
     const char *named = getenv(ENV_VAR);
     if (named && named[0]) {
         if (executable(named)) return try_interpreter(named, ENV_VAR "=", tried, size);
