@@ -62,10 +62,11 @@ import sys, json
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimObserver import CosimObserver
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimSlave import CosimLocalSlave
 log_output_level(CosimLogLevel.ERROR)
 fmu, steps, h = sys.argv[1], int(sys.argv[2]), float(sys.argv[3])
 ex = CosimExecution.from_step_size(step_size=int(round(h * 1e9)))
-i = ex.add_local_slave(fmu_path=fmu, instance_name="p")
+i = ex.add_local_slave(CosimLocalSlave(fmu_path=fmu, instance_name="p"))
 last = CosimObserver.create_last_value()
 ex.add_observer(last)
 refs = {v.name.decode(): v.reference for v in ex.slave_variables(i)}
