@@ -240,3 +240,33 @@ def test_a_standalone_fmu_says_so_in_its_documentation(standalone_plant):
     version = f"python{sys.version_info.major}.{sys.version_info.minor}"
     assert f"resources/python/lib/{version}/os.py" in names
     assert any(n.startswith(f"resources/python/lib/{version}/site-packages/numpy/") for n in names)
+
+
+# -- documentation/index.html ------------------------------------------------------
+
+def test_each_fmu_documents_its_host_needs_ports_and_parameters(fmu_dir):
+    """The page is made from the FMU itself: every variable of its model
+    description, the C library versions measured on its linux64 binaries,
+    the interpreter variable; and fmpy still finds the FMU valid."""
+    import html
+    import zipfile
+
+    from fmpy.validation import validate_fmu
+
+    from fmus import build
+    from fmus.documentation import library_needs
+
+    for name in build.FMUS:
+        fmu = fmu_dir / f"{name}.fmu"
+        with zipfile.ZipFile(fmu) as zf:
+            page = html.unescape(zf.read("documentation/index.html").decode())
+            needs = library_needs(zf.read(f"binaries/linux64/{name}.so"))
+            inner = library_needs(zf.read(f"binaries/linux64/{name}.pythonfmu.so"))
+        md = read_model_description(str(fmu))
+        assert all(f"<td>{v.name}</td>" in page for v in md.modelVariables), name
+        assert {v.causality for v in md.modelVariables} >= {"parameter", "output"}
+        assert ENV_VAR in page and PYTHON_RECORD in page and "CPython 3.9 or newer" in page
+        newest = max(needs["GLIBC"], inner["GLIBC"], key=lambda v: tuple(map(int, v.split("."))))
+        assert f"glibc {newest} or newer" in page
+        assert f"GLIBCXX {inner['GLIBCXX']} or newer" in page
+        assert validate_fmu(str(fmu)) == []
