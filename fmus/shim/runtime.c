@@ -257,8 +257,9 @@ static int try_interpreter(const char *exe, const char *where, char *tried, size
         copy(home, sizeof(home), p->prefix);
         copy(pypath, sizeof(pypath), p->paths);
         set_env = 1;
-        setf(chosen, sizeof(chosen), "Python %s (%s, %s%s; numpy %.*s%s), home %s",
-                 p->version, p->executable[0] ? p->executable : exe, where, exe,
+        int other = p->executable[0] && strcmp(p->executable, exe) != 0;
+        setf(chosen, sizeof(chosen), "Python %s (%s%s%s%s; numpy %.*s%s), home %s",
+                 p->version, where, exe, other ? ", that is " : "", other ? p->executable : "",
                  (int)strcspn(p->numpy, " "), p->numpy,
                  strcmp(p->numba, "yes") == 0 ? ", numba" : "; numba absent: the model runs "
                  "uncompiled, slower", p->prefix);
