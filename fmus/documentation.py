@@ -127,7 +127,8 @@ Python code is inside it, under <code>resources/</code>.</p>
 <li><b>C library</b> (the newest symbol versions the linux64 binaries need, measured on
 them): {esc(libc)}; that is glibc {esc(needs.get("GLIBC", "?"))} or newer and a
 libstdc++ with GLIBCXX {esc(needs.get("GLIBCXX", "?"))} or newer.</li>
-<li><b>Python:</b> CPython {py} or newer with <code>numpy</code> 1.26 or newer
+<li><b>Python:</b> CPython {py} or newer (not a free-threaded build) with
+<code>numpy</code> 1.26 or newer
 (<code>resources/requirements.txt</code>), and <code>numba</code> for speed (without it the
 model runs uncompiled, with the same results, more slowly). In a host that is not written
 in Python the interpreter must have a shared libpython (most distribution, pyenv and conda

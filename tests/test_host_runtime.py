@@ -151,20 +151,29 @@ def test_with_no_python_reachable_instantiate_says_what_it_tried(host, plant, tm
     assert "CPython 3.9 or newer with numpy 1.26" in err and "documentation/index.html" in err
 
 
-def test_an_interpreter_without_numpy_is_refused_with_the_reason(host, plant, tmp_path):
-    """A Python on the PATH that lacks numpy (a stand-in that answers the
-    probe as such a Python would) is named with what is missing."""
+@pytest.mark.parametrize("answer, reason", [
+    ("version 3.12.0\nnonumpy ModuleNotFoundError: No module named numpy\nnumba no\nend\n",
+     "Python 3.12.0 cannot import numpy (ModuleNotFoundError: No module named numpy)"),
+    ("version 3.12.0\nnumpy 1.24.4 old\nnumba no\nend\n",
+     "Python 3.12.0 has numpy 1.24.4, older than 1.26"),
+    ("version 3.13.0\nPy_GIL_DISABLED 1\nnumpy 2.1.0 ok\nnumba no\nend\n",
+     "Python 3.13.0 is a free-threaded build"),
+    ("version 3.8.18\nend\n", "Python 3.8.18, older than 3.9"),
+    ("version 3.12.0\nnumpy 2.1.0 ok\nnumba no\nLIBDIR /nowhere\nINSTSONAME libnope.so.1\nend\n",
+     "Python 3.12.0: it has no shared libpython (no libnope.so.1 in /nowhere"),
+], ids=["no-numpy", "old-numpy", "free-threaded", "old-python", "no-libpython"])
+def test_an_interpreter_that_does_not_fit_is_refused_with_the_reason(host, plant, tmp_path,
+                                                                     answer, reason):
+    """A python3 on the PATH that does not fit (a stand-in that answers the
+    check as such a Python would) is named with what does not fit."""
     fake = tmp_path / "bin" / "python3"
     fake.parent.mkdir()
-    fake.write_text(f"#!{sys.executable} -S\nimport sys\n"
-                    "sys.stdout.write('version 3.12.0\\nnonumpy ModuleNotFoundError: "
-                    "No module named numpy\\nnumba no\\nend\\n')\n")
+    fake.write_text(f"#!{sys.executable} -S\nimport sys\nsys.stdout.write({answer!r})\n")
     fake.chmod(0o755)
     unzipped = copy_of(plant, tmp_path / "fmu", None)
     done = run_host(host, unzipped, clean_env(PATH=str(fake.parent)), tmp_path)
     assert done.returncode == INSTANTIATE_FAILED, done.stderr
-    assert f"python3 on the PATH, {fake}: Python 3.12.0 cannot import numpy " \
-           "(ModuleNotFoundError: No module named numpy)" in done.stderr
+    assert f"python3 on the PATH, {fake}: {reason}" in done.stderr
 
 
 # -- a standalone FMU where no Python is installed ------------------------------

@@ -67,7 +67,7 @@ static const char PROBE[] =
     "import importlib.util, sysconfig\n"
     "w('executable %s\\n' % sys.executable)\n"
     "w('prefix %s\\n' % sys.base_prefix)\n"
-    "for k in ('LIBDIR', 'INSTSONAME', 'LDLIBRARY'):\n"
+    "for k in ('LIBDIR', 'INSTSONAME', 'LDLIBRARY', 'Py_GIL_DISABLED'):\n"
     "    w('%s %s\\n' % (k, sysconfig.get_config_var(k) or ''))\n"
     "for p in sys.path[1:]:\n"
     "    if p and os.path.isdir(p) and ':' not in p and '\\n' not in p: w('path %s\\n' % p)\n"
@@ -91,6 +91,7 @@ typedef struct {
     char numpy[256];     /* "<version> ok", "<version> old" */
     char nonumpy[512];   /* why numpy did not import */
     char numba[8];
+    char nogil[8];       /* "1": a free-threaded build */
     int complete;        /* the probe got to its end */
 } Probe;
 
@@ -141,6 +142,7 @@ static void parse_line(Probe *p, char *line) {
     else if (strcmp(line, "numpy") == 0) copy(p->numpy, sizeof(p->numpy), value);
     else if (strcmp(line, "nonumpy") == 0) copy(p->nonumpy, sizeof(p->nonumpy), value);
     else if (strcmp(line, "numba") == 0) copy(p->numba, sizeof(p->numba), value);
+    else if (strcmp(line, "Py_GIL_DISABLED") == 0) copy(p->nogil, sizeof(p->nogil), value);
     else if (strcmp(line, "path") == 0 && strlen(p->paths) + strlen(value) + 2 < sizeof(p->paths)) {
         if (p->paths[0]) strcat(p->paths, ":");
         strcat(p->paths, value);
@@ -242,6 +244,9 @@ static int try_interpreter(const char *exe, const char *where, char *tried, size
     if (major < MIN_MAJOR || (major == MIN_MAJOR && minor < MIN_MINOR)) {
         appendf(tried, size, "\n  - %s%s: Python %s, older than %d.%d", where, exe,
                 p->version, MIN_MAJOR, MIN_MINOR);
+    } else if (strcmp(p->nogil, "1") == 0) {
+        appendf(tried, size, "\n  - %s%s: Python %s is a free-threaded build; pythonfmu's "
+                "binary needs one with the GIL (python3, not python3t)", where, exe, p->version);
     } else if (!p->complete) {
         appendf(tried, size, "\n  - %s%s: Python %s did not finish the check (killed "
                 "after %d s, or it failed)", where, exe, p->version, PROBE_SECONDS);
