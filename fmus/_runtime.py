@@ -10,6 +10,11 @@ their sources (``$XDG_CACHE_HOME/auv2sm-fmus/<hash>/``, else
 across extractions and processes.  If the host process has already imported
 ``plant`` and ``controller`` (a Python master that uses them too), the FMU
 uses those: all pythonfmu FMUs share one interpreter and ``sys.modules``.
+
+The kernels compiled when the FMU was built (``resources/auv2sm-kernels/``,
+``fmus/kernels.py``) are handed to ``plant.jit.use_kernels`` before the
+slave imports them: a host with an empty cache loads them instead of
+compiling, unless they do not fit (the FMU then compiles as without them).
 """
 from __future__ import annotations
 
@@ -20,6 +25,8 @@ import sys
 from pathlib import Path
 
 PACKAGES = ("plant", "controller")
+#: the folder of ``resources/`` with the kernels compiled at build (``fmus/kernels.py``)
+KERNELS = "auv2sm-kernels"
 
 
 def source_hash(root: Path) -> str:
@@ -60,6 +67,7 @@ def provide_packages(resources: str | None) -> str:
     """Make ``import plant`` and ``import controller`` resolve for an FMU whose
     bundle is at ``resources``; returns where they come from."""
     if all(pkg in sys.modules for pkg in PACKAGES):
+        _use_kernels(resources)
         return str(Path(sys.modules["plant"].__file__).parent.parent)
     if resources is None or not (Path(resources) / "plant").is_dir():
         return "sys.path"
@@ -67,4 +75,15 @@ def provide_packages(resources: str | None) -> str:
     if root in sys.path:
         sys.path.remove(root)
     sys.path.insert(0, root)
+    _use_kernels(resources)
     return root
+
+
+def _use_kernels(resources: str | None) -> None:
+    """Offer the FMU's shipped kernels to ``plant.jit`` (which checks they fit)."""
+    if resources is None or not (Path(resources) / KERNELS).is_dir():
+        return
+    jit = importlib.import_module("plant.jit")
+    use = getattr(jit, "use_kernels", None)
+    if use is not None:
+        use(Path(resources) / KERNELS)

@@ -10,6 +10,9 @@ dependencies of every output and the ``InitialUnknowns``, and a
 ``DefaultExperiment`` (0-20 s, step 2e-4 s, the paper's ``Ts``).  On Linux
 the status shim (``fmus/shim/status_shim.c``, compiled with ``gcc``) is put
 in front of pythonfmu's binary so that refused calls return ``fmi2Error``.
+Each FMU carries its kernels compiled for the portable CPU target
+(``resources/auv2sm-kernels/``, ``fmus/kernels.py``): a new host loads them
+instead of compiling on first use.
 
 Builders into one folder take turns on a lock there; each FMU is written to
 a file of its own, checked (:func:`fmu_problems`: the zip, unique members,
@@ -40,6 +43,9 @@ from xml.etree import ElementTree as ET
 import fmpy
 import pythonfmu
 from pythonfmu import FmuBuilder
+
+from fmus.kernels import FOLDER as KERNELS
+from fmus.kernels import compile_kernels, toolchain
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -236,14 +242,18 @@ def _hash_files(h, files: Sequence[Path]) -> None:
 def sources_digests(names: Sequence[str] = tuple(FMUS)) -> dict[str, str]:
     """SHA-256 of what each FMU of ``names`` is made of: the files it bundles
     (``plant/``, ``controller/``, the slave support, its slave module), this
-    build script and the shim's source, pythonfmu's version and the
-    requirements; an FMU recording another digest is out of date."""
+    build script and the shim's source, pythonfmu's version, the
+    requirements and what the shipped kernels are compiled with
+    (:func:`fmus.kernels.toolchain`); an FMU recording another digest is out
+    of date."""
     common = sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).rglob("*")
                     if f.is_file() and "__pycache__" not in f.parts)
-    common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py")]
+    common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py",
+                                  "kernels.py")]
     common.append(HERE / "shim" / "status_shim.c")
     h = hashlib.sha256(
-        f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}".encode())
+        f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}\n"
+        f"{toolchain()}".encode())
     _hash_files(h, common)
     digests = {}
     for name in names:
@@ -351,6 +361,9 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str]) -> Non
     with tempfile.TemporaryDirectory(prefix="auv2sm_build_") as tmpdir:
         tmp = Path(tmpdir)
         project = stage_support(tmp)
+        kernels = compile_kernels(tmp / KERNELS)  # resources/auv2sm-kernels (fmus/kernels.py)
+        if kernels is not None:
+            project.append(kernels)
         shim = None
         if sys.platform.startswith("linux"):
             shim = tmp / "shim.so"

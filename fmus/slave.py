@@ -48,6 +48,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmus import fastpath
 from fmus.fastpath import DER_IN, DER_OUT, DSTALE, ENABLED, MAX_ORDER, ORDER, REAL, SETTABLE
+from plant.jit import kernel_notes
 
 Vec = NDArray[np.float64]
 
@@ -118,6 +119,7 @@ class PortSlave(Fmi2Slave):
         self.initialized = False
         self.stale = True  # LAZY outputs not computed from the current values
         self.error: Optional[str] = None  # why the instance refuses to step
+        self._log_kernel_notes()
 
     @property
     def time(self) -> float:
@@ -237,6 +239,11 @@ class PortSlave(Fmi2Slave):
         self._fast = f
         self._fast_keep: Any = None
         self._announce()
+
+    def _log_kernel_notes(self) -> None:
+        """Log (once a process) why shipped kernels were not used (``plant.jit``)."""
+        for note in kernel_notes():
+            self.log(f"{self.modelName} '{self.instance_name}': {note}", Fmi2Status.warning)
 
     def _announce(self) -> None:
         """Hand the shim the address of the fast table (a log message of
@@ -418,6 +425,7 @@ class PortSlave(Fmi2Slave):
             self.stale = True
             self._settable_frozen = frozenset(self._inputs)
             self._sync_fast()
+            self._log_kernel_notes()
         except BaseException as exc:  # noqa: BLE001
             self.caught("fmi2ExitInitializationMode", exc, None)
 

@@ -7,17 +7,39 @@ again and an edited source is never served stale) when numba is importable
 and leaves the plain Python function otherwise; ``NUMBA_DISABLE_JIT=1`` gives
 the plain functions even where numba is installed.  The plain function is
 always reachable as ``py_func(f)``.
+
+Shipped kernels.  numba keeps one function's compiled code in a folder of
+its own: here ``<cache>/<package>/``, stamped with the hash of all the
+sources (not the file's path or time), so the folder can be moved.  An FMU
+carries such a folder compiled when it was built, for the portable CPU
+target (``NUMBA_CPU_NAME=generic``: code any CPU of the architecture runs)
+and a manifest of what it fits (:func:`kernel_target`) with the SHA-256 of
+every file.  :func:`use_kernels` adds it to where compiled code is looked
+for: first this machine's cache (code for this CPU, as compiled here), then
+the shipped folders.  A shipped folder that does not fit (other sources,
+Python, numba, llvmlite, NumPy, architecture or options) is not used, nor is
+a file whose hash differs; the function is compiled here as it would be
+without it, and :func:`kernel_notes` says why, once.  ``AUV_SHIPPED_KERNELS=0``
+turns the shipped folders off.
 """
 from __future__ import annotations
 
+import hashlib
+import io
+import json
 import os
+import pickle
+import sys
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Dict, List, Optional
 
 from .sources import source_hash
 
 try:
     import numba as _numba
+    from numba.core import caching as _caching
+    from numba.core import sigutils as _sigutils
+    from numba.core.ccallback import CFunc as _CFunc
 except ImportError:  # numba is optional: the same functions run uncompiled
     _numba = None
 
@@ -46,6 +68,192 @@ def kernel_cache_dir() -> str | None:
 
 
 _CACHE_DIR = kernel_cache_dir() if _numba is not None else None
+#: the hash of the sources: the stamp of every cache entry
+SOURCES = source_hash(Path(__file__).resolve().parent.parent)
+
+#: the file of a shipped folder that says what it fits and what it holds
+MANIFEST = "manifest.json"
+#: the CPU a shipped folder is compiled for (numba's ``NUMBA_CPU_NAME``)
+PORTABLE_CPU = "generic"
+_SHIPPED: List["_Shipped"] = []
+_NOTES: List[str] = []
+_NOTED: set = set()
+
+
+def _note(message: str) -> None:
+    if message not in _NOTED:
+        _NOTED.add(message)
+        _NOTES.append(message)
+
+
+def kernel_notes() -> List[str]:
+    """Why shipped kernels were not used since the last call (each reason once)."""
+    notes = _NOTES[:]
+    del _NOTES[:]
+    return notes
+
+
+def kernel_target() -> Dict[str, Any]:
+    """What compiled code depends on besides its own function: the sources,
+    the interpreter, numba, llvmlite, NumPy, the target triple and the
+    options that change the generated code.  A shipped folder records it."""
+    import llvmlite
+    import llvmlite.binding as ll
+    import numpy
+
+    return {
+        "format": 1,
+        "sources": SOURCES,
+        "python": f"{sys.implementation.name}-{sys.version_info[0]}.{sys.version_info[1]}"
+                  f"{getattr(sys, 'abiflags', '')}",
+        "numba": _numba.__version__,
+        "llvmlite": llvmlite.__version__,
+        "numpy": numpy.__version__,
+        "triple": ll.get_process_triple(),
+        "cpu": PORTABLE_CPU,
+        "opt": str(_numba.config.OPT),
+        "boundscheck": str(_numba.config.BOUNDSCHECK),
+    }
+
+
+class _Shipped:
+    """A folder of compiled kernels that came with an FMU (read only)."""
+
+    def __init__(self, folder: Path, files: Dict[str, str]) -> None:
+        self.folder = folder
+        self.files = files
+
+    def read(self, name: str) -> Optional[bytes]:
+        """The bytes of ``name`` if the manifest lists it and they hash to
+        what it records; None (and a note) otherwise."""
+        digest = self.files.get(name)
+        if digest is None:
+            return None
+        try:
+            data = (self.folder / name).read_bytes()
+        except OSError as exc:
+            _note(f"shipped kernels: {self.folder / name} is unreadable ({exc}); "
+                  f"compiling it here instead")
+            return None
+        if hashlib.sha256(data).hexdigest() != digest:
+            _note(f"shipped kernels: {self.folder / name} is damaged (its SHA-256 is not "
+                  f"the manifest's); compiling it here instead")
+            return None
+        return data
+
+    def load(self, package: str, base: str, key: Any) -> Any:
+        """numba's saved entry ``key`` of the function whose files are named
+        ``base`` in ``package``, or None."""
+        index = self.read(f"{package}/{base}.nbi")
+        if index is None:
+            return None
+        f = io.BytesIO(index)
+        if pickle.load(f) != _numba.__version__:
+            return None
+        stamp, overloads = pickle.loads(f.read())
+        name = overloads.get(key) if stamp == SOURCES else None
+        data = self.read(f"{package}/{name}") if name is not None else None
+        return pickle.loads(data) if data is not None else None
+
+
+def use_kernels(folder: str | os.PathLike) -> Optional[str]:
+    """Look for compiled kernels in the shipped ``folder`` too (after this
+    machine's cache).  Returns None if it is used, else why not (also
+    noted for :func:`kernel_notes`)."""
+    folder = Path(folder)
+    if not HAVE_NUMBA:
+        return "numba is not in use"
+    why = "AUV_SHIPPED_KERNELS=0 is set" if os.environ.get("AUV_SHIPPED_KERNELS") == "0" \
+        else _refusal(folder)
+    if why is not None:
+        _note(f"shipped kernels in {folder} not used: {why}; the kernels are compiled here")
+        return why
+    files = dict(json.loads((folder / MANIFEST).read_text())["files"])
+    for shipped in _SHIPPED:
+        if shipped.files == files:  # the same kernels again (a host extracts each FMU anew):
+            shipped.folder = folder  # read them from the newest copy
+            return None
+    _SHIPPED.append(_Shipped(folder, files))
+    return None
+
+
+def _refusal(folder: Path) -> Optional[str]:
+    try:
+        manifest = json.loads((folder / MANIFEST).read_text())
+        target, files = manifest["target"], manifest["files"]
+        if not (isinstance(target, dict) and isinstance(files, dict)):
+            raise ValueError("not a manifest")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return f"its {MANIFEST} is unreadable ({type(exc).__name__}: {exc})"
+    here = kernel_target()
+    for key, value in here.items():
+        if target.get(key) != value:
+            return f"built for {key} {target.get(key)!r}, this process needs {value!r}"
+    return None
+
+
+def _portable(magic: tuple) -> tuple:
+    """numba's description of the code generator (triple, CPU, features),
+    for the portable CPU of this triple."""
+    return (magic[0], PORTABLE_CPU, "")
+
+
+if _numba is not None:
+    class _KernelLocator(_caching._CacheLocator):
+        """``<cache>/<package>/``, stamped with :data:`SOURCES`."""
+
+        def __init__(self, py_func: Callable, py_file: str) -> None:
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            self._path = os.path.join(_CACHE_DIR, Path(py_file).parent.name)
+
+        def get_cache_path(self) -> str:
+            return self._path
+
+        def get_source_stamp(self) -> str:
+            return SOURCES
+
+        def get_disambiguator(self) -> str:
+            return str(self._lineno)
+
+        @classmethod
+        def from_function(cls, py_func: Callable, py_file: str) -> Any:
+            if _CACHE_DIR is None:
+                return None
+            self = cls(py_func, py_file)
+            try:
+                self.ensure_cache_path()
+            except OSError:
+                return None
+            return self
+
+    class _KernelCacheImpl(_caching.CompileResultCacheImpl):
+        _locator_classes = [_KernelLocator, *_caching.CompileResultCacheImpl._locator_classes]
+
+    class _KernelCache(_caching.FunctionCache):
+        """numba's cache of one function, then the shipped folders."""
+
+        _impl_class = _KernelCacheImpl
+
+        def load_overload(self, sig: Any, target_context: Any) -> Any:
+            data = super().load_overload(sig, target_context)
+            if data is None and _SHIPPED:
+                data = self._load_shipped(sig, target_context)
+            return data
+
+        def _load_shipped(self, sig: Any, target_context: Any) -> Any:
+            sig_, magic, code = self._index_key(sig, target_context.codegen())
+            key = (sig_, _portable(magic), code)
+            package = Path(self._impl.locator._py_file).parent.name
+            for shipped in _SHIPPED:
+                try:
+                    payload = shipped.load(package, self._impl.filename_base, key)
+                    if payload is not None:
+                        return self._impl.rebuild(target_context, payload)
+                except Exception as exc:  # noqa: BLE001 - never worse than compiling
+                    _note(f"shipped kernels: {self._impl.filename_base} in {shipped.folder} "
+                          f"failed to load ({type(exc).__name__}: {exc}); compiling it here")
+            return None
 
 
 def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
@@ -61,17 +269,13 @@ def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
     def wrap(f: Callable) -> Any:
         if _numba is None:
             return f
-        kw: dict[str, Any] = {"cache": True}
+        kw: dict[str, Any] = {}
         if inline:
             kw["inline"] = "always"
-        # the cache location is fixed when the function is decorated
-        saved = _numba.config.CACHE_DIR
-        if _CACHE_DIR is not None:
-            _numba.config.CACHE_DIR = _CACHE_DIR
-        try:
-            return _numba.njit(**kw)(f)
-        finally:
-            _numba.config.CACHE_DIR = saved
+        dispatcher = _numba.njit(**kw)(f)
+        if HAVE_NUMBA:  # what cache=True does, with the cache above
+            dispatcher._cache = _KernelCache(f)
+        return dispatcher
 
     return wrap(fn) if fn is not None else wrap
 
@@ -88,12 +292,11 @@ def cfunc(signature: Any) -> Callable[[Callable], Any]:
     def wrap(f: Callable) -> Any:
         if not HAVE_NUMBA:
             return None
-        saved = _numba.config.CACHE_DIR
-        if _CACHE_DIR is not None:
-            _numba.config.CACHE_DIR = _CACHE_DIR
-        try:
-            return _numba.cfunc(signature, cache=True)(f)
-        finally:
-            _numba.config.CACHE_DIR = saved
+        # numba.cfunc(signature, cache=True), with the cache above
+        kernel = _CFunc(f, _sigutils.normalize_signature(signature), locals={},
+                        options={})
+        kernel._cache = _KernelCache(f)
+        kernel.compile()
+        return kernel
 
     return wrap

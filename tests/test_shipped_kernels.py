@@ -1,0 +1,197 @@
+"""The kernels an FMU carries (fmus/kernels.py, plant/jit.py): a new host
+with an empty cache loads them instead of compiling; a shipped kernel that
+does not fit or is damaged is compiled instead (with a log line saying why);
+the shipped code gives the numbers of the code compiled here, bit for bit."""
+import io
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from fmus.build import FMUS
+from fmus.coldstart import first_use
+from fmus.kernels import FOLDER
+from plant import jit
+
+pytestmark = pytest.mark.skipif(not jit.HAVE_NUMBA, reason="the kernels are numba's")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: run in a fresh process with fmpy only: each FMU for 60 steps with
+#: changing inputs (and, for the plant, input derivatives), every output
+#: and output derivative read after every step; prints them as hex floats
+DRIVE = r"""
+import json, math, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+out, log = {}, []
+for fmu in sys.argv[1:]:
+    md = read_model_description(fmu)
+    ins = [v for v in md.modelVariables if v.causality == "input"]
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="drive")
+    s.instantiate(loggingOn=True)
+    s.setupExperiment(startTime=0.0)
+    s.enterInitializationMode()
+    s.exitInitializationMode()
+    rows, t, h = [], 0.0, 2e-4
+    derivs = md.coSimulation.maxOutputDerivativeOrder or 0
+    for k in range(60):
+        vals = [math.sin(0.37 * k + i) * (10.0 if "tau" in v.name or "delta" in v.name
+                                          else 0.1) for i, v in enumerate(ins)]
+        for v, name in ((vals, "quat[1]"), (vals, "q_d[1]")):
+            names = [x.name for x in ins]
+            if name in names:
+                v[names.index(name)] += 1.0
+        if ins:
+            s.setReal([v.valueReference for v in ins], vals)
+            if md.coSimulation.canInterpolateInputs:
+                for order in (1, 2, 3):
+                    s.setRealInputDerivatives([v.valueReference for v in ins], [order] * len(ins),
+                                              [math.cos(0.1 * k + order + i)
+                                               for i in range(len(ins))])
+        s.doStep(t, h)
+        t += h
+        row = s.getReal(outs)
+        for order in range(1, derivs + 1):
+            row += s.getRealOutputDerivatives(outs, [order] * len(outs))
+        rows.append([float(x).hex() for x in row])
+    s.terminate()
+    s.freeInstance()
+    out[md.coSimulation.modelIdentifier] = rows
+print(json.dumps(out))
+"""
+
+
+def _env(home: Path, **extra) -> dict:
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "AUV_NUMBA_CACHE", "XDG_CACHE_HOME")
+           and not k.startswith("NUMBA_")}
+    env.update(HOME=str(home), XDG_CACHE_HOME=str(home / "cache"), **extra)
+    return env
+
+
+def _drive(fmus, env, cwd) -> dict:
+    proc = subprocess.run([sys.executable, "-c", DRIVE, *map(str, fmus)], env=env, cwd=cwd,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _files(folder: Path) -> list:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file())
+
+
+def test_every_fmu_ships_kernels_for_the_portable_cpu_only(fmu_dir):
+    """The manifest fits this process and lists every file with its hash;
+    every entry numba saved is for the generic CPU (code for this machine's
+    CPU would not run on another; numba's key names the CPU, and the
+    shipped lookup asks for the generic one only)."""
+    for name in FMUS:
+        with zipfile.ZipFile(fmu_dir / f"{name}.fmu") as z:
+            prefix = f"resources/{FOLDER}/"
+            members = [n for n in z.namelist() if n.startswith(prefix) and not n.endswith("/")]
+            manifest = json.loads(z.read(prefix + jit.MANIFEST))
+            assert manifest["target"] == jit.kernel_target()
+            assert sorted(manifest["files"]) == sorted(
+                n[len(prefix):] for n in members if not n.endswith(jit.MANIFEST))
+            indexes = [n for n in members if n.endswith(".nbi")]
+            assert len(indexes) >= 30  # every compiled function of plant/ and controller/
+            for n in indexes:
+                f = io.BytesIO(z.read(n))
+                assert pickle.load(f) == manifest["target"]["numba"]
+                stamp, overloads = pickle.loads(f.read())
+                assert stamp == jit.SOURCES
+                for sig, magic, code in overloads:
+                    assert magic[1:] == ("generic", ""), (n, magic)
+
+
+@pytest.mark.parametrize("name", list(FMUS))
+def test_a_new_host_loads_the_shipped_kernels_without_compiling(fmu_dir, tmp_path, name):
+    """Fresh HOME, empty caches, fmpy only: instantiate, initialize and a
+    step write nothing to numba's cache (nothing was compiled) and log
+    nothing (no shipped kernel was refused)."""
+    (tmp_path / "cache").mkdir()
+    (tmp_path / "numba").mkdir()
+    r = first_use(fmu_dir / f"{name}.fmu", tmp_path)
+    assert r["compiled"] == 0 and r["log"] == [], r
+    assert _files(tmp_path / "numba") == []
+
+
+def test_a_damaged_shipped_kernel_is_compiled_instead(fmu_dir, tmp_path):
+    """One data file of the shipped kernels altered by a byte: that kernel
+    is compiled here (its two cache files written), one log line names the
+    file, the others still load from the FMU and the FMU steps as usual."""
+    src = fmu_dir / "Disturbance.fmu"
+    bad = tmp_path / "Disturbance.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename.startswith(f"resources/{FOLDER}/plant/ckernels.noop-") \
+                    and item.filename.endswith(".nbc"):
+                data = data[:100] + bytes([data[100] ^ 1]) + data[101:]
+                damaged = item.filename.rsplit("/", 1)[1]
+            zout.writestr(item, data)
+    home = tmp_path / "home"
+    for d in ("cache", "numba"):
+        (home / d).mkdir(parents=True)
+    r = first_use(bad, home)
+    assert r["compiled"] == 2, r
+    assert sorted(p.name for p in (home / "numba").rglob("*") if p.is_file())[0].startswith(
+        "ckernels.noop-")
+    assert len(r["log"]) == 1 and damaged in r["log"][0] and "damaged" in r["log"][0], r["log"]
+
+
+def test_shipped_kernels_that_do_not_fit_are_refused_with_the_reason(fmu_dir, tmp_path):
+    """Another numba, another CPU, another source, an unreadable manifest:
+    use_kernels refuses the folder and says why; the folder as shipped fits."""
+    with zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as z:
+        z.extractall(tmp_path / "x", [n for n in z.namelist() if f"/{FOLDER}/" in n])
+    shipped = tmp_path / "x" / "resources" / FOLDER
+    manifest = json.loads((shipped / jit.MANIFEST).read_text())
+    cases = {"numba": "0.1.0", "cpu": "znver3", "sources": "0" * 16, "python": "cpython-2.7"}
+    for key, value in cases.items():
+        folder = tmp_path / key
+        shutil.copytree(shipped, folder)
+        changed = dict(manifest, target=dict(manifest["target"], **{key: value}))
+        (folder / jit.MANIFEST).write_text(json.dumps(changed))
+        why = jit.use_kernels(folder)
+        assert why is not None and key in why and repr(value) in why, why
+    broken = tmp_path / "broken"
+    shutil.copytree(shipped, broken)
+    (broken / jit.MANIFEST).write_text("{not json")
+    assert "unreadable" in jit.use_kernels(broken)
+    assert jit._refusal(shipped) is None
+    notes = jit.kernel_notes()
+    assert len(notes) == 5 and all("compiled here" in n for n in notes), notes
+    assert all(s.folder != folder for s in jit._SHIPPED for folder in [broken])
+
+
+def test_shipped_kernels_give_the_numbers_of_the_ones_compiled_here(fmu_dir, tmp_path):
+    """Each FMU 60 steps with changing inputs, input and output derivatives:
+    run on the shipped (generic CPU) kernels in a new host, and with
+    AUV_SHIPPED_KERNELS=0 on the kernels this machine compiles for its own
+    CPU (numba's cache of this machine): the same outputs bit for bit."""
+    fmus = [fmu_dir / f"{n}.fmu" for n in FMUS]
+    new = tmp_path / "new"
+    (new / "cache").mkdir(parents=True)
+    (new / "numba").mkdir()
+    shipped = _drive(fmus, _env(new, AUV_NUMBA_CACHE=str(new / "numba")), new)
+    assert _files(new / "numba") == []  # all of it ran on the shipped code
+    here = tmp_path / "here"
+    (here / "cache").mkdir(parents=True)
+    env = _env(here, AUV_SHIPPED_KERNELS="0",
+               AUV_NUMBA_CACHE=str(Path(jit.kernel_cache_dir()).parent))
+    local = _drive(fmus, env, here)
+    assert set(shipped) == set(FMUS)
+    for name in FMUS:
+        assert len(shipped[name]) == 60
+        assert shipped[name] == local[name], name
+    assert len({tuple(r) for r in shipped["AUVPlant"]}) == 60  # the state moved
