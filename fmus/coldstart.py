@@ -91,15 +91,23 @@ def first_use(fmu: Path, home: Path) -> dict[str, Any]:
     return result
 
 
-def measure(fmu: Path) -> dict[str, Any]:
-    """Cold then warm first use of ``fmu`` (fresh temporary HOME)."""
-    with tempfile.TemporaryDirectory(prefix="auv2sm_home_") as tmp:
-        home = Path(tmp)
-        (home / "cache").mkdir()
-        (home / "numba").mkdir()
-        cold = first_use(fmu, home)
-        warm = first_use(fmu, home)
-    return {"size_bytes": fmu.stat().st_size, "cold": cold, "warm": warm}
+def measure(fmu: Path, repeat: int = 1) -> dict[str, Any]:
+    """Cold then warm first use of ``fmu`` (a fresh temporary HOME each
+    time), ``repeat`` times; the run of the median cold time, and the
+    median warm time, with every time in ``cold_s`` and ``warm_s``."""
+    runs = []
+    for _ in range(repeat):
+        with tempfile.TemporaryDirectory(prefix="auv2sm_home_") as tmp:
+            home = Path(tmp)
+            (home / "cache").mkdir()
+            (home / "numba").mkdir()
+            runs.append((first_use(fmu, home), first_use(fmu, home)))
+    colds = sorted(runs, key=lambda r: r[0]["first_use_s"])
+    warms = sorted(runs, key=lambda r: r[1]["first_use_s"])
+    return {"size_bytes": fmu.stat().st_size, "cold": colds[len(runs) // 2][0],
+            "warm": warms[len(runs) // 2][1],
+            "cold_s": [r[0]["first_use_s"] for r in runs],
+            "warm_s": [r[1]["first_use_s"] for r in runs]}
 
 
 def build_parser(prog: str = "python -m fmus.coldstart") -> argparse.ArgumentParser:
@@ -112,12 +120,18 @@ def build_parser(prog: str = "python -m fmus.coldstart") -> argparse.ArgumentPar
                         help="folders with the five FMUs (default: build/fmus)")
     parser.add_argument("--only", nargs="+", choices=list(FMUS), default=list(FMUS),
                         metavar="NAME", help="only these FMUs")
+    parser.add_argument("--repeat", type=int, default=1,
+                        help="measure each FMU this many times and report the median "
+                             "(default 1)")
     parser.add_argument("--json", type=Path, default=None, help="also write the figures here")
     return parser
 
 
 def main(argv: Sequence[str] | None = None, prog: str = "python -m fmus.coldstart") -> int:
-    args = build_parser(prog).parse_args(argv)
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
+    if args.repeat < 1:
+        parser.error(f"--repeat: must be >= 1, got {args.repeat}")
     results: dict[str, Any] = {}
     for folder in args.folders:
         for name in args.only:
@@ -127,13 +141,14 @@ def main(argv: Sequence[str] | None = None, prog: str = "python -m fmus.coldstar
                                  f"--out {folder})")
         results[str(folder)] = {}
         for name in args.only:
-            r = measure(folder / f"{name}.fmu")
+            r = measure(folder / f"{name}.fmu", args.repeat)
             results[str(folder)][name] = r
             c, w = r["cold"], r["warm"]
             print(f"{str(folder):28s} {name:13s} {r['size_bytes'] / 1e6:5.2f} MB  cold "
                   f"{c['first_use_s']:6.2f} s (instantiate {c['instantiate_s']:5.2f}, "
                   f"init {c['initialize_s']:5.2f}, step {c['step_s']:5.2f}; "
-                  f"{c['compiled']} cache files written)  warm {w['first_use_s']:5.2f} s",
+                  f"{c['compiled']} cache files written)  warm {w['first_use_s']:5.2f} s"
+                  + (f"  (median of {args.repeat})" if args.repeat > 1 else ""),
                   flush=True)
             for line in c["log"]:
                 print(f"    log: {line}")

@@ -259,7 +259,8 @@ def bombs(built, tmp_path_factory) -> dict[str, Path]:
             for _ in range(mib):
                 fh.write(bytes(1 << 20))
         out[label] = dst
-    assert out["big"].stat().st_size < 1_000_000
+    # the zeros add a few hundred kB to the FMU
+    assert out["big"].stat().st_size - (built / "AUVPlant.fmu").stat().st_size < 1_000_000
     return out
 
 
