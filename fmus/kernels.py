@@ -124,16 +124,15 @@ def collect(out: Path) -> None:
     (out / jit.MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
 
 
-def _portable_cache() -> Path:
-    """Where this machine keeps the portable compile of the current sources."""
+def _portable_cache() -> Optional[Path]:
+    """Where this machine keeps the portable compile of the current sources
+    (None if numba's cache folder cannot be written)."""
     from plant import jit
 
     here = jit.kernel_cache_dir()
     target = dict(jit.kernel_target(), sources=jit.SOURCES)
     tag = hashlib.sha256(json.dumps(target, sort_keys=True).encode()).hexdigest()[:16]
-    if here is None:
-        return Path(tempfile.mkdtemp(prefix="auv2sm_kernels_"))
-    return Path(here).parent / f"portable-{tag}"
+    return None if here is None else Path(here).parent / f"portable-{tag}"
 
 
 def compile_kernels(out: Path) -> Optional[Path]:
@@ -145,12 +144,14 @@ def compile_kernels(out: Path) -> Optional[Path]:
     if not jit.HAVE_NUMBA:
         return None
     out = Path(out)
-    env = {k: v for k, v in os.environ.items() if k not in _CLEARED}
-    env.update(NUMBA_CPU_NAME=jit.PORTABLE_CPU, AUV_NUMBA_CACHE=str(_portable_cache()),
-               AUV_FMU_FAST="1", PYTHONPATH=os.pathsep.join(
-                   [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-    cmd = [sys.executable, "-m", "fmus.kernels", str(out)]
-    proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    with tempfile.TemporaryDirectory(prefix="auv2sm_kernels_") as tmp:
+        cache = _portable_cache() or Path(tmp)
+        env = {k: v for k, v in os.environ.items() if k not in _CLEARED}
+        env.update(NUMBA_CPU_NAME=jit.PORTABLE_CPU, AUV_NUMBA_CACHE=str(cache),
+                   AUV_FMU_FAST="1", PYTHONPATH=os.pathsep.join(
+                       [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+        cmd = [sys.executable, "-m", "fmus.kernels", str(out)]
+        proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"fmus.kernels: compiling the FMUs' kernels failed:\n"
                          f"{proc.stdout}{proc.stderr}")
