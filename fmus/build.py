@@ -24,7 +24,6 @@ from __future__ import annotations
 import argparse
 import fcntl
 import hashlib
-import importlib
 import os
 import secrets
 import shutil
@@ -45,7 +44,7 @@ import pythonfmu
 from pythonfmu import FmuBuilder
 
 from fmus.kernels import FOLDER as KERNELS
-from fmus.kernels import compile_kernels, toolchain
+from fmus.kernels import compile_kernels, slave_instance, toolchain
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -95,14 +94,6 @@ SOURCES_MEMBER = "resources/auv2sm-sources.sha256"
 LOCK_NAME = ".build.lock"
 #: an FMU being written is ``<out>/.building-<name>-<pid>-<random>.fmu``
 PART_PREFIX = ".building-"
-
-
-def slave_instance(module: str):
-    """An instance of the slave class of ``fmus.<module>`` (for its metadata)."""
-    mod = importlib.import_module(f"fmus.{module}")
-    cls = next(c for c in vars(mod).values()
-               if isinstance(c, type) and c.__module__ == mod.__name__)
-    return cls(instance_name="build")
 
 
 def complete_model_description(xml: bytes, slave) -> bytes:
@@ -361,7 +352,8 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str]) -> Non
     with tempfile.TemporaryDirectory(prefix="auv2sm_build_") as tmpdir:
         tmp = Path(tmpdir)
         project = stage_support(tmp)
-        kernels = compile_kernels(tmp / KERNELS)  # resources/auv2sm-kernels (fmus/kernels.py)
+        # resources/auv2sm-kernels (fmus/kernels.py): of every FMU, whichever are built
+        kernels = compile_kernels(tmp / KERNELS, list(FMUS.values()))
         if kernels is not None:
             project.append(kernels)
         shim = None

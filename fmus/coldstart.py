@@ -71,14 +71,20 @@ def _files(folder: Path) -> int:
     return sum(len(files) for _, _, files in os.walk(folder))
 
 
-def first_use(fmu: Path, home: Path) -> dict[str, Any]:
-    """One fresh process using ``fmu`` with ``home`` as its HOME and caches."""
+def fresh_env(home: Path, **extra: str) -> dict[str, str]:
+    """This process's environment for a new host at ``home``: ``HOME`` and
+    ``XDG_CACHE_HOME`` there, no ``PYTHONPATH``, no numba settings, then ``extra``."""
     env = {k: v for k, v in os.environ.items()
            if k not in ("PYTHONPATH", "AUV_NUMBA_CACHE", "XDG_CACHE_HOME")
            and not k.startswith("NUMBA_")}
-    env.update(HOME=str(home), XDG_CACHE_HOME=str(home / "cache"),
-               AUV_NUMBA_CACHE=str(home / "numba"))
+    env.update(HOME=str(home), XDG_CACHE_HOME=str(home / "cache"), **extra)
+    return env
+
+
+def first_use(fmu: Path, home: Path) -> dict[str, Any]:
+    """One fresh process using ``fmu`` with ``home`` as its HOME and caches."""
     numba_cache = home / "numba"
+    env = fresh_env(home, AUV_NUMBA_CACHE=str(numba_cache))
     before = _files(numba_cache) if numba_cache.exists() else 0
     with tempfile.TemporaryDirectory(prefix="auv2sm_unzip_") as unzip:
         proc = subprocess.run([sys.executable, "-c", CHILD, str(fmu), unzip], env=env,

@@ -1,4 +1,4 @@
-"""The compiled kernels an FMU carries: ``python -m fmus.kernels OUT``.
+"""The compiled kernels an FMU carries: ``python -m fmus.kernels OUT MODULES``.
 
 Without them the first instantiate of an FMU in a new host (an empty numba
 cache) compiles every kernel: 11-19 s per FMU.  So the build compiles them
@@ -26,10 +26,9 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import io
+import importlib
 import json
 import os
-import pickle
 import shutil
 import subprocess
 import sys
@@ -63,13 +62,22 @@ def toolchain() -> str:
             f"llvmlite {llvmlite.__version__} numpy {numpy.__version__}")
 
 
-def exercise() -> None:
-    """Run every slave through a first use's calls, on the Python path."""
-    from fmus.build import FMUS, slave_instance
+def slave_instance(module: str):
+    """An instance of the slave class of ``fmus.<module>`` (the build reads
+    its metadata; :func:`exercise` runs it)."""
+    mod = importlib.import_module(f"fmus.{module}")
+    cls = next(c for c in vars(mod).values()
+               if isinstance(c, type) and c.__module__ == mod.__name__)
+    return cls(instance_name="build")
+
+
+def exercise(modules: Sequence[str]) -> None:
+    """Run the slave of each of ``modules`` through a first use's calls, on
+    the Python path."""
     from fmus.fastpath import DSTALE, ORDER
     from fmus.slave import MAX_ORDER
 
-    for module in FMUS.values():
+    for module in modules:
         s = slave_instance(module)
         reals = sorted(s._reals)
         s.setup_experiment(0.0)
@@ -107,12 +115,8 @@ def collect(out: Path) -> None:
     cache = Path(jit._CACHE_DIR)
     files: dict[str, str] = {}
     for index in sorted(cache.glob("*/*.nbi")):
-        raw = index.read_bytes()
-        f = io.BytesIO(raw)
-        if pickle.load(f) != jit._numba.__version__:
-            continue
-        stamp, overloads = pickle.loads(f.read())
-        if stamp != jit.SOURCES:
+        overloads = jit.index_entries(index.read_bytes())
+        if not overloads:
             continue
         package = index.parent.name
         for name in [index.name, *sorted(set(overloads.values()))]:
@@ -135,10 +139,11 @@ def _portable_cache() -> Optional[Path]:
     return None if here is None else Path(here).parent / f"portable-{tag}"
 
 
-def compile_kernels(out: Path) -> Optional[Path]:
-    """Compile the kernels for the portable CPU into ``out`` (made; must not
-    exist) and return it; None if numba is not in use here (the FMUs then
-    ship none and compile on first use where numba is installed)."""
+def compile_kernels(out: Path, modules: Sequence[str]) -> Optional[Path]:
+    """Compile the kernels of the slave ``modules`` for the portable CPU
+    into ``out`` (made; must not exist) and return it; None if numba is not
+    in use here (the FMUs then ship none and compile on first use where
+    numba is installed)."""
     from plant import jit
 
     if not jit.HAVE_NUMBA:
@@ -150,7 +155,7 @@ def compile_kernels(out: Path) -> Optional[Path]:
         env.update(NUMBA_CPU_NAME=jit.PORTABLE_CPU, AUV_NUMBA_CACHE=str(cache),
                    AUV_FMU_FAST="1", PYTHONPATH=os.pathsep.join(
                        [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-        cmd = [sys.executable, "-m", "fmus.kernels", str(out)]
+        cmd = [sys.executable, "-m", "fmus.kernels", str(out), *modules]
         proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"fmus.kernels: compiling the FMUs' kernels failed:\n"
@@ -161,13 +166,15 @@ def compile_kernels(out: Path) -> Optional[Path]:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m fmus.kernels",
-        description="Compile the FMUs' kernels (run it with NUMBA_CPU_NAME=generic; "
-                    "fmus.build does) and copy them with their manifest to OUT.")
+        description="Compile the kernels of the slave MODULES (run it with "
+                    "NUMBA_CPU_NAME=generic; fmus.build does) and copy them with their "
+                    "manifest to OUT.")
     parser.add_argument("out", type=Path, help="folder to write (must not exist)")
+    parser.add_argument("modules", nargs="+", help="slave modules of fmus/ (auv2sm_plant ...)")
     args = parser.parse_args(argv)
     if args.out.exists():
         parser.error(f"{args.out} exists; name a new folder")
-    exercise()
+    exercise(args.modules)
     staging = args.out.with_name(args.out.name + ".part")
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)

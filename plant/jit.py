@@ -145,15 +145,19 @@ class _Shipped:
         """numba's saved entry ``key`` of the function whose files are named
         ``base`` in ``package``, or None."""
         index = self.read(f"{package}/{base}.nbi")
-        if index is None:
-            return None
-        f = io.BytesIO(index)
-        if pickle.load(f) != _numba.__version__:
-            return None
-        stamp, overloads = pickle.loads(f.read())
-        name = overloads.get(key) if stamp == SOURCES else None
+        name = index_entries(index).get(key) if index is not None else None
         data = self.read(f"{package}/{name}") if name is not None else None
         return pickle.loads(data) if data is not None else None
+
+
+def index_entries(index: bytes) -> Dict[Any, str]:
+    """The entries (key -> data file name) of numba's index file ``index``
+    if it was written by this numba for these sources, else none."""
+    f = io.BytesIO(index)
+    if pickle.load(f) != _numba.__version__:
+        return {}
+    stamp, overloads = pickle.loads(f.read())
+    return overloads if stamp == SOURCES else {}
 
 
 def use_kernels(folder: str | os.PathLike) -> Optional[str]:

@@ -2,10 +2,7 @@
 with an empty cache loads them instead of compiling; a shipped kernel that
 does not fit or is damaged is compiled instead (with a log line saying why);
 the shipped code gives the numbers of the code compiled here, bit for bit."""
-import io
 import json
-import os
-import pickle
 import shutil
 import subprocess
 import sys
@@ -15,13 +12,12 @@ from pathlib import Path
 import pytest
 
 from fmus.build import FMUS
-from fmus.coldstart import first_use
+from fmus.coldstart import first_use, fresh_env
 from fmus.kernels import FOLDER
 from plant import jit
 
 pytestmark = pytest.mark.skipif(not jit.HAVE_NUMBA, reason="the kernels are numba's")
 
-ROOT = Path(__file__).resolve().parents[1]
 
 #: run in a fresh process with fmpy only: each FMU for 60 steps with
 #: changing inputs (and, for the plant, input derivatives), every output
@@ -70,14 +66,6 @@ print(json.dumps(out))
 """
 
 
-def _env(home: Path, **extra) -> dict:
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "AUV_NUMBA_CACHE", "XDG_CACHE_HOME")
-           and not k.startswith("NUMBA_")}
-    env.update(HOME=str(home), XDG_CACHE_HOME=str(home / "cache"), **extra)
-    return env
-
-
 def _drive(fmus, env, cwd) -> dict:
     proc = subprocess.run([sys.executable, "-c", DRIVE, *map(str, fmus)], env=env, cwd=cwd,
                           capture_output=True, text=True, timeout=900)
@@ -105,10 +93,8 @@ def test_every_fmu_ships_kernels_for_the_portable_cpu_only(fmu_dir):
             indexes = [n for n in members if n.endswith(".nbi")]
             assert len(indexes) >= 30  # every compiled function of plant/ and controller/
             for n in indexes:
-                f = io.BytesIO(z.read(n))
-                assert pickle.load(f) == manifest["target"]["numba"]
-                stamp, overloads = pickle.loads(f.read())
-                assert stamp == jit.SOURCES
+                overloads = jit.index_entries(z.read(n))
+                assert overloads, n  # written by this numba for these sources
                 for sig, magic, code in overloads:
                     assert magic[1:] == ("generic", ""), (n, magic)
 
@@ -183,11 +169,11 @@ def test_shipped_kernels_give_the_numbers_of_the_ones_compiled_here(fmu_dir, tmp
     new = tmp_path / "new"
     (new / "cache").mkdir(parents=True)
     (new / "numba").mkdir()
-    shipped = _drive(fmus, _env(new, AUV_NUMBA_CACHE=str(new / "numba")), new)
+    shipped = _drive(fmus, fresh_env(new, AUV_NUMBA_CACHE=str(new / "numba")), new)
     assert _files(new / "numba") == []  # all of it ran on the shipped code
     here = tmp_path / "here"
     (here / "cache").mkdir(parents=True)
-    env = _env(here, AUV_SHIPPED_KERNELS="0",
+    env = fresh_env(here, AUV_SHIPPED_KERNELS="0",
                AUV_NUMBA_CACHE=str(Path(jit.kernel_cache_dir()).parent))
     local = _drive(fmus, env, here)
     assert set(shipped) == set(FMUS)
