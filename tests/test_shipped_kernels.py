@@ -181,3 +181,15 @@ def test_shipped_kernels_give_the_numbers_of_the_ones_compiled_here(fmu_dir, tmp
         assert len(shipped[name]) == 60
         assert shipped[name] == local[name], name
     assert len({tuple(r) for r in shipped["AUVPlant"]}) == 60  # the state moved
+
+
+def test_the_sources_digest_covers_what_the_shipped_kernels_are_compiled_with(monkeypatch):
+    """Another numba (llvmlite, NumPy, Python) compiles other code: the FMUs
+    built before are out of date, as after an edit of the sources."""
+    from fmus import build
+
+    before = build.sources_digests(["AUVPlant"])
+    here = build.toolchain()
+    assert here.startswith(f"{sys.implementation.name} ") and f"numba {jit._numba.__version__}" in here
+    monkeypatch.setattr(build, "toolchain", lambda: here.replace("numba ", "numba 0."))
+    assert build.sources_digests(["AUVPlant"]) != before
