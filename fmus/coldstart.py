@@ -99,8 +99,9 @@ def first_use(fmu: Path, home: Path) -> dict[str, Any]:
 
 def measure(fmu: Path, repeat: int = 1) -> dict[str, Any]:
     """Cold then warm first use of ``fmu`` (a fresh temporary HOME each
-    time), ``repeat`` times; the run of the median cold time, and the
-    median warm time, with every time in ``cold_s`` and ``warm_s``."""
+    time), ``repeat`` times; the run of the median cold time and that of
+    the median warm time (the slower middle one for an even ``repeat``),
+    with every time in ``cold_s`` and ``warm_s``."""
     runs = []
     for _ in range(repeat):
         with tempfile.TemporaryDirectory(prefix="auv2sm_home_") as tmp:
