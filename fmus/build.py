@@ -13,6 +13,9 @@ header :func:`fmus.fastpath.c_header` writes) is put in front of
 pythonfmu's binary: refused calls return ``fmi2Error``, and a host without
 Python gets one loaded (``fmus/shim/runtime.c``; the interpreter of this
 build is recorded in ``resources/auv2sm-python.txt`` as one it may use).
+Each FMU carries its kernels compiled for the portable CPU target
+(``resources/auv2sm-kernels/``, ``fmus/kernels.py``): a new host loads them
+instead of compiling on first use.
 
 Builders into one folder take turns on a lock there; each FMU is written to
 a file of its own, checked (:func:`fmu_problems`: the zip, unique members,
@@ -24,7 +27,6 @@ from __future__ import annotations
 import argparse
 import fcntl
 import hashlib
-import importlib
 import os
 import secrets
 import shutil
@@ -43,6 +45,9 @@ from xml.etree import ElementTree as ET
 import fmpy
 import pythonfmu
 from pythonfmu import FmuBuilder
+
+from fmus.kernels import FOLDER as KERNELS
+from fmus.kernels import compile_kernels, slave_instance, toolchain
 
 from .location import default_fmu_dir
 
@@ -92,14 +97,6 @@ SOURCES_MEMBER = "resources/auv2sm-sources.sha256"
 LOCK_NAME = ".build.lock"
 #: an FMU being written is ``<out>/.building-<name>-<pid>-<random>.fmu``
 PART_PREFIX = ".building-"
-
-
-def slave_instance(module: str):
-    """An instance of the slave class of ``fmus.<module>`` (for its metadata)."""
-    mod = importlib.import_module(f"fmus.{module}")
-    cls = next(c for c in vars(mod).values()
-               if isinstance(c, type) and c.__module__ == mod.__name__)
-    return cls(instance_name="build")
 
 
 def complete_model_description(xml: bytes, slave) -> bytes:
@@ -272,17 +269,20 @@ def sources_digests(names: Sequence[str] = tuple(FMUS),
                     standalone: bool = False) -> dict[str, str]:
     """SHA-256 of what each FMU of ``names`` is made of: the files it bundles
     (``plant/``, ``controller/``, the slave support, its slave module), this
-    build script and the shim's sources, pythonfmu's version and the
-    requirements, and (``standalone``) the runtime it carries, by the
-    interpreter's path and version; an FMU recording another digest is out
-    of date."""
+    build script and the shim's sources, pythonfmu's version, the
+    requirements, what the shipped kernels are compiled with
+    (:func:`fmus.kernels.toolchain`) and (``standalone``) the runtime it
+    carries, by the interpreter's path and version; an FMU recording another
+    digest is out of date."""
     common = sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).rglob("*")
                     if f.is_file() and "__pycache__" not in f.parts)
-    common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py")]
+    common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py",
+                                  "kernels.py")]
     common += [HERE / n for n in ("documentation.py", "standalone.py")]
     common += shim_sources()
     h = hashlib.sha256(
-        f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}".encode())
+        f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}\n"
+        f"{toolchain()}".encode())
     if standalone:
         h.update(f"standalone {sys.executable} {sys.version}\n".encode())
     _hash_files(h, common)
@@ -395,6 +395,10 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str],
     with tempfile.TemporaryDirectory(prefix="auv2sm_build_") as tmpdir:
         tmp = Path(tmpdir)
         project = stage_support(tmp)
+        # resources/auv2sm-kernels (fmus/kernels.py): of every FMU, whichever are built
+        kernels = compile_kernels(tmp / KERNELS, list(FMUS.values()))
+        if kernels is not None:
+            project.append(kernels)
         shim = None
         if sys.platform.startswith("linux"):
             shim = tmp / "shim.so"
