@@ -264,14 +264,15 @@ def test_a_step_event_takes_the_height_at_the_first_step_past_the_apex(balls, st
     assert res["ball.apex"][i] < exact.state(t_apex)[0]  # not the top itself
 
 
-def test_the_fmus_request_to_terminate_stops_the_run_at_the_ceiling(balls):
+def test_the_fmus_request_to_terminate_ends_the_run_at_the_ceiling(balls):
     """Kicked up at 12 m/s under a ceiling at 5 m, the ball reaches it at
     the instant fmusim gives (and the exact one), the FMU asks to terminate:
-    the run stops with the component, the instant and the FMU's own
-    explanation, and keeps the steps before."""
-    with pytest.raises(SimulationError) as caught:
-        simulate(balls["CBouncingBall"], t_kick=1.2345, v_kick=12.0, h_max=5.0)
-    message = str(caught.value)
+    the run ends there, normally (no error: the model said it is done), with
+    the steps before, the component, the instant and the FMU's own
+    explanation in the result."""
+    res = simulate(balls["CBouncingBall"], t_kick=1.2345, v_kick=12.0, h_max=5.0)
+    message = res.stats["terminated"]
+    assert res.failure is None
     assert "component ball: the FMU requested termination at t = " in message
     assert "the ball reached the ceiling h_max = 5 m" in message
     t_stop = float(re.search(r"termination at t = (\S+) s", message).group(1))
@@ -279,8 +280,31 @@ def test_the_fmus_request_to_terminate_stops_the_run_at_the_ceiling(balls):
     tau = (12.0 - math.sqrt(144.0 - 2.0 * G * (5.0 - h_kick))) / G
     assert t_stop == pytest.approx(FMUSIM_CEILING, abs=FMUSIM_TOL)
     assert t_stop == pytest.approx(1.2345 + tau, abs=1e-8)  # the message's 9 digits
-    res = caught.value.result
     assert res.t[-1] == pytest.approx(1.73) and np.all(res["ball.h"] < 5.0)
+
+
+def test_a_run_ended_by_its_fmu_exits_0_with_the_reason_and_its_results(balls, tmp_path,
+                                                                        capsys):
+    """``auv-cosim run``: exit 0, the results written, the reason printed."""
+    from cosim.cli import main
+
+    text = f"""[experiment]
+stop = 3.0
+step = 0.01
+output_interval = 0.01
+record = ["ball.h"]
+[components.ball]
+fmu = "{balls['CBouncingBall']}"
+interface = "model-exchange"
+parameters = {{ t_kick = 1.2345, v_kick = 12.0, h_max = 5.0 }}
+"""
+    (tmp_path / "ball.toml").write_text(text)
+    assert main(["run", str(tmp_path / "ball.toml"), "--no-plots", "--out",
+                 str(tmp_path / "out")]) == 0
+    out = capsys.readouterr().out
+    assert "ended before stop = 3 s: component ball: the FMU requested termination at t = " in out
+    with np.load(tmp_path / "out" / "result.npz") as z:
+        assert z["data"][-1, 0] == pytest.approx(1.73)
 
 
 def test_a_model_that_chatters_is_stopped_with_a_message(balls):

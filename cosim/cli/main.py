@@ -114,6 +114,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"{res.wall_time:.2f} s with loading and initialization")
     if res.paths:
         print(f"  results: {', '.join(str(p) for p in res.paths.values())}")
+    if res.stats.get("terminated"):
+        print(f"  ended before stop = {st.stop:g} s: {res.stats['terminated']}")
     steady = res.t >= st.start + 10.0 - 1e-9  # the TESTs settle within 10 s of the start
     if steady.any() and {"controller.e_r[1]", "controller.eta_tilde"} <= set(res.names):
         import numpy as np

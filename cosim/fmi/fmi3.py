@@ -19,6 +19,7 @@ from .component import (
     EXACT_IN_FLOAT64, EXCHANGE_TYPES, Component, ComponentError, DerivativeBuffer, RealBuffer, ValueType, Variable,
     value_type,
 )
+from .events import TerminationRequested
 from .fmi2 import FMI2ModelExchange
 from .status import ERROR, OK, WARNING
 
@@ -308,8 +309,8 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
         if st > WARNING:
             raise self.fail("fmi3DoStep", st, t)
         if self._term.value:
-            raise ComponentError(f"component {self.name}: the FMU requested termination at "
-                                 f"t = {t + h:.9g} s")
+            raise TerminationRequested(f"component {self.name}: the FMU requested termination "
+                                       f"at t = {t + h:.9g} s")
         self.time = t + h
 
 

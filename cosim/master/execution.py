@@ -27,6 +27,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..fmi import Component, ComponentError, load_component
+from ..fmi.events import TerminationRequested
 from ..system.graph import evaluation_order
 from ..system.settings import Event, Settings
 from ..system.structure import (
@@ -281,6 +282,7 @@ class Execution:
         if st.progress and not any(isinstance(ob, Progress) for ob in observers):
             observers.append(Progress())
         failure: str | None = None
+        terminated: str | None = None  # why an FMU ended the run before stop
         stopped_by: int | None = None
         loop_kind: str | None = None  # "native" or "python" once the steps start
         python_reason: str | None = None
@@ -323,6 +325,8 @@ class Execution:
                 self._loop(algorithm, events, observers, wrap, t0, h, n)
             if self.interrupted:  # arrived during the last step
                 raise KeyboardInterrupt
+        except TerminationRequested as exc:  # an FMU ended the run: a normal end
+            terminated = str(exc)
         except (ComponentError, RecordingError) as exc:
             failure = str(exc)
         except KeyboardInterrupt:
@@ -342,6 +346,7 @@ class Execution:
                 for ob in started[1:]:
                     ob.ended(self, k, failure)
                 data = self.recording.close({**self.metadata, "failure": failure,
+                                             "terminated": terminated,
                                              "steps_completed": k})
             finally:
                 for sig, handler in saved_handlers.items():
@@ -356,6 +361,7 @@ class Execution:
                    "loop": loop_kind,
                    "python_loop_reason": python_reason,
                    "initialization_s": wall - loop,
+                   "terminated": terminated,
                    "feedthrough_order": [s.name for s in self.ft_order]},
             failure=failure, metadata=self.metadata,
             paths=rec.paths,

@@ -28,6 +28,7 @@ import numpy as np
 from plant.env import flag
 
 from ...fmi import Component, ComponentError
+from ...fmi.events import TerminationRequested
 from ...fmi.fmi2 import FMI2CoSimulation
 from ...fmi.fmi3 import FMI3CoSimulation
 from ...system.settings import Settings
@@ -357,8 +358,8 @@ class NativeLoop:
         if isinstance(op, _LinkCall):
             raise op.link.failure(op.call, int(L.status), t, op.delta)
         if end == TERMINATE:
-            raise ComponentError(f"component {op.slot.name}: the FMU requested termination at "
-                                 f"t = {t + op.h:.9g} s")
+            raise TerminationRequested(f"component {op.slot.name}: the FMU requested "
+                                       f"termination at t = {t + op.h:.9g} s")
         op.slot.check(int(L.status), CALLED[op.kind], L.t0 + (k + 1) * L.h if op.at_end else t)
 
 
