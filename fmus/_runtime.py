@@ -44,11 +44,27 @@ def cache_root() -> Path:
 
 
 def _stable_copy(resources: Path) -> Path:
-    """The content-addressed copy of the bundled packages (made if missing);
-    ``resources`` itself if the cache folder cannot be written."""
-    target = cache_root() / source_hash(resources)
+    """The content-addressed copy of the bundled packages (made if missing,
+    made again if its sources no longer hash to its name: an edited or
+    damaged copy is never imported); ``resources`` itself if the cache
+    folder cannot be written."""
+    digest = source_hash(resources)
+    target = cache_root() / digest
     if all((target / pkg / "__init__.py").is_file() for pkg in PACKAGES):
-        return target
+        try:
+            intact = source_hash(target) == digest
+        except OSError:
+            intact = False
+        if intact:
+            return target
+        print(f"auv2sm FMU: the unpacked sources in {target} do not match their digest "
+              f"(edited or damaged); unpacking them again", file=sys.stderr)
+        trash = target.with_name(f"{target.name}.damaged{os.getpid()}")
+        try:
+            target.rename(trash)
+            shutil.rmtree(trash, ignore_errors=True)
+        except OSError:  # another process replaced it first, or it cannot be moved
+            return resources
     try:
         staging = target.with_name(f"{target.name}.tmp{os.getpid()}")
         for pkg in PACKAGES:

@@ -27,7 +27,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Sequence
 
-from .build import DEFAULT_OUT, FMUS
+from .build import FMUS
+from .location import default_fmu_dir
 
 #: run in the fresh process: fmpy only (nothing of this project is imported
 #: before the FMU imports it); prints one JSON line
@@ -123,8 +124,10 @@ def build_parser(prog: str = "python -m fmus.coldstart") -> argparse.ArgumentPar
         description="First instantiate + initialize + one step of each FMU in a fresh "
                     "process with an empty cache and a fresh HOME (cold), then again with "
                     "the caches the first made (warm).")
-    parser.add_argument("folders", type=Path, nargs="*", default=[DEFAULT_OUT],
-                        help="folders with the five FMUs (default: build/fmus)")
+    parser.add_argument("folders", type=Path, nargs="*", default=None,
+                        help="folders with the five FMUs (default: where build-fmus writes "
+                        "them: $AUV_FMU_DIR, build/fmus of the checkout, else "
+                        "~/.cache/auv2sm/fmus)")
     parser.add_argument("--only", nargs="+", choices=list(FMUS), default=list(FMUS),
                         metavar="NAME", help="only these FMUs")
     parser.add_argument("--repeat", type=int, default=1,
@@ -137,6 +140,7 @@ def build_parser(prog: str = "python -m fmus.coldstart") -> argparse.ArgumentPar
 def main(argv: Sequence[str] | None = None, prog: str = "python -m fmus.coldstart") -> int:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
+    args.folders = args.folders or [default_fmu_dir()]
     if args.repeat < 1:
         parser.error(f"--repeat: must be >= 1, got {args.repeat}")
     results: dict[str, Any] = {}

@@ -430,3 +430,31 @@ def test_compare_laws_refuses_a_run_too_short_for_its_windows(capsys):
     assert main(["compare-laws", "--t-end", "5"]) == 2
     assert "error: --t-end 5: the comparison takes its steady figures from 10 s on; give --t-end 10.05" in \
         capsys.readouterr().err
+
+
+def test_an_edited_unpacked_copy_of_the_fmu_sources_is_unpacked_again(tmp_path, monkeypatch,
+                                                                      capsys):
+    """The folder an FMU imports its physics from was used unchecked: an
+    edit there changed the results.  Now its sources are hashed against its
+    name; an edited copy is replaced, with one line."""
+    import importlib.util
+    import shutil
+
+    from fmus import _runtime
+
+    root = Path(__file__).resolve().parents[1]
+    resources = tmp_path / "resources"
+    for pkg in ("plant", "controller"):
+        shutil.copytree(root / pkg, resources / pkg,
+                        ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))
+    first = _runtime._stable_copy(resources)
+    assert first.parent == tmp_path / "cache" / "auv2sm-fmus"
+    assert _runtime._stable_copy(resources) == first and capsys.readouterr().err == ""
+    dyn = first / "plant" / "dynamics.py"
+    dyn.write_text(dyn.read_text().replace("def ", "def _edited_", 1))
+    again = _runtime._stable_copy(resources)
+    assert again == first and "do not match their digest (edited or damaged)" in \
+        capsys.readouterr().err
+    assert dyn.read_bytes() == (resources / "plant" / "dynamics.py").read_bytes()
+    assert _runtime.source_hash(again) == again.name
