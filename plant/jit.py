@@ -52,8 +52,11 @@ def kernel_cache_dir() -> str | None:
     numba checks only the file of the function it loads: a kernel inlining
     ``plant.dynamics`` would load stale machine code after that file changed.
     Keying the whole cache on the sources rules that out.  ``$AUV_NUMBA_CACHE``
-    (else ``$XDG_CACHE_HOME`` or ``~/.cache``) holds the folders; None (numba's
-    own default, beside the sources) if none can be written.
+    (else ``$XDG_CACHE_HOME`` or ``~/.cache``) holds the folders.  Where none
+    can be written (a read-only or missing HOME), a private temporary folder,
+    removed at exit, with one line on standard error: the kernels then load
+    from the FMU's shipped ones or compile for this process only, and an
+    installation that cannot be written to still runs.
     """
     digest = source_hash(Path(__file__).resolve().parent.parent)
     base = os.environ.get("AUV_NUMBA_CACHE") or os.path.join(
@@ -62,9 +65,22 @@ def kernel_cache_dir() -> str | None:
     path = os.path.join(base, digest)
     try:
         os.makedirs(path, exist_ok=True)
-    except OSError:
-        return None
-    return path if os.access(path, os.W_OK) else None
+        if os.access(path, os.W_OK):
+            return path
+        why = "not writable"
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+    import atexit
+    import shutil
+    import sys
+    import tempfile
+
+    private = tempfile.mkdtemp(prefix="auv2sm-numba-")
+    atexit.register(shutil.rmtree, private, ignore_errors=True)
+    print(f"warning: the compiled kernels cannot be cached in {path} ({why}); they are kept "
+          f"in a temporary folder for this process (set AUV_NUMBA_CACHE to a writable "
+          f"folder to keep them)", file=sys.stderr)
+    return private
 
 
 _CACHE_DIR = kernel_cache_dir() if _numba is not None else None

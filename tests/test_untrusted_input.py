@@ -458,3 +458,27 @@ def test_an_edited_unpacked_copy_of_the_fmu_sources_is_unpacked_again(tmp_path, 
         capsys.readouterr().err
     assert dyn.read_bytes() == (resources / "plant" / "dynamics.py").read_bytes()
     assert _runtime.source_hash(again) == again.name
+
+
+def test_a_home_that_cannot_be_written_still_compiles_and_caches_for_the_process(tmp_path):
+    """HOME a file (read-only, missing: the same to the caches): numba could
+    not cache and the command could not start ("no locator available").
+    Now the kernels' cache goes to a temporary folder, removed at exit, with
+    one line saying so."""
+    import subprocess
+    import sys
+
+    home = tmp_path / "home"
+    home.write_text("not a folder")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("XDG_CACHE_HOME", "AUV_NUMBA_CACHE", "AUV_NATIVE_CACHE")}
+    env.update(HOME=str(home))
+    code = ("from plant.jit import njit, _CACHE_DIR\n"
+            "def f(x):\n    return 2 * x + 1\n"
+            "print(njit(f)(20), _CACHE_DIR)\n")
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=300, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    value, folder = proc.stdout.split()
+    assert value == "41" and "auv2sm-numba-" in folder and not Path(folder).exists()
+    assert proc.stderr.count("the compiled kernels cannot be cached in") == 1
