@@ -6,6 +6,7 @@ never into site-packages."""
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -40,8 +41,13 @@ def wheel_env(tmp_path_factory):
     an empty folder, a fresh HOME and cache."""
     tmp = tmp_path_factory.mktemp("wheel")
     dist = tmp / "dist"
+    # the tree as it is, without what builds leave in it (setuptools' build/lib
+    # would bring files since removed from the tree into the wheel)
+    src = tmp / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        ".git", "build", "results", "__pycache__", "*.egg-info", ".pytest_cache"))
     subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                    "-q", "-w", str(dist), str(ROOT)], check=True, capture_output=True)
+                    "-q", "-w", str(dist), str(src)], check=True, capture_output=True)
     (whl,) = dist.glob("*.whl")
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)],
