@@ -14,11 +14,10 @@
  */
 #include "shim.h"  /* first: it defines _GNU_SOURCE */
 
-#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 
-static pthread_mutex_t registry = PTHREAD_MUTEX_INITIALIZER;
+static plat_mutex registry = PLAT_MUTEX_INIT;
 static Shim *live = NULL;
 static Shim *kept = NULL;  /* freed instances, reset, for reuse */
 static int n_kept = 0;
@@ -26,16 +25,16 @@ static int n_kept = 0;
 
 Shim *find(fmi2Component c) {
     Shim *s;
-    pthread_mutex_lock(&registry);
+    plat_lock(&registry);
     for (s = live; s && s != (Shim *)c; s = s->next) {}
-    pthread_mutex_unlock(&registry);
+    plat_unlock(&registry);
     return s;
 }
 
 /* A kept instance for these arguments, taken from the kept ones; NULL if none. */
 static Shim *take_kept(fmi2String name, fmi2String resources, fmi2Boolean visible) {
     Shim **p, *s;
-    pthread_mutex_lock(&registry);
+    plat_lock(&registry);
     for (p = &kept; *p; p = &(*p)->next) {
         Shim *k = *p;
         if (strcmp(k->name, name) == 0 && k->visible == visible &&
@@ -46,7 +45,7 @@ static Shim *take_kept(fmi2String name, fmi2String resources, fmi2Boolean visibl
         *p = s->next;
         n_kept--;
     }
-    pthread_mutex_unlock(&registry);
+    plat_unlock(&registry);
     return s;
 }
 
@@ -125,10 +124,10 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     s->logging = loggingOn;
     s->state = INSTANTIATED;
     s->time = 0.0;
-    pthread_mutex_lock(&registry);
+    plat_lock(&registry);
     s->next = live;
     live = s;
-    pthread_mutex_unlock(&registry);
+    plat_unlock(&registry);
     if (loggingOn && runtime_chosen()[0]) shim_log(s, fmi2OK, "fmi2Instantiate: %s", runtime_chosen());
     return s;
 }
@@ -148,7 +147,7 @@ static void destroy(Shim *s) {
 void fmi2FreeInstance(fmi2Component c) {
     fmi2ResetTYPE *reset = (fmi2ResetTYPE *)sym("fmi2Reset");
     Shim **p, *s = NULL;
-    pthread_mutex_lock(&registry);
+    plat_lock(&registry);
     for (p = &live; *p; p = &(*p)->next) {
         if (*p == (Shim *)c) {
             s = *p;
@@ -156,7 +155,7 @@ void fmi2FreeInstance(fmi2Component c) {
             break;
         }
     }
-    pthread_mutex_unlock(&registry);
+    plat_unlock(&registry);
     if (!s) return;  /* NULL, freed already, or never ours */
     free_states(s);
     if (s->state != FATAL && reset) {
@@ -167,7 +166,7 @@ void fmi2FreeInstance(fmi2Component c) {
         if (st == fmi2Fatal || s->worst == fmi2Fatal) s->state = FATAL;
         if (st == fmi2OK && s->worst <= fmi2Warning) {
             Shim *oldest = NULL;
-            pthread_mutex_lock(&registry);
+            plat_lock(&registry);
             s->next = kept;
             kept = s;
             if (++n_kept > MAX_KEPT) {
@@ -177,7 +176,7 @@ void fmi2FreeInstance(fmi2Component c) {
                 *p = NULL;
                 n_kept--;
             }
-            pthread_mutex_unlock(&registry);
+            plat_unlock(&registry);
             if (oldest) destroy(oldest);
             return;
         }

@@ -18,7 +18,6 @@
  */
 #include "shim.h"  /* first: it defines _GNU_SOURCE */
 
-#include <dlfcn.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -26,52 +25,69 @@
 static void *inner_lib = NULL;
 static char inner_error[4096] = "";
 
+#ifndef _WIN32
 static void release_interpreter_state(void) {
-    void (*finalize)(void) = (void (*)(void))dlsym(inner_lib, "finalizePythonInterpreter");
+    void (*finalize)(void) = (void (*)(void))plat_sym(inner_lib, "finalizePythonInterpreter");
     if (finalize) finalize();
+}
+#endif
+
+/* The path of pythonfmu's binary: this one's, ".pythonfmu" before its
+ * extension (<model>.so -> <model>.pythonfmu.so, <model>.dll ->
+ * <model>.pythonfmu.dll); 0 if it fits in PATH. */
+static int inner_path(char *path, size_t size) {
+    char self[4096];
+    if (plat_self(self, sizeof(self))) return 1;
+    char *dot = strrchr(self, '.');
+    char *sep = strrchr(self, '/');
+#ifdef _WIN32
+    char *back = strrchr(self, '\\');
+    if (back > sep) sep = back;
+#endif
+    if (!dot || (sep && dot < sep)) return 1;
+    return snprintf(path, size, "%.*s.pythonfmu%s", (int)(dot - self), self, dot) >= (int)size;
 }
 
 void *load_inner(void) {
-    Dl_info info;
-    char path[4096];
-    void *lib, *self;
+    char path[4200];
     if (inner_lib) return inner_lib;
-    if (!dladdr((void *)&load_inner, &info) || !info.dli_fname) return NULL;
-    size_t n = strlen(info.dli_fname);
-    if (n < 3 || n + 16 > sizeof(path)) return NULL;
-    memcpy(path, info.dli_fname, n - 3);               /* strip ".so" */
-    strcpy(path + n - 3, ".pythonfmu.so");
-    lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
-    if (!lib) {
-        const char *why = dlerror();
-        snprintf(inner_error, sizeof(inner_error), "%s", why ? why : path);
+    if (inner_path(path, sizeof(path))) {
+        snprintf(inner_error, sizeof(inner_error), "cannot tell where this binary is");
         return NULL;
     }
-    self = dlopen(info.dli_fname, RTLD_NOW | RTLD_NOLOAD | RTLD_NODELETE);
+    void *lib = plat_open(path, 0);
+    if (!lib) {
+        snprintf(inner_error, sizeof(inner_error), "%s", plat_open_error());
+        return NULL;
+    }
     inner_lib = lib;
-    if (self && dlsym(lib, "finalizePythonInterpreter")) atexit(release_interpreter_state);
+#ifndef _WIN32  /* the double release at exit is glibc's order of exit destructors */
+    if (plat_pin_self() == 0 && plat_sym(lib, "finalizePythonInterpreter"))
+        atexit(release_interpreter_state);
+#endif
     return inner_lib;
 }
 
-/* Why the inner binary could not be loaded (the dlopen error). */
+/* Why the inner binary could not be loaded (the loader's error). */
 const char *load_error(void) { return inner_error; }
 
 void *sym(const char *name) {
     void *lib = load_inner();
-    return lib ? dlsym(lib, name) : NULL;
+    return lib ? plat_sym(lib, name) : NULL;
 }
 
-/* The folder this FMU was extracted to (binaries/linux64/<model>.so is three
- * levels below it) in PATH; 0 if found. */
+/* The folder this FMU was extracted to (binaries/<platform>/<model>.<ext>
+ * is three levels below it) in PATH; 0 if found. */
 int fmu_folder(char *path, size_t size) {
-    Dl_info info;
-    if (!dladdr((void *)&fmu_folder, &info) || !info.dli_fname) return 1;
-    if (strlen(info.dli_fname) >= size) return 1;
-    strcpy(path, info.dli_fname);
+    if (plat_self(path, size)) return 1;
     for (int up = 0; up < 3; up++) {
-        char *slash = strrchr(path, '/');
-        if (!slash) return 1;
-        *slash = '\0';
+        char *sep = strrchr(path, '/');
+#ifdef _WIN32
+        char *back = strrchr(path, '\\');
+        if (back > sep) sep = back;
+#endif
+        if (!sep) return 1;
+        *sep = '\0';
     }
     return 0;
 }

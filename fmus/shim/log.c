@@ -11,7 +11,6 @@
  */
 #include "shim.h"  /* first: it defines _GNU_SOURCE */
 
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
@@ -114,7 +113,7 @@ fmi2Status end(Shim *s, fmi2Status st) {
         s->state = ERROR;
     }
     if (s->interrupted) {
-        void (*interrupt)(void) = (void (*)(void))dlsym(RTLD_DEFAULT, "PyErr_SetInterrupt");
+        void (*interrupt)(void) = (void (*)(void))plat_process_sym("PyErr_SetInterrupt");
         if (interrupt) interrupt();
     }
     return st;

@@ -1,5 +1,6 @@
 /*
- * Finding and loading a Python runtime in a host that has none.
+ * Finding and loading a Python runtime in a host that has none (POSIX;
+ * runtime_win32.c on Windows).
  *
  * pythonfmu's binary calls the Python C API but does not link libpython:
  * loaded into a process without Python (a C host: fmusim, fmuCheck,
@@ -30,6 +31,8 @@
  * tried, why each did not fit and what to install or set.
  */
 #include "shim.h"  /* first: it defines _GNU_SOURCE */
+
+#ifndef _WIN32  /* runtime_win32.c serves on Windows */
 
 #include <dlfcn.h>
 #include <errno.h>
@@ -422,3 +425,5 @@ void runtime_leave(void) {
     saved_home = saved_path = NULL;
     set_env = 1;
 }
+
+#endif

@@ -15,6 +15,10 @@
  *   fastpath.c     calls served from the slave's arrays without Python
  *   derivatives.c  fmi2SetRealInputDerivatives, fmi2GetRealOutputDerivatives
  *   fmustate.c     FMU states, their registry and their serialized form
+ *   platform_posix.c, platform_win32.c
+ *                  loading libraries, this binary's path, locks: one of the
+ *                  two is compiled, the other is empty
+ *   runtime_win32.c  what runtime.c does, on Windows (runtime.c is empty there)
  *
  * and fast_layout.h, the layout shared with Python, generated from
  * fmus/fastpath.py by fmus/build.py.
@@ -42,8 +46,14 @@
 #define AUV2SM_SHIM_H
 
 #define _GNU_SOURCE
+#ifdef _WIN32
+#define __USE_MINGW_ANSI_STDIO 1  /* C99 printf: %zu, %llx as on Linux */
+#endif
 #include <stddef.h>
 #include <stdint.h>
+#ifndef _WIN32
+#include <pthread.h>
+#endif
 
 #include "fast_layout.h"
 #include "fmi2Functions.h"
@@ -112,7 +122,28 @@ typedef struct Shim {
     struct Shim *next;
 } Shim;
 
-/* runtime.c */
+/* Printf-like functions: checked as GNU printf (mingw's C99 stdio on Windows). */
+#define SHIM_PRINTF(fmt, args) __attribute__((format(gnu_printf, fmt, args)))
+
+/* platform_posix.c, platform_win32.c */
+#ifdef _WIN32
+typedef struct { void *ptr; } plat_mutex;  /* an SRWLOCK */
+#define PLAT_MUTEX_INIT {0}                 /* SRWLOCK_INIT */
+void plat_error_text(unsigned long err, char *out, size_t size);
+#else
+typedef pthread_mutex_t plat_mutex;
+#define PLAT_MUTEX_INIT PTHREAD_MUTEX_INITIALIZER
+#endif
+void *plat_open(const char *path, int global);  /* NULL: plat_open_error() says why */
+const char *plat_open_error(void);
+void *plat_sym(void *lib, const char *name);
+void *plat_process_sym(const char *name);       /* NAME in the process's Python */
+int plat_self(char *path, size_t size);         /* this binary's path; 0 if found */
+int plat_pin_self(void);                        /* never unload this binary; 0 if done */
+void plat_lock(plat_mutex *m);
+void plat_unlock(plat_mutex *m);
+
+/* runtime.c, runtime_win32.c */
 int runtime_ensure(char *report, size_t size);
 const char *runtime_chosen(void);
 void runtime_enter(void);
@@ -129,9 +160,9 @@ int fmu_folder(char *path, size_t size);
 void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                  fmi2String category, fmi2String message, ...);
 void shim_log(Shim *s, fmi2Status status, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
+    SHIM_PRINTF(3, 4);
 void log_direct(const fmi2CallbackFunctions *f, fmi2String name, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
+    SHIM_PRINTF(3, 4);
 fmi2Status refuse(Shim *s, const char *call, int mask);
 void begin(Shim *s);
 fmi2Status end(Shim *s, fmi2Status st);
