@@ -13,6 +13,12 @@ header :func:`fmus.fastpath.c_header` writes) is put in front of
 pythonfmu's binary: refused calls return ``fmi2Error``, and a host without
 Python gets one loaded (``fmus/shim/runtime.c``; the interpreter of this
 build is recorded in ``resources/auv2sm-python.txt`` as one it may use).
+The same shim is cross-compiled for win64 with mingw-w64
+(``x86_64-w64-mingw32-gcc``, Debian's ``gcc-mingw-w64-x86-64``) and put in
+front of pythonfmu's DLL (``binaries/win64/<id>.pythonfmu.dll``); without
+that compiler the FMUs ship no win64 binary (pythonfmu's own DLL does not
+serve the derivative calls and the state calls the model description
+declares) and the build says so.
 Each FMU carries its kernels compiled for the portable CPU target
 (``resources/auv2sm-kernels/``, ``fmus/kernels.py``): a new host loads them
 instead of compiling on first use.
@@ -190,9 +196,23 @@ def shim_sources() -> list[Path]:
     return sorted((HERE / "shim").glob("*.[ch]"))
 
 
-def compile_shim(dest: Path) -> None:
-    """Compile the status shim to ``dest`` (gcc, FMI 2.0 headers from fmpy, the
-    layout it shares with Python generated into a folder beside ``dest``)."""
+#: the mingw-w64 cross compiler that builds the win64 shim
+MINGW = "x86_64-w64-mingw32-gcc"
+#: what the build prints, and the FMU's documentation says, without it
+NO_WIN64 = (f"{MINGW} not found: the FMUs ship no win64 binary (pythonfmu's own DLL does "
+            f"not serve the derivative and state calls their model description declares); "
+            f"install gcc-mingw-w64-x86-64 (Debian, Ubuntu) to build the status shim for win64")
+
+
+def win64_compiler() -> str | None:
+    """The path of the mingw-w64 compiler for the win64 shim; None if absent."""
+    return shutil.which(MINGW)
+
+
+def compile_shim(dest: Path, win64: bool = False) -> None:
+    """Compile the status shim to ``dest`` (gcc, or with ``win64`` mingw-w64's
+    :data:`MINGW` for a Windows DLL; FMI 2.0 headers from fmpy, the layout it
+    shares with Python generated into a folder beside ``dest``)."""
     from fmus.fastpath import c_header
 
     headers = Path(fmpy.__file__).parent / "c-code"
@@ -200,28 +220,41 @@ def compile_shim(dest: Path) -> None:
     generated.mkdir(exist_ok=True)
     (generated / "fast_layout.h").write_text(c_header())
     sources = [str(f) for f in shim_sources() if f.suffix == ".c"]
-    cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-pthread", f"-I{generated}",
-           f"-I{headers}", "-o", str(dest), *sources, "-ldl", "-lm"]
+    if win64:  # static libgcc: the DLL needs only KERNEL32 and msvcrt
+        compiler = MINGW
+        cmd = [MINGW, "-shared", "-O2", "-s", "-static-libgcc", "-Wall", "-Werror",
+               f"-I{generated}", f"-I{headers}", "-o", str(dest), *sources, "-lm"]
+        install = "install gcc-mingw-w64-x86-64"
+    else:
+        compiler = "gcc"
+        cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-pthread", f"-I{generated}",
+               f"-I{headers}", "-o", str(dest), *sources, "-ldl", "-lm"]
+        install = "install gcc, e.g. apt-get install gcc"
     try:
         subprocess.run(cmd, check=True, capture_output=True, text=True)
     except FileNotFoundError:
-        raise SystemExit("fmus.build: gcc not found; it compiles the FMUs' status shim "
-                         "(install gcc, e.g. apt-get install gcc)") from None
+        raise SystemExit(f"fmus.build: {compiler} not found; it compiles the FMUs' status shim "
+                         f"({install})") from None
     except subprocess.CalledProcessError as exc:
-        raise SystemExit(f"fmus.build: compiling the status shim failed:\n{exc.stderr}") from None
+        raise SystemExit(f"fmus.build: compiling the status shim with {compiler} failed:\n"
+                         f"{exc.stderr}") from None
 
 
 def rewrite_fmu(fmu: Path, slave, shim: Path | None, digest: str | None = None,
-                standalone: bool = False) -> None:
+                standalone: bool = False, win64_shim: Path | None = None) -> None:
     """Replace the model description (and, with ``shim``, the Linux binary) in
-    ``fmu``, record ``digest`` (:func:`sources_digests`) and this build's
-    interpreter in it, write its ``documentation/index.html`` and, if
-    ``standalone``, add this interpreter's runtime (:mod:`fmus.standalone`)."""
+    ``fmu``, put ``win64_shim`` in front of pythonfmu's DLL (without it the
+    win64 binaries are left out: pythonfmu's DLL alone does not serve what the
+    model description declares), record ``digest`` (:func:`sources_digests`)
+    and this build's interpreter in it, write its ``documentation/index.html``
+    and, if ``standalone``, add this interpreter's runtime
+    (:mod:`fmus.standalone`)."""
     from fmus import standalone as runtime
     from fmus.documentation import PYTHON_RECORD, index_html
 
     ident = slave.modelName
     linux = f"binaries/linux64/{ident}.so"
+    windows = f"binaries/win64/{ident}.dll"
     tmp = part_path(fmu.parent, ident)
     description, binaries = b"", {}
     try:
@@ -235,6 +268,14 @@ def rewrite_fmu(fmu: Path, slave, shim: Path | None, digest: str | None = None,
                     dst.writestr(inner, data)
                     binaries[inner] = data
                     data = shim.read_bytes()
+                elif item.filename.startswith("binaries/win64/"):
+                    if win64_shim is None:
+                        continue
+                    if item.filename == windows:
+                        inner = f"binaries/win64/{ident}.pythonfmu.dll"
+                        dst.writestr(inner, data)
+                        binaries[inner] = data
+                        data = win64_shim.read_bytes()
                 if item.filename.startswith("binaries/") and not item.filename.endswith("/"):
                     binaries[item.filename] = data
                 if not item.filename.startswith("documentation/"):
@@ -282,7 +323,7 @@ def sources_digests(names: Sequence[str] = tuple(FMUS),
     common += shim_sources()
     h = hashlib.sha256(
         f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}\n"
-        f"{toolchain()}".encode())
+        f"{toolchain()}\nwin64 shim {win64_compiler() is not None}\n".encode())
     if standalone:
         h.update(f"standalone {sys.executable} {sys.version}\n".encode())
     _hash_files(h, common)
@@ -296,10 +337,14 @@ def sources_digests(names: Sequence[str] = tuple(FMUS),
 
 def expected_binaries(name: str) -> list[str]:
     """The binaries a build of ``name`` on this platform puts in the FMU
-    (on Linux the shim as ``<id>.so`` in front of pythonfmu's ``<id>.pythonfmu.so``)."""
+    (on Linux the shim as ``<id>.so`` in front of pythonfmu's ``<id>.pythonfmu.so``;
+    with mingw-w64, the win64 shim as ``<id>.dll`` in front of ``<id>.pythonfmu.dll``)."""
+    found = []
     if sys.platform.startswith("linux"):
-        return [f"binaries/linux64/{name}.so", f"binaries/linux64/{name}.pythonfmu.so"]
-    return []
+        found += [f"binaries/linux64/{name}.so", f"binaries/linux64/{name}.pythonfmu.so"]
+    if win64_compiler():
+        found += [f"binaries/win64/{name}.dll", f"binaries/win64/{name}.pythonfmu.dll"]
+    return found
 
 
 def fmu_problems(fmu: Path, name: str, digest: str | None = None) -> list[str]:
@@ -399,17 +444,24 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str],
         kernels = compile_kernels(tmp / KERNELS, list(FMUS.values()))
         if kernels is not None:
             project.append(kernels)
-        shim = None
+        shim = win64_shim = None
         if sys.platform.startswith("linux"):
             shim = tmp / "shim.so"
             compile_shim(shim)
+        if win64_compiler():
+            (tmp / "win64").mkdir()
+            win64_shim = tmp / "win64" / "shim.dll"
+            compile_shim(win64_shim, win64=True)
+        else:
+            print(f"fmus.build: {NO_WIN64}", file=sys.stderr, flush=True)
         for name in names:
             module = FMUS[name]
             part = part_path(out, name)
             try:
                 FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
                                      canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-                rewrite_fmu(part, slave_instance(module), shim, digests[name], standalone)
+                rewrite_fmu(part, slave_instance(module), shim, digests[name], standalone,
+                            win64_shim)
                 problems = fmu_problems(part, name, digests[name])
                 if problems:
                     raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "

@@ -48,6 +48,25 @@ def library_needs(binary: bytes) -> dict[str, str]:
     return needs
 
 
+def dll_imports(binary: bytes) -> list[str]:
+    """The DLLs ``binary`` (a Windows PE DLL) imports, as ``objdump -p`` lists
+    them; [] if ``objdump`` cannot read it."""
+    with tempfile.NamedTemporaryFile(suffix=".dll") as f:
+        f.write(binary)
+        f.flush()
+        try:
+            out = subprocess.run(["objdump", "-p", f.name], capture_output=True, text=True,
+                                 check=True).stdout
+        except (OSError, subprocess.CalledProcessError):
+            return []
+    return re.findall(r"DLL Name: (\S+)", out)
+
+
+#: platforms pythonfmu ships no binary for, so neither does this project
+NOT_BUILT = {"darwin64": "macOS x86-64",
+             "aarch64": "ARM 64-bit Linux and macOS; FMI 2.0 names no platform for them"}
+
+
 def _cell(text: str | None) -> str:
     return f"<td>{html.escape(text or '')}</td>"
 
@@ -90,12 +109,44 @@ def index_html(model_description: bytes, binaries: Mapping[str, bytes],
     experiment = root.find("DefaultExperiment")
     default = ", ".join(f"{k} = {v}" for k, v in experiment.attrib.items()) \
         if experiment is not None else "none"
-    shimmed = "linux64" in platforms and f"binaries/linux64/{ident}.pythonfmu.so" in binaries
-    others = [p for p in platforms if p != "linux64"]
+    inner_name = {"linux64": f"{ident}.pythonfmu.so", "win64": f"{ident}.pythonfmu.dll"}
+    shimmed = {p for p in platforms if f"binaries/{p}/{inner_name.get(p, '')}" in binaries}
+    described = {"linux64": "Linux x86-64", "win64": "Windows x86-64, cross-compiled with "
+                 "mingw-w64"}
+    others = [p for p in platforms if p not in shimmed]
     other_note = (f"<p>The {', '.join(others)} binary is pythonfmu's own, without this "
                   f"project's status shim: it does not check the call sequence, serve the "
                   f"derivative calls, or find a Python runtime by itself.</p>"
                   if others else "")
+    from fmus.build import NO_WIN64  # the build's own words for a missing cross compiler
+
+    missing = [f"<li><b>win64</b> (Windows x86-64): {esc(NO_WIN64)}.</li>"] \
+        if "win64" not in platforms else []
+    missing += [f"<li><b>{esc(p)}</b> ({esc(d)}): pythonfmu has no binary for it, so this "
+                f"FMU has none.</li>" for p, d in NOT_BUILT.items()]
+    windows = ""
+    if "win64" in shimmed:
+        shim_dlls = dll_imports(binaries[f"binaries/win64/{ident}.dll"])
+        inner_dlls = dll_imports(binaries[f"binaries/win64/{ident}.pythonfmu.dll"])
+        windows = f"""
+<h2>On Windows</h2>
+<p>The win64 binary is the same status shim, cross-compiled with mingw-w64, in front of
+pythonfmu's DLL <code>binaries/win64/{esc(ident)}.pythonfmu.dll</code>. The shim imports
+{esc(", ".join(shim_dlls) or "not measured")}; pythonfmu's DLL imports
+{esc(", ".join(inner_dlls) or "not measured")}: the Microsoft Visual C++ 2015-2022
+runtime and CPython's <code>python3.dll</code>, which it links itself (no libpython to
+load, no home to set: CPython finds its standard library next to its DLL). In a Python
+host the host's <code>python3.dll</code> serves. Otherwise, at the first
+<code>fmi2Instantiate</code>, the shim loads the <code>python3.dll</code> next to the
+interpreter named by <code>{ENV_VAR}</code> if set (e.g.
+<code>{ENV_VAR}=C:\\Python312\\python.exe</code>; for a virtual environment, the home in
+its <code>pyvenv.cfg</code>), else the one on the <code>PATH</code>; if none loads,
+<code>fmi2Instantiate</code> returns NULL and logs what it tried and what to install. It
+does not run the interpreter to check its version and numpy as on Linux: use a 64-bit
+CPython 3.9 or newer with numpy 1.26 or newer installed. The shim was tested under wine
+with a stand-in of pythonfmu's DLL (<code>tests/test_win64_shim.py</code>), not with a real
+Windows Python.</p>
+"""
     py = f"{MIN_PYTHON[0]}.{MIN_PYTHON[1]}"
     carried = dict(line.split(" ", 1) for line in (runtime or "").splitlines() if " " in line)
     standalone = (f"<p><b>This FMU carries its own Python runtime</b> (CPython "
@@ -122,8 +173,9 @@ Python code is inside it, under <code>resources/</code>.</p>
 <h2>What it needs from a host</h2>
 <ul>
 <li><b>Platforms:</b> {esc(", ".join(
-        p + (" (Linux x86-64, this project's status shim in front of pythonfmu's binary)"
-             if p == "linux64" and shimmed else "") for p in platforms) or "none")}.</li>
+        p + (f" ({described[p]}, this project's status shim in front of pythonfmu's binary)"
+             if p in shimmed else "") for p in platforms) or "none")}.</li>
+<li><b>Not shipped:</b><ul>{"".join(missing)}</ul></li>
 <li><b>C library</b> (the newest symbol versions the linux64 binaries need, measured on
 them): {esc(libc)}; that is glibc {esc(needs.get("GLIBC", "?"))} or newer and a
 libstdc++ with GLIBCXX {esc(needs.get("GLIBCXX", "?"))} or newer.</li>
@@ -135,7 +187,7 @@ in Python the interpreter must have a shared libpython (most distribution, pyenv
 builds do; one built without <code>--enable-shared</code> cannot serve).</li>
 </ul>
 
-<h2>How it finds Python</h2>
+<h2>How it finds Python (Linux; Windows below)</h2>
 {standalone}
 <p>In a Python host (FMPy, libcosimpy, a Python master) the FMU uses the host's
 interpreter: nothing to set. In any other host (fmusim, the FMU Compliance Checker,
@@ -159,7 +211,7 @@ FMU then uses the preloaded libpython.</p>
 <p>The first instance in a new environment may take some seconds while numba compiles the
 model's kernels into <code>~/.cache/auv2sm-fmus/</code> (<code>$XDG_CACHE_HOME</code> if
 set); later ones start from that cache.</p>
-{other_note}
+{other_note}{windows}
 <h2>Capabilities</h2>
 <ul>{caps}</ul>
 <p>Default experiment: {esc(default)}.</p>
