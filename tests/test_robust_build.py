@@ -193,7 +193,8 @@ def test_a_corrupted_member_is_refused_naming_file_and_member(tmp_path, built, p
 def test_an_fmu_without_a_binary_for_this_platform_is_refused_with_the_platforms_it_has(
         tmp_path, built, private_tmp):
     fmu = copy_fmu(built / "AUVPlant.fmu", tmp_path / "WindowsOnly.fmu",
-                   drop=lambda n: n.startswith("binaries/linux64/"))
+                   drop=lambda n: n.startswith(("binaries/linux64/", "binaries/win64/")),
+                   extra=[("binaries/win64/AUVPlant.dll", b"MZ")])  # built with mingw or not
     with pytest.raises(ComponentError) as err:
         load_component("plant", fmu)
     msg = str(err.value)
