@@ -140,7 +140,9 @@ host the host's <code>python3.dll</code> serves. Otherwise, at the first
 <code>fmi2Instantiate</code>, the shim loads the <code>python3.dll</code> next to the
 interpreter named by <code>{ENV_VAR}</code> if set (e.g.
 <code>{ENV_VAR}=C:\\Python312\\python.exe</code>; for a virtual environment, the home in
-its <code>pyvenv.cfg</code>), else the one on the <code>PATH</code>; if none loads,
+its <code>pyvenv.cfg</code>: that base installation's packages are used, so install numpy
+there or put the environment's <code>Lib\\site-packages</code> on <code>PYTHONPATH</code>),
+else the one on the <code>PATH</code>; if none loads,
 <code>fmi2Instantiate</code> returns NULL and logs what it tried and what to install. It
 does not run the interpreter to check its version and numpy as on Linux: use a 64-bit
 CPython 3.9 or newer with numpy 1.26 or newer installed. The shim was tested under wine

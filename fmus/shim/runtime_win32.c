@@ -17,7 +17,11 @@
  *   - else python3.dll on the DLL search path (the folder of a Python
  *     installation on the PATH).
  *
- * The one loaded stays in the process, so pythonfmu's DLL binds to it.  If
+ * A virtual environment's packages are not on that Python's path (nothing
+ * sets PYTHONPATH here: the host's C runtime may hold its own copy of the
+ * environment): its base installation's are, with PYTHONPATH as the host
+ * has it.  The one loaded stays in the process, so pythonfmu's DLL binds to
+ * it.  Paths are the ANSI code page's (GetModuleFileNameA).  If
  * none loads, fmi2Instantiate fails with a message that says what was tried
  * and what to install or set.  Unlike runtime.c nothing is run: the Python
  * version (3.9 or newer), numpy and numba are not checked here; a Python

@@ -2,9 +2,12 @@
  * The status shim: the front of a pythonfmu co-simulation binary for FMI 2.0
  * hosts.
  *
- * pythonfmu's binary (<model>.pythonfmu.so, shipped next to this one) runs
- * the slave class in the host's interpreter or in one it starts.  This shim
- * finds a Python runtime for it, loads it and stands in front of every call.
+ * pythonfmu's binary (<model>.pythonfmu.so, <model>.pythonfmu.dll on
+ * Windows, shipped next to this one) runs the slave class in the host's
+ * interpreter or in one it starts.  This shim finds a Python runtime for
+ * it, loads it and stands in front of every call.  The same sources build
+ * for linux64 (gcc) and win64 (mingw-w64); what differs is in the platform
+ * and runtime files below.
  * One file a concern, all behind this header:
  *
  *   runtime.c      finding and loading a Python runtime in a host without one
