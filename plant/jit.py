@@ -256,7 +256,17 @@ if _numba is not None:
         _impl_class = _KernelCacheImpl
 
         def load_overload(self, sig: Any, target_context: Any) -> Any:
-            data = super().load_overload(sig, target_context)
+            try:
+                data = super().load_overload(sig, target_context)
+            except Exception as exc:  # noqa: BLE001 - a damaged entry: never worse than compiling
+                message = (f"the cached kernel {self._impl.filename_base} in "
+                           f"{self._impl.locator.get_cache_path()} is damaged "
+                           f"({type(exc).__name__}: {exc}); compiling it again")
+                if message not in _NOTED:
+                    import sys
+                    print(f"warning: {message}", file=sys.stderr)
+                _note(message)
+                data = None
             if data is None and _SHIPPED:
                 data = self._load_shipped(sig, target_context)
             return data

@@ -482,3 +482,30 @@ def test_a_home_that_cannot_be_written_still_compiles_and_caches_for_the_process
     value, folder = proc.stdout.split()
     assert value == "41" and "auv2sm-numba-" in folder and not Path(folder).exists()
     assert proc.stderr.count("the compiled kernels cannot be cached in") == 1
+
+
+def test_a_damaged_kernel_cache_is_compiled_again_with_one_line(tmp_path):
+    """A truncated entry of numba's cache was "Failed to instantiate model"
+    (an UnpicklingError inside); now it is compiled again, saying so once."""
+    import subprocess
+    import sys
+
+    env = dict(os.environ, AUV_NUMBA_CACHE=str(tmp_path))
+    code = ("import numpy as np\nfrom plant.quaternion import cross\n"
+            "print(cross(np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))[2])\n")
+
+    def once():
+        proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                              text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr
+        assert proc.stdout.strip() == "1.0"
+        return proc.stderr
+
+    assert "damaged" not in once()
+    entries = list(tmp_path.glob("*/plant/quaternion.cross-*.nbc"))
+    assert entries, sorted(p.name for p in tmp_path.rglob("*"))
+    for f in entries:
+        f.write_bytes(f.read_bytes()[:50])
+    err = once()
+    assert err.count("warning: the cached kernel quaternion.cross") == 1 and "damaged" in err
+    assert "damaged" not in once()  # compiled again into the cache
