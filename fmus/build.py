@@ -196,12 +196,7 @@ def shim_sources() -> list[Path]:
     return sorted((HERE / "shim").glob("*.[ch]"))
 
 
-#: the mingw-w64 cross compiler that builds the win64 shim
-MINGW = "x86_64-w64-mingw32-gcc"
-#: what the build prints, and the FMU's documentation says, without it
-NO_WIN64 = (f"{MINGW} not found: the FMUs ship no win64 binary (pythonfmu's own DLL does "
-            f"not serve the derivative and state calls their model description declares); "
-            f"install gcc-mingw-w64-x86-64 (Debian, Ubuntu) to build the status shim for win64")
+from .documentation import MINGW, NO_WIN64  # noqa: E402 - the page says what the build prints
 
 
 def win64_compiler() -> str | None:
@@ -323,7 +318,7 @@ def sources_digests(names: Sequence[str] = tuple(FMUS),
     common += shim_sources()
     h = hashlib.sha256(
         f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}\n"
-        f"{toolchain()}\nwin64 shim {win64_compiler() is not None}\n".encode())
+        f"{toolchain()}\n".encode())
     if standalone:
         h.update(f"standalone {sys.executable} {sys.version}\n".encode())
     _hash_files(h, common)

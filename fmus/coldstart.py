@@ -44,7 +44,7 @@ md = read_model_description(fmu)
 extract(fmu, unzipdir=unzip)
 log = []
 def logger(env, instance, status, category, message):
-    if status >= 1:
+    if status >= 1 or category == b"logStatusWarning":
         log.append(message.decode(errors="replace"))
 cb = fmi2CallbackFunctions()
 cb.logger = fmi2CallbackLoggerTYPE(logger)

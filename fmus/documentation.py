@@ -17,6 +17,13 @@ from pathlib import Path
 from typing import Mapping
 from xml.etree import ElementTree as ET
 
+#: the mingw-w64 cross compiler that builds the win64 shim
+MINGW = "x86_64-w64-mingw32-gcc"
+#: what the build prints, and the FMU's documentation says, without it
+NO_WIN64 = (f"{MINGW} not found: the FMUs ship no win64 binary (pythonfmu's own DLL does "
+            f"not serve the derivative and state calls their model description declares); "
+            f"install gcc-mingw-w64-x86-64 (Debian, Ubuntu) to build the status shim for win64")
+
 #: the environment variable that names the interpreter (fmus/shim/runtime.c ENV_VAR)
 ENV_VAR = "AUV2SM_PYTHON"
 #: where the build records its interpreter (fmus/shim/runtime.c RECORD)
@@ -118,8 +125,6 @@ def index_html(model_description: bytes, binaries: Mapping[str, bytes],
                   f"project's status shim: it does not check the call sequence, serve the "
                   f"derivative calls, or find a Python runtime by itself.</p>"
                   if others else "")
-    from fmus.build import NO_WIN64  # the build's own words for a missing cross compiler
-
     missing = [f"<li><b>win64</b> (Windows x86-64): {esc(NO_WIN64)}.</li>"] \
         if "win64" not in platforms else []
     missing += [f"<li><b>{esc(p)}</b> ({esc(d)}): pythonfmu has no binary for it, so this "

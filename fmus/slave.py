@@ -241,9 +241,13 @@ class PortSlave(Fmi2Slave):
         self._announce()
 
     def _log_kernel_notes(self) -> None:
-        """Log (once a process) why shipped kernels were not used (``plant.jit``)."""
+        """Log (once a process) why shipped kernels were not used (``plant.jit``),
+        with status OK: the call's result is right (compiling only costs time),
+        and a strict host (fmusim) ends the run on a call that returns a
+        warning."""
         for note in kernel_notes():
-            self.log(f"{self.modelName} '{self.instance_name}': {note}", Fmi2Status.warning)
+            self.log(f"{self.modelName} '{self.instance_name}': {note}", Fmi2Status.ok,
+                     "logStatusWarning")
 
     def _announce(self) -> None:
         """Hand the shim the address of the fast table (a log message of

@@ -181,7 +181,9 @@ def test_parameter_the_fmu_rejects_fails_initialization_with_its_log(fmu_dir, tm
     msg = str(err.value)
     assert "initialization failed: component controller" in msg
     assert "a = 900" in msg and "b = 1000" in msg  # the FMU's own message, from its log
-    assert (tmp_path / "result.csv").exists()
+    assert len(err.value.result.t) == 0
+    # the run never started: the folder is not taken over, no empty result written
+    assert not (tmp_path / "result.csv").exists() and not (tmp_path / "result.npz").exists()
 
 
 def test_fmu_error_during_the_run_stops_with_component_time_and_log(fmu_dir, tmp_path):
@@ -255,7 +257,7 @@ def test_cli_run_writes_results_and_plots_and_fails_plainly(fmu_dir, tmp_path, m
               "--out", str(bad)])
     assert rc == 2  # a parameter the FMU refuses is bad input, not a failed run
     assert "component controller" in capsys.readouterr().err
-    assert (bad / "result.npz").exists()
+    assert not (bad / "result.npz").exists()  # refused before it started: nothing written
     assert cli(["run", str(SCENARIOS / "TEST3.toml"), "--set", "nobody.x=1"]) == 2
     assert "no component 'nobody'" in capsys.readouterr().err
 
