@@ -11,6 +11,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -110,3 +114,32 @@ def test_campaign_with_every_run_finished_says_nothing_is_left_and_how_to_start_
     assert "2 finished earlier, 0 left" in out
     assert "nothing left to run" in out and "--fresh" in out and "--out" in out
     assert json.loads((tmp_path / "summary.json").read_text())["runs"] == 2
+
+
+#: what a command loads when it runs and the help must not wait for
+HEAVY = ("numpy", "fmpy", "matplotlib", "numba", "lxml", "pyarrow", "pythonfmu")
+
+
+@pytest.mark.parametrize("argv", [["--help"], ["run", "--help"], ["reference", "--help"],
+                                  ["no-such-command"], ["run"]])
+def test_help_and_a_bad_command_line_load_none_of_the_heavy_modules(argv):
+    """``auv-cosim --help`` answers at once: the parser is built from the
+    standard library alone, and a command line that does not parse is
+    refused before any of the numerical or FMI packages is imported."""
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys\nfrom cosim.cli import main\ntry:\n    code = main(sys.argv[1:])\n"
+            "except SystemExit as exc:\n    code = exc.code\n"
+            f"print(sorted(m for m in {HEAVY!r} if m in sys.modules), code)")
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    out = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                         env=env, cwd=root, timeout=60)
+    loaded, code = out.stdout.strip().splitlines()[-1].rsplit(" ", 1)
+    assert loaded == "[]", out.stderr
+    assert code == ("0" if "--help" in argv else "2")
+
+
+def test_the_parsers_algorithms_are_the_masters():
+    from cosim.cli.options import ALGORITHMS
+    from cosim.system.settings import ALGORITHMS as MASTER
+
+    assert ALGORITHMS == MASTER

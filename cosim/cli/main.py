@@ -1,4 +1,6 @@
-"""Command line of the project: ``auv-cosim --help``."""
+"""Command line of the project: ``auv-cosim --help``.
+
+Each command imports what it needs when it runs (see :mod:`.options`)."""
 from __future__ import annotations
 
 import argparse
@@ -6,20 +8,20 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from plant.parameters import ParameterError
-
 from ..errors import CosimError
-from ..scenario import parse_sets
 from .options import (
-    Parser, add_experiment_options, add_progress_option, experiment_flags, output_folder,
+    Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags, output_folder,
     refused_at_start,
     say_if_kernels_compile, with_progress,
 )
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
+    from plant.parameters import ParameterError
+
     from ..reference.experiments import experiment
     from ..reference.monolithic import simulate
+    from ..scenario import parse_sets
 
     overrides = parse_sets(args.set)
     try:
@@ -78,7 +80,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..master import Execution, SimulationError
-    from ..scenario import apply_overrides, load_scenario
+    from ..scenario import apply_overrides, load_scenario, parse_sets
     from ..scenario.files import located
     from ..system import SystemStructureError
 
@@ -172,7 +174,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     runs = [load_run(p) for p in args.runs]
     labels = args.labels or [str(p) for p in args.runs]
     if len(labels) != len(runs):
-        raise ParameterError(f"--labels: {len(labels)} labels for {len(runs)} runs")
+        raise UsageError(f"--labels: {len(labels)} labels for {len(runs)} runs")
     path = plot_comparison(runs, labels, args.out)
     print(f"overlay of {len(runs)} runs: {path}")
     return 0
@@ -319,9 +321,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _delegate(argv[0], argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except (CosimError, ParameterError, FileNotFoundError) as exc:
+    except Exception as exc:
+        if not _is_bad_input(exc):
+            raise
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _is_bad_input(exc: Exception) -> bool:
+    """A :class:`CosimError`, the physics' ``ParameterError`` or a missing
+    file: the user's input, not a bug.  ``ParameterError`` is looked up only
+    where its module was loaded (a command that did not load it cannot have
+    raised it), so that the parser stays free of numpy."""
+    parameters = sys.modules.get("plant.parameters")
+    kinds = (CosimError, FileNotFoundError) + ((parameters.ParameterError,) if parameters
+                                               else ())
+    return isinstance(exc, kinds)
 
 
 if __name__ == "__main__":

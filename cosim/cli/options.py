@@ -1,17 +1,27 @@
 """What several subcommands share: the parser that reports a bad command line
 as one ``error:`` line, the output folder check, the progress option and the
-first-use notice."""
+first-use notice.
+
+Building the parsers imports nothing but the standard library and
+:mod:`cosim.errors`, so that ``auv-cosim --help`` and a mistyped command
+answer at once: what a command needs (numpy, fmpy, numba, matplotlib) is
+imported by the command when it runs."""
 from __future__ import annotations
 
 import argparse
 import re
 import sys
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import TYPE_CHECKING, Any, NoReturn
 
 from ..errors import CosimError
-from ..scenario import apply_overrides
-from ..system import Scenario
+
+if TYPE_CHECKING:
+    from ..system import Scenario
+
+#: :data:`cosim.system.settings.ALGORITHMS`, which the parser cannot import
+#: without loading the FMI layer (tests/test_cli_help.py checks they agree)
+ALGORITHMS = ("jacobi", "gauss-seidel")
 
 
 class UsageError(CosimError):
@@ -44,8 +54,6 @@ def output_folder(path: str | Path, option: str = "--out") -> Path:
 def add_experiment_options(parser: argparse.ArgumentParser, source: str) -> None:
     """--set, --step, --stop and --algorithm, whose defaults come from ``source``
     (``"the scenario's"``, ``"the .ssd's"``)."""
-    from ..system.settings import ALGORITHMS
-
     parser.add_argument("--set", action="append", default=[], metavar="COMP.PARAM=VALUE",
                         help="set a component parameter (controller.a=1500, "
                              "plant.solver=\"rk4\") or an experiment setting (experiment.stop=5)")
@@ -66,6 +74,8 @@ def with_progress(sc: Scenario, flag: bool | None) -> Scenario:
     """Without --progress/--no-progress the bar is on at a terminal, else as the
     scenario says.  Kept out of the run's recorded settings: it changes what
     is shown, not the result."""
+    from ..scenario import apply_overrides
+
     progress = sc.settings.progress or sys.stderr.isatty() if flag is None else flag
     if progress != sc.settings.progress:
         sc = apply_overrides(sc, {"experiment.progress": progress})
