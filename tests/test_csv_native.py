@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from cosim.master.native import ENV
-from cosim.master.recorder import Recorder, native_csv_rows
+from cosim.master.recorder import Recorder, native_csv_rows, write_csv
 
 from conftest import run
 
@@ -84,7 +84,7 @@ def test_the_recorder_writes_the_same_file_with_and_without_the_compiled_formatt
             monkeypatch.setenv(ENV, "0")
         rec = Recorder(["a", "b", "c", "d"], ["m", None, "s", ""], tmp_path / str(native),
                        chunk=256)
-        assert (rec._format_rows is not None) == native
+        assert (rec._csv_text._format_rows is not None) == native
         for row in rows:
             rec.row[:] = row
             rec.commit()
@@ -92,6 +92,19 @@ def test_the_recorder_writes_the_same_file_with_and_without_the_compiled_formatt
         files[native] = rec.csv_path.read_bytes()
     assert files[True] == files[False]
     assert files[True] == b"time,a,b,c,d\n" + python_text(rows)
+
+
+def test_a_table_written_whole_is_the_recorders_text_of_its_rows(rng, tmp_path, monkeypatch):
+    """write_csv (the monolithic reference's CSV) writes the bytes the
+    recorder would, in chunks that do not divide the rows, with and without
+    the compiled formatter."""
+    rows = np.concatenate(random_doubles(rng, (300, 3)))
+    files = []
+    for native in ("1", "0"):
+        monkeypatch.setenv(ENV, native)
+        files.append(write_csv(tmp_path / f"{native}.csv", ["t", "x[1]", "y"], rows,
+                               chunk=1000).read_bytes())
+    assert files[0] == files[1] == b"t,x[1],y\n" + python_text(rows)
 
 
 def test_a_runs_csv_is_the_python_text_of_its_npz(fmu_dir, tmp_path):

@@ -19,19 +19,20 @@ from .options import (
 def _cmd_reference(args: argparse.Namespace) -> int:
     from plant.parameters import ParameterError
 
-    from ..reference.experiments import experiment
+    from ..master.recorder import write_csv
+    from ..reference.experiments import experiment, recorded_as_the_scenarios
     from ..reference.monolithic import simulate
     from ..scenario import parse_sets
 
     overrides = parse_sets(args.set)
     try:
-        ex = experiment(args.test, overrides)  # validates before any work
+        ex = recorded_as_the_scenarios(experiment(args.test, overrides))  # validates first
     except ParameterError as exc:
         raise ParameterError(_set_that_gave(str(exc), overrides) + str(exc)) from None
     out = output_folder(args.out or f"results/{ex.name}-reference")
     say_if_kernels_compile()
     res = simulate(ex)
-    paths = res.save(out)
+    paths = res.save(out, write_csv)
     summary = res.summary()
     print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
           f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
@@ -202,7 +203,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("reference", help="run a TEST with the monolithic reference (no FMI)",
                        description="Run one of the paper's TESTs with the monolithic "
-                       "reference; write result.npz, result.csv, summary.json and plots.")
+                       "reference; write result.npz, result.csv, summary.json and plots.  "
+                       "Rows are recorded every 1 ms, as scenarios/TEST3.toml records them "
+                       "(every Ts when 1 ms is not a multiple of it); --set "
+                       "output_interval=2e-4 records every Ts.")
     r.add_argument("test", help="TEST1, TEST2, TEST3, TEST3B or TEST4")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a setting (Ts, t_end, integrator, substeps, seed, "

@@ -95,6 +95,44 @@ def native_csv_rows() -> Callable[..., int] | None:
     return None if lib is None else lib.format_csv_rows
 
 
+class CsvText:
+    """Rows of floats as CSV lines (each value ``%.12g``): by the compiled
+    formatter when there is one; by Python's ``%`` without it, or when it
+    declines (a locale whose decimal point is not ``.``).  The same bytes
+    either way; the output buffer is kept from call to call."""
+
+    def __init__(self) -> None:
+        self._format_rows = native_csv_rows()
+        self._text = np.empty(0, np.uint8)
+
+    def __call__(self, rows: np.ndarray) -> bytes | memoryview:
+        """``rows`` (2-D) as CSV lines; a view valid until the next call."""
+        if self._format_rows is not None:
+            rows = np.ascontiguousarray(rows, dtype=np.float64)
+            need = rows.size * TEXT_PER_VALUE + 1
+            if len(self._text) < need:
+                self._text = np.empty(need, np.uint8)
+            n = self._format_rows(rows.ctypes.data, rows.shape[0], rows.shape[1],
+                                  self._text.ctypes.data, len(self._text))
+            if n >= 0:
+                return memoryview(self._text)[:n]
+        fmt = ",".join(["%.12g"] * rows.shape[1]) + "\n"
+        return "".join([fmt % tuple(r) for r in rows.tolist()]).encode()
+
+
+def write_csv(path: str | Path, names: Sequence[str], rows: np.ndarray,
+              chunk: int = 4096) -> Path:
+    """A whole table as CSV: the header ``names``, then ``rows`` as the
+    recorder writes them (:class:`CsvText`), ``chunk`` rows at a time."""
+    text = CsvText()
+    path = Path(path)
+    with open(path, "wb") as f:
+        f.write((",".join(names) + "\n").encode())
+        for i in range(0, len(rows), chunk):
+            f.write(text(rows[i:i + chunk]))
+    return path
+
+
 class Recorder:
     """Rows of ``[t, signal values...]``, grown chunk by chunk."""
 
@@ -108,9 +146,7 @@ class Recorder:
         self._cur = np.empty((self.chunk, len(self.names)))
         self._n = 0  # rows in the current chunk
         self._written = 0  # of which already in the CSV
-        self._row_format = ",".join(["%.12g"] * len(self.names)) + "\n"
-        self._format_rows: Callable[..., int] | None = None  # the compiled formatter
-        self._text = np.empty(0, np.uint8)  # its output
+        self._csv_text: CsvText | None = None
         self.flush_every = 1.0  # s of wall time between CSV flushes
         self._last_flush = time.monotonic()
         self.out_dir = Path(out_dir) if out_dir is not None else None
@@ -123,7 +159,7 @@ class Recorder:
         if self.out_dir is not None:
             self.csv_path = self.out_dir / f"{stem}.csv"
             self.npz_path = self.out_dir / f"{stem}.npz"
-            self._format_rows = native_csv_rows()
+            self._csv_text = CsvText()
             self._open()
 
     def _open(self) -> None:
@@ -196,22 +232,6 @@ class Recorder:
         if self._csv is not None and len(rows):
             self._append(self._csv_text(rows), float(rows[-1, 0]))
         self._last_flush = time.monotonic()
-
-    def _csv_text(self, rows: np.ndarray) -> bytes | memoryview:
-        """``rows`` as CSV lines, by the compiled formatter when there is
-        one; by Python's ``%`` without it, or when it declines (a locale
-        whose decimal point is not ``.``)."""
-        if self._format_rows is not None:
-            rows = np.ascontiguousarray(rows, dtype=np.float64)
-            need = rows.size * TEXT_PER_VALUE + 1
-            if len(self._text) < need:
-                self._text = np.empty(need, np.uint8)
-            n = self._format_rows(rows.ctypes.data, rows.shape[0], rows.shape[1],
-                                  self._text.ctypes.data, len(self._text))
-            if n >= 0:
-                return memoryview(self._text)[:n]
-        fmt = self._row_format
-        return "".join([fmt % tuple(r) for r in rows.tolist()]).encode()
 
     def _append(self, data: bytes | memoryview, t: float | None) -> None:
         """Write whole rows (one system call unless the kernel takes less);

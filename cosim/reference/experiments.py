@@ -168,6 +168,22 @@ TESTS: dict[str, Experiment] = {
 }
 
 
+#: what scenarios/TEST*.toml record (``experiment.output_interval``, s): the
+#: interval ``auv-cosim reference`` writes unless given one
+SCENARIO_OUTPUT_INTERVAL = 1e-3
+
+
+def recorded_as_the_scenarios(ex: Experiment) -> Experiment:
+    """``ex`` recording every :data:`SCENARIO_OUTPUT_INTERVAL`, as the
+    co-simulation of a TEST does, when it would record every ``Ts`` and that
+    interval is a whole multiple of ``Ts`` within the run; else ``ex``."""
+    m = SCENARIO_OUTPUT_INTERVAL / ex.Ts
+    if (ex.output_interval is not None or SCENARIO_OUTPUT_INTERVAL > ex.t_end
+            or round(m) < 1 or abs(m - round(m)) > 1e-6 * m):
+        return ex
+    return replace(ex, output_interval=SCENARIO_OUTPUT_INTERVAL)
+
+
 def _shape_of(value: Any) -> tuple[int, ...] | None:
     """The shape of nested lists (``()`` for a value), None when ragged."""
     if not isinstance(value, (list, tuple, np.ndarray)):

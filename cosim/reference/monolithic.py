@@ -12,7 +12,7 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 from numpy.typing import NDArray
@@ -216,22 +216,38 @@ class SimulationResult:
             "wall_time_s": self.wall_time, "failure": self.failure,
         }
 
-    def save(self, out_dir: str | Path) -> dict[str, Path]:
-        """Write ``result.npz`` (arrays and metadata JSON), ``result.csv`` and
-        ``summary.json`` into ``out_dir``."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        arrays = self.arrays()
-        npz = out / "result.npz"
-        np.savez_compressed(npz, metadata=json.dumps(self.metadata()), **arrays)
+    def table(self) -> tuple[list[str], Arr]:
+        """The arrays as one table: column names (``t``, ``r[1]``, ...) and rows."""
         cols, names = [], []
-        for k, v in arrays.items():
+        for k, v in self.arrays().items():
             v2 = v.reshape(len(self.t), -1)
             cols.append(v2)
-            names += [k] if v2.shape[1] == 1 and v.ndim == 1 else [f"{k}[{i + 1}]" for i in range(v2.shape[1])]
+            names += ([k] if v2.shape[1] == 1 and v.ndim == 1
+                      else [f"{k}[{i + 1}]" for i in range(v2.shape[1])])
+        return names, np.hstack(cols)
+
+    def save(self, out_dir: str | Path,
+             write_csv: Callable[[Path, list[str], Arr], Any] | None = None) -> dict[str, Path]:
+        """Write ``result.npz`` (arrays and metadata JSON), ``result.csv`` and
+        ``summary.json`` into ``out_dir``.
+
+        The CSV holds :meth:`table`, each value ``%.12g`` as a co-simulation's
+        recorder writes it; ``write_csv(path, names, rows)`` writes it (the
+        command line passes the recorder's compiled formatter,
+        :func:`cosim.master.recorder.write_csv`), else numpy's ``savetxt``
+        writes the same bytes, some ten times slower.  The ``.npz`` is not
+        compressed: compressing takes longer than the run."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        npz = out / "result.npz"
+        np.savez(npz, metadata=json.dumps(self.metadata()), **self.arrays())
+        names, rows = self.table()
         csv = out / "result.csv"
-        np.savetxt(csv, np.hstack(cols), delimiter=",", header=",".join(names), comments="",
-                   fmt="%.10g")
+        if write_csv is None:
+            np.savetxt(csv, rows, delimiter=",", header=",".join(names), comments="",
+                       fmt="%.12g")
+        else:
+            write_csv(csv, names, rows)
         summ = out / "summary.json"
         summ.write_text(json.dumps({**self.summary(), "metadata": self.metadata()}, indent=2))
         return {"npz": npz, "csv": csv, "summary": summ}

@@ -107,7 +107,60 @@ def sci_notation(x: float) -> str:
     return f"{m.rstrip('0').rstrip('.')}e{int(e)}"
 
 
+#: columns a long line is reduced to before it is drawn (:func:`thin_lines`):
+#: more than an axes is wide in pixels (about 750 at the figures' 8 in, 110 dpi)
+COLUMNS = 1000
+
+
+def m4_indices(y: np.ndarray, columns: int = COLUMNS) -> np.ndarray:
+    """The samples of ``y`` (one per time step) that draw it as it is drawn
+    whole, ``columns`` columns across: the first, the last, the smallest and
+    the largest sample of each column (M4, Jugel et al., "M4: a
+    visualization-oriented time series data aggregation", VLDB 2014), so a
+    chattering band keeps its envelope; and every NaN with the samples
+    beside it, so a break in the line stays where it is.  Sorted indices."""
+    n = len(y)
+    width = -(-n // columns)
+    padded = np.full(columns * width, np.nan)
+    padded[:n] = y
+    block = padded.reshape(columns, width)
+    start = np.arange(columns) * width
+    finite = np.isfinite(block)
+    low = np.argmin(np.where(finite, block, np.inf), axis=1)
+    high = np.argmax(np.where(finite, block, -np.inf), axis=1)
+    gaps = np.flatnonzero(~np.isfinite(y))
+    idx = np.concatenate([start, start + width - 1, start + low, start + high,
+                          gaps - 1, gaps, gaps + 1])
+    return np.unique(np.clip(idx, 0, n - 1))
+
+
+def thin_lines(fig: Figure, columns: int = COLUMNS) -> None:
+    """Every line of more than ``4 columns`` samples reduced to those of
+    :func:`m4_indices`: the same picture, drawn in a fraction of the time.
+    Lines of an axes that share their x data keep one set of samples (the
+    union of theirs), so they stay comparable point by point."""
+    for ax in fig.axes:
+        groups: list[tuple[np.ndarray, list[Any]]] = []
+        for line in ax.get_lines():
+            x = np.asarray(line.get_xdata(orig=True))
+            if x.ndim != 1 or len(x) <= 4 * columns:
+                continue
+            for x0, members in groups:
+                if x0 is x or (len(x0) == len(x) and np.array_equal(x0, x)):
+                    members.append(line)
+                    break
+            else:
+                groups.append((x, [line]))
+        for x, lines in groups:
+            idx = np.unique(np.concatenate([
+                m4_indices(np.asarray(line.get_ydata(orig=True), float), columns)
+                for line in lines]))
+            for line in lines:
+                line.set_data(x[idx], np.asarray(line.get_ydata(orig=True))[idx])
+
+
 def _save(fig: Figure, path: Path) -> Path:
+    thin_lines(fig)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
