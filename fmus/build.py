@@ -41,6 +41,8 @@ import fmpy
 import pythonfmu
 from pythonfmu import FmuBuilder
 
+from cosim.progress import progress_bar
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 DEFAULT_OUT = ROOT / "build" / "fmus"
@@ -355,21 +357,30 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str]) -> Non
         if sys.platform.startswith("linux"):
             shim = tmp / "shim.so"
             compile_shim(shim)
-        for name in names:
-            module = FMUS[name]
-            part = part_path(out, name)
-            try:
-                FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
-                                     canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-                rewrite_fmu(part, slave_instance(module), shim, digests[name])
-                problems = fmu_problems(part, name, digests[name])
-                if problems:
-                    raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "
-                                     f"({'; '.join(problems)}); {out / (name + '.fmu')} was "
-                                     f"left as it was")
-                os.replace(part, out / f"{name}.fmu")
-            finally:
-                part.unlink(missing_ok=True)
+        with progress_bar(len(names), "building FMUs", "FMU") as bar:
+            for name in names:
+                bar.set_postfix_str(name)
+                _build_one(out, name, project, shim, digests[name])
+                bar.update()
+
+
+def _build_one(out: Path, name: str, project: list[Path], shim: Path | None,
+               digest: str) -> None:
+    """Build ``name``, check it, and put it in place of ``out/<name>.fmu``."""
+    module = FMUS[name]
+    part = part_path(out, name)
+    try:
+        FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
+                             canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        rewrite_fmu(part, slave_instance(module), shim, digest)
+        problems = fmu_problems(part, name, digest)
+        if problems:
+            raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "
+                             f"({'; '.join(problems)}); {out / (name + '.fmu')} was "
+                             f"left as it was")
+        os.replace(part, out / f"{name}.fmu")
+    finally:
+        part.unlink(missing_ok=True)
 
 
 def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:

@@ -15,7 +15,7 @@ PACKAGES = ("plant", "controller", "fmus", "cosim")
 LAYERS = [
     ("plant",),
     ("controller",),
-    ("fmus", "cosim.errors"),
+    ("fmus", "cosim.errors", "cosim.progress"),
     ("cosim.fmi", "cosim.reference"),
     ("cosim.system",),
     ("cosim.master", "cosim.ssp"),

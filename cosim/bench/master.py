@@ -26,6 +26,7 @@ from typing import Any, Sequence
 
 from ..fmi import load_component
 from ..master import CallTimer, CosimResult, Execution
+from ..progress import progress_bar
 from ..reference.monolithic import simulate
 from ..scenario import apply_overrides, ensure_project_fmus, load_scenario
 
@@ -137,10 +138,13 @@ def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> d
     # the best of each is compared
     runs: dict[str, list[CosimResult]] = {v: [] for v in VARIANTS}
     hands = []
-    for _ in range(repeat):
-        for variant in VARIANTS:
-            runs[variant].append(_master_run(fmu_dir, stop, variant))
-        hands.append(hand_loop(fmu_dir, stop))
+    with progress_bar(repeat * (len(VARIANTS) + 1), "co-simulation benchmark", "run") as bar:
+        for _ in range(repeat):
+            for variant in VARIANTS:
+                runs[variant].append(_master_run(fmu_dir, stop, variant))
+                bar.update()
+            hands.append(hand_loop(fmu_dir, stop))
+            bar.update()
     best = {v: min(rs, key=lambda r: r.stats["loop_s"]) for v, rs in runs.items()}
     loop = {v: r.stats["loop_s"] for v, r in best.items()}
     hand = min(hands)

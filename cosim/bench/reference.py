@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from ..progress import progress_bar
 from ..reference.monolithic import simulate
 
 _COLD = (
@@ -34,25 +35,32 @@ def _subprocess_seconds(code: str, env: dict[str, str] | None = None) -> float:
 
 def run_benchmark(t_end: float = 20.0, repeat: int = 3, plain_steps: int = 200) -> dict[str, Any]:
     """Measure and return the figures (seconds)."""
-    first_t0 = time.perf_counter()
-    simulate("TEST3", t_end=0.01)
-    first_call = time.perf_counter() - first_t0
-    walls = []
-    for _ in range(repeat):
-        walls.append(simulate("TEST3", t_end=t_end).wall_time)
-    best = min(walls)
-    integrators = {}
-    for name in ("euler", "heun", "rk4", "dopri5", "adaptive"):
-        r = simulate("TEST3", t_end=t_end, integrator=name)
-        integrators[name] = {"wall_s": r.wall_time, "real_time_factor": t_end / r.wall_time,
-                             "accepted_steps": r.stats["accepted"]}
-    cold = _subprocess_seconds(_COLD)
-    Ts = 2e-4
-    plain_code = (
-        "import time; from cosim.reference.monolithic import simulate; "
-        f"r = simulate('TEST3', t_end={plain_steps * Ts!r}); print(r.wall_time)"
-    )
-    plain = _subprocess_seconds(plain_code, dict(os.environ, NUMBA_DISABLE_JIT="1"))
+    integrator_names = ("euler", "heun", "rk4", "dopri5", "adaptive")
+    with progress_bar(1 + repeat + len(integrator_names) + 2, "benchmark", "run") as bar:
+        first_t0 = time.perf_counter()
+        simulate("TEST3", t_end=0.01)
+        first_call = time.perf_counter() - first_t0
+        bar.update()
+        walls = []
+        for _ in range(repeat):
+            walls.append(simulate("TEST3", t_end=t_end).wall_time)
+            bar.update()
+        best = min(walls)
+        integrators = {}
+        for name in integrator_names:
+            r = simulate("TEST3", t_end=t_end, integrator=name)
+            integrators[name] = {"wall_s": r.wall_time, "real_time_factor": t_end / r.wall_time,
+                                 "accepted_steps": r.stats["accepted"]}
+            bar.update()
+        cold = _subprocess_seconds(_COLD)
+        bar.update()
+        Ts = 2e-4
+        plain_code = (
+            "import time; from cosim.reference.monolithic import simulate; "
+            f"r = simulate('TEST3', t_end={plain_steps * Ts!r}); print(r.wall_time)"
+        )
+        plain = _subprocess_seconds(plain_code, dict(os.environ, NUMBA_DISABLE_JIT="1"))
+        bar.update()
     steps = round(t_end / Ts)
     return {
         "benchmark": "monolithic TEST3, Ts = 0.2 ms, ode5",

@@ -25,6 +25,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..errors import CosimError
+from ..progress import progress_bar
 from .ssp import PEERS, Job, Peer, Recording, prepared_job, run_master
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -172,9 +173,12 @@ def run_side_by_side(stop: float = 2.0, repeat: int = 3, fmu_dir: Path | None = 
         # compiled kernels and FMU caches warm before the first timed round
         run_fresh("master", Job(**{**base.as_dict(), "stop": 10 * step}), work)
         rounds: dict[str, list[tuple[Recording, float]]] = {n: [] for n in jobs}
-        for _ in range(repeat):
-            for name, job in jobs.items():
-                rounds[name].append(run_fresh(name, job, work))
+        with progress_bar(repeat * len(jobs), "side by side", "run") as bar:
+            for _ in range(repeat):
+                for name, job in jobs.items():
+                    bar.set_postfix_str(name)
+                    rounds[name].append(run_fresh(name, job, work))
+                    bar.update()
     mono = _entry("monolithic", rounds["monolithic"], None) if "monolithic" in rounds else None
     entries = {name: _entry(name, runs, mono) for name, runs in rounds.items()}
     return {

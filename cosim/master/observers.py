@@ -8,13 +8,15 @@ observer that defines :meth:`Observer.wrap_call` sees every FMU call the
 algorithm makes (it returns the call to make instead, as FMPy's
 ``fmi_call_logger`` does); the steps then run in the Python loop, except
 for the two below, whose work the compiled loop does itself.  Recording
-(``recorder.py``), the progress bar and call counting are observers.
+(``recorder.py``), the progress line and call counting are observers.
 """
 from __future__ import annotations
 
 import sys
 import time
 from typing import Any, Callable
+
+from ..progress import progress_bar
 
 #: the running :class:`~cosim.master.execution.Execution` (it imports this module)
 Execution = Any
@@ -42,39 +44,41 @@ class Observer:
 
 
 class Progress(Observer):
-    """A one-line progress bar on stderr, refreshed at every percent.
+    """The run's progress line on stderr (:func:`cosim.progress.progress_bar`):
+    macro steps done and left, the rate and the time left, refreshed at
+    every percent.
 
     A stream that stops taking writes (the terminal was closed: EIO, a
     closed pipe) ends the bar, not the run."""
 
     def __init__(self, stream: Any = None) -> None:
         self.stream = stream or sys.stderr
+        self.bar: Any = None
 
     def started(self, ex: Execution, t: float) -> None:
         self.n = ex.settings.n_steps
-        self.every = self.step_interval = max(1, self.n // 100)
-        self.t0 = time.perf_counter()
+        self.step_interval = max(1, self.n // 100)
+        self.done = 0
+        self._write(lambda: setattr(self, "bar", progress_bar(
+            self.n, "co-simulation", "step", self.stream, show=True, unit_scale=True)))
 
     def step_complete(self, k: int, t: float) -> None:
-        if k % self.every or self.stream is None:
-            return
-        frac = k / self.n
-        el = time.perf_counter() - self.t0
-        eta = el / frac - el if frac > 0 else 0.0
-        bar = "#" * int(30 * frac)
-        self._write(f"\r[{bar:<30}] {100 * frac:5.1f}%  {el:6.1f} s elapsed, "
-                    f"{eta:6.1f} s left")
+        if self.bar is not None and (k % self.step_interval == 0 or k == self.n):
+            self._write(lambda: self.bar.update(k - self.done))
+            self.done = k
 
     def ended(self, ex: Execution, steps: int, failure: str | None) -> None:
-        if self.stream is not None:
-            self._write("\n")
+        if self.bar is not None:
+            self._write(self.bar.close)
+            self.bar = None
 
-    def _write(self, text: str) -> None:
+    def _write(self, write: Callable[[], Any]) -> None:
         try:
-            self.stream.write(text)
-            self.stream.flush()
+            write()
         except (OSError, ValueError):  # ValueError: the stream was closed
-            self.stream = None
+            if self.bar is not None:
+                self.bar.disable = True  # tqdm writes nothing more, not even at exit
+            self.bar = None
 
 
 class CallCounter(Observer):

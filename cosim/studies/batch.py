@@ -44,6 +44,7 @@ import numpy as np
 
 from ..errors import CosimError
 from ..master.recorder import RecordingError, lock_folder
+from ..progress import above, progress_bar
 
 #: seconds the runs in progress get to finish after a stop is asked, before
 #: their workers are stopped (a second Ctrl-C stops them at once)
@@ -366,18 +367,23 @@ class Batch:
         try:
             todo = self.pending(retry_failed)
             if todo:
-                execute(todo, self._on_row(progress), run, workers, dask, warm, shared,
-                        inline, self.what)
+                with progress_bar(len(todo), self.what, "run") as bar:
+                    execute(todo, self._on_row(progress, bar), run, workers, dask, warm,
+                            shared, inline, self.what)
             return self.rows()
         finally:
             release(self.out)
 
-    def _on_row(self, progress: Callable[[dict[str, Any]], None] | None
-                ) -> Callable[[dict[str, Any]], None]:
+    def _on_row(self, progress: Callable[[dict[str, Any]], None] | None,
+                bar: Any) -> Callable[[dict[str, Any]], None]:
+        """Record a finished row, hand it to ``progress`` (whose lines go
+        above the progress bar) and count it on the bar."""
         def on_row(row: dict[str, Any]) -> None:
             self.record(row)
             if progress is not None:
-                progress(row)
+                with above(bar):
+                    progress(row)
+            bar.update()
         return on_row
 
     def write_parquet(self, rows: Sequence[dict[str, Any]], name: str | None = None) -> Path:

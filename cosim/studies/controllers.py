@@ -27,6 +27,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .metrics import run_metrics, write_table
+from ..progress import progress_bar
 from ..reference.laws import simulate_law
 
 #: the laws compared and their gains: K in N (forces) and N m (torques), phi in m/s, rad/s
@@ -47,25 +48,27 @@ def compare_laws(test: str = "TEST3", t_end: float = 20.0, Ts: float = 2e-4,
     """Metrics of every law with and without the disturbance; returns the
     rows and the results with the disturbance (for plots)."""
     rows, results = [], {}
-    for law, gains in laws:
-        pair, runs = {}, {}
-        for dist in (True, False):
-            extra = {} if dist else {"disturbance.amplitude": [0.0] * 6}
-            res = simulate_law(law, test, t_end=t_end, Ts=Ts, **gains, **extra)
-            m = run_metrics(res)
-            pair[dist] = m
-            runs[dist] = res
-            rows.append({"law": law, "gains": json.dumps(gains) if gains else "a=1200, b=1000",
-                         "disturbance": "on" if dist else "off", "failure": res.failure, **m})
-            if dist:
-                results[law] = res
-        on, off = runs[True], runs[False]
-        w = on.window(10.0)
-        response = float(np.max(np.linalg.norm(on.e_r[w] - off.e_r[w], axis=1)))
-        peak_force = float(np.max(np.abs(on.delta[:, :3])))
-        for r in rows[-2:]:
-            r["disturbance_response"] = response
-            r["response_per_newton"] = response / peak_force
+    with progress_bar(2 * len(laws), "laws", "run") as bar:
+        for law, gains in laws:
+            pair, runs = {}, {}
+            for dist in (True, False):
+                extra = {} if dist else {"disturbance.amplitude": [0.0] * 6}
+                res = simulate_law(law, test, t_end=t_end, Ts=Ts, **gains, **extra)
+                bar.update()
+                m = run_metrics(res)
+                pair[dist] = m
+                runs[dist] = res
+                rows.append({"law": law, "gains": json.dumps(gains) if gains else "a=1200, b=1000",
+                             "disturbance": "on" if dist else "off", "failure": res.failure, **m})
+                if dist:
+                    results[law] = res
+            on, off = runs[True], runs[False]
+            w = on.window(10.0)
+            response = float(np.max(np.linalg.norm(on.e_r[w] - off.e_r[w], axis=1)))
+            peak_force = float(np.max(np.abs(on.delta[:, :3])))
+            for r in rows[-2:]:
+                r["disturbance_response"] = response
+                r["response_per_newton"] = response / peak_force
     return rows, results
 
 

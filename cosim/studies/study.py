@@ -66,6 +66,7 @@ from .orders import observed_order, step_ticks
 from .orders import plot_orders as _plot_orders
 from .orders import plot_work_precision as _plot_work_precision
 from ..errors import CosimError
+from ..progress import progress_bar
 
 Arr = NDArray[np.float64]
 
@@ -142,13 +143,15 @@ def plant_order_study(fmu_dir: Path, t_end: float = 2.0,
     ref = _plant_run(fmu_dir, "adaptive", 0.1, t_end, tau, {"rtol": 1e-13, "atol": 1e-15})
     y_ref = _plant_state(ref)
     rows = []
-    for solver, hs in steps.items():
-        for h in hs:
-            res = _plant_run(fmu_dir, solver, h, t_end, tau)
-            err = float(np.max(np.abs(_plant_state(res) - y_ref)))
-            rows.append({"study": "plant-order", "solver": solver, "h": h,
-                         "steps": res.stats["steps"], "error": err,
-                         "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
+    with progress_bar(sum(map(len, steps.values())), "plant order", "run") as bar:
+        for solver, hs in steps.items():
+            for h in hs:
+                res = _plant_run(fmu_dir, solver, h, t_end, tau)
+                err = float(np.max(np.abs(_plant_state(res) - y_ref)))
+                rows.append({"study": "plant-order", "solver": solver, "h": h,
+                             "steps": res.stats["steps"], "error": err,
+                             "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
+                bar.update()
     return rows
 
 
@@ -189,25 +192,28 @@ def splitting_study(fmu_dir: Path, t_end: float = 2.0,
     cmd = -ActuatorParameters().H * 1.3 * tau0  # tau -> cmd / (-H) = 1.3 tau0
     y_ref = chain_reference(t_end, tau0, cmd)
     rows = []
-    for alg in algorithms:
-        for order in derivative_orders:
-            for h in steps:
-                comps = [
-                    ComponentSpec(name="actuator", fmu=_fmu(fmu_dir, "Actuator"),
-                                  parameters={"solver": solver},
-                                  start={"cmd": cmd.tolist(), "tau": tau0.tolist()}),
-                    ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"),
-                                  parameters={"solver": solver, "substeps": substeps},
-                                  start={"nu": list(NU0)}),
-                ]
-                st = Settings(start=0.0, stop=t_end, step=h, algorithm=alg,
-                              output_interval=t_end, record=PLANT_RECORD,
-                              derivative_order=order)
-                res = run_counted(Execution(comps, ["actuator.tau -> plant.tau"], st))
-                err = float(np.max(np.abs(_plant_state(res) - y_ref)))
-                rows.append({"study": "splitting", "algorithm": alg, "derivative_order": order,
-                             "h": h, "steps": res.stats["steps"], "error": err,
-                             "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
+    with progress_bar(len(algorithms) * len(derivative_orders) * len(steps), "splitting",
+                      "run") as bar:
+        for alg in algorithms:
+            for order in derivative_orders:
+                for h in steps:
+                    comps = [
+                        ComponentSpec(name="actuator", fmu=_fmu(fmu_dir, "Actuator"),
+                                      parameters={"solver": solver},
+                                      start={"cmd": cmd.tolist(), "tau": tau0.tolist()}),
+                        ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"),
+                                      parameters={"solver": solver, "substeps": substeps},
+                                      start={"nu": list(NU0)}),
+                    ]
+                    st = Settings(start=0.0, stop=t_end, step=h, algorithm=alg,
+                                  output_interval=t_end, record=PLANT_RECORD,
+                                  derivative_order=order)
+                    res = run_counted(Execution(comps, ["actuator.tau -> plant.tau"], st))
+                    err = float(np.max(np.abs(_plant_state(res) - y_ref)))
+                    rows.append({"study": "splitting", "algorithm": alg, "derivative_order": order,
+                                 "h": h, "steps": res.stats["steps"], "error": err,
+                                 "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
+                    bar.update()
     return rows
 
 
@@ -399,10 +405,12 @@ def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 
     from ..reference.monolithic import simulate
 
     rows = []
-    for ts in Ts:
-        res = simulate(test, Ts=ts, t_end=t_end)
-        m = run_metrics(res)
-        rows.append({"study": "sliding", "Ts": ts, **m})
+    with progress_bar(len(Ts), "sliding accuracy", "run") as bar:
+        for ts in Ts:
+            res = simulate(test, Ts=ts, t_end=t_end)
+            m = run_metrics(res)
+            rows.append({"study": "sliding", "Ts": ts, **m})
+            bar.update()
     return rows
 
 
