@@ -10,9 +10,8 @@ from typing import Any, Sequence
 
 from ..errors import CosimError
 from .options import (
-    Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags, output_folder,
-    refused_at_start,
-    say_if_kernels_compile, with_progress,
+    Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags,
+    import_ahead, output_folder, refused_at_start, say_if_kernels_compile, with_progress,
 )
 
 
@@ -24,6 +23,8 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     from ..reference.monolithic import simulate
     from ..scenario import parse_sets
 
+    if not args.no_plots:
+        import_ahead("cosim.studies.plots")
     overrides = parse_sets(args.set)
     try:
         ex = recorded_as_the_scenarios(experiment(args.test, overrides))  # validates first
@@ -65,6 +66,11 @@ def _set_that_gave(message: str, overrides: dict[str, Any]) -> str:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
+    if args.commands:
+        from ..bench.commands import main as commands
+
+        commands(repeat=args.repeat, json_path=args.json or "results/commands.json")
+        return 0
     t_end = args.t_end if args.t_end is not None else (2.0 if args.side_by_side else 20.0)
     if args.side_by_side:
         from ..bench.side_by_side import main as side_by_side
@@ -85,6 +91,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ..scenario.files import located
     from ..system import SystemStructureError
 
+    if not args.no_plots:
+        import_ahead("cosim.studies.plots")
     sc = load_scenario(args.scenario)
     sets = parse_sets(args.set)
     flags = experiment_flags(args, sets)
@@ -234,12 +242,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated time (s), default 20 (2 with --side-by-side)")
     b.add_argument("--repeat", type=int, default=3, help="timed repetitions (best is kept)")
     b.add_argument("--json", help="JSON output file (default results/benchmark.json, "
-                   "results/side_by_side.json with --side-by-side)")
+                   "results/side_by_side.json with --side-by-side, results/commands.json "
+                   "with --commands)")
     b.add_argument("--no-cosim", action="store_true",
                    help="only the monolithic reference (skip the co-simulation part)")
     b.add_argument("--side-by-side", action="store_true",
                    help="monolithic, this master, the hand loop and the SSP tools on the "
                    "exported TEST 3, each in a fresh process")
+    b.add_argument("--commands", action="store_true",
+                   help="whole-process wall time of run, reference (with and without plots) "
+                   "and --help, each in a fresh process, against the computation they report")
     b.set_defaults(func=_cmd_benchmark)
 
     ls = sub.add_parser("list", help="list the TESTs",
