@@ -67,3 +67,27 @@ def test_bad_override_is_a_plain_error_with_exit_code_2(tmp_path, capsys):
     assert not (tmp_path / "result.npz").exists()
     assert main(["reference", "TEST3", "--set", "nonsense"]) == 2
     assert "expected name=value" in capsys.readouterr().err
+
+
+def test_the_reference_records_what_the_scenarios_record_in_the_recorders_text(tmp_path):
+    """Unless told, ``reference`` writes a row every 1 ms as scenarios/TEST3.toml
+    does (every Ts when 1 ms is no multiple of Ts); its CSV is the recorder's
+    ``%.12g`` of the ``.npz`` arrays, byte for byte."""
+    out = tmp_path / "t3"
+    assert main(["reference", "TEST3", "--set", "t_end=1.0", "--no-plots", "--out",
+                 str(out)]) == 0
+    data = np.load(out / "result.npz")
+    assert data["t"].shape == (1001,) and data["t"][1] == pytest.approx(1e-3, rel=1e-12)
+    assert json.loads((out / "summary.json").read_text())["metadata"]["experiment"][
+        "output_interval"] == 1e-3
+    header, body = (out / "result.csv").read_bytes().split(b"\n", 1)
+    rows = np.hstack([data[k].reshape(1001, -1) for k in ("t", "r", "quat", "nu", "tau", "cmd",
+                                                          "sigma", "e_r", "eta_tilde", "r_d",
+                                                          "q_d")])
+    fmt = ",".join(["%.12g"] * rows.shape[1]) + "\n"
+    assert body == "".join(fmt % tuple(r) for r in rows.tolist()).encode()
+    assert len(header.split(b",")) == rows.shape[1]
+    odd = tmp_path / "ts3"
+    assert main(["reference", "TEST3", "--set", "t_end=0.3", "--set", "Ts=3e-4", "--no-plots",
+                 "--out", str(odd)]) == 0
+    assert np.load(odd / "result.npz")["t"].shape == (1001,)  # every Ts = 0.3 ms
