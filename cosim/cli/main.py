@@ -214,7 +214,7 @@ def build_parser() -> argparse.ArgumentParser:
                        "reference; write result.npz, result.csv, summary.json and plots.  "
                        "Rows are recorded every 1 ms, as scenarios/TEST3.toml records them "
                        "(every Ts when 1 ms is not a multiple of it); --set "
-                       "output_interval=2e-4 records every Ts.")
+                       "output_interval=2e-4 records every sample of the TESTs' Ts.")
     r.add_argument("test", help="TEST1, TEST2, TEST3, TEST3B or TEST4")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a setting (Ts, t_end, integrator, substeps, seed, "
