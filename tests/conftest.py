@@ -56,8 +56,11 @@ PANELS = ("attitude", "velocities", "quaternion", "position_error", "forces", "s
 @pytest.fixture
 def written_figures(monkeypatch):
     """Every figure saved during the test, by file name: the figures as they
-    were written, to check what the PNGs show."""
+    were written, to check what the PNGs show (drawn in this process, not by
+    the processes that draw a run's panels side by side)."""
     from matplotlib.figure import Figure
+
+    monkeypatch.setenv("AUV_PLOT_WORKERS", "1")
 
     seen: dict = {}
     savefig = Figure.savefig

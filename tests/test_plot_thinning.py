@@ -1,12 +1,13 @@
 """Long lines are drawn from their M4 samples: the same picture (a
 chattering band keeps its envelope, a break stays a break) from a few
-thousand points instead of every sample."""
+thousand points instead of every sample; a run's panels drawn by several
+processes are the same files as drawn by one."""
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from cosim.studies.plots import COLUMNS, m4_indices, thin_lines
+from cosim.studies.plots import COLUMNS, m4_indices, plot_result, thin_lines
 
 
 def chattering(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -79,3 +80,14 @@ def test_lengths_that_do_not_divide_into_columns(n, rng):
     _, y = chattering(n, rng)
     idx = m4_indices(y, 1000)
     assert idx[-1] == n - 1 and y[idx].max() == y.max() and y[idx].min() == y.min()
+
+
+def test_panels_drawn_side_by_side_are_the_files_drawn_in_this_process(tmp_path):
+    from cosim.reference.monolithic import simulate
+
+    res = simulate("TEST3", t_end=11.0, output_interval=1e-3)
+    one = plot_result(res, tmp_path / "one", workers=1)
+    three = plot_result(res, tmp_path / "three", workers=3)
+    assert [p.name for p in one] == [p.name for p in three] and len(one) == 6
+    for a, b in zip(one, three):
+        assert a.read_bytes() == b.read_bytes(), a.name

@@ -9,8 +9,11 @@ labels, scales, limits, legends), for checks that a plot is the right one.
 """
 from __future__ import annotations
 
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 import matplotlib
 
@@ -304,33 +307,74 @@ def sliding_vector_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     return fig
 
 
+#: the panels of one run by file name (without ``.png``): ``figure(res, title, steady_from)``
+PANELS: dict[str, Callable[[Any, str, float], Figure]] = {
+    "attitude": lambda res, title, steady_from: attitude_figure(res, title),
+    "velocities": lambda res, title, steady_from: _three_by_two(
+        res.t, res.nu, ("u", "v", "w", "p", "q", "r"), ("linear (m/s)", "angular (rad/s)"),
+        f"{title}: body velocities"),
+    "quaternion": lambda res, title, steady_from: quaternion_figure(res, title),
+    "position_error": position_error_figure,
+    "forces": lambda res, title, steady_from: _three_by_two(
+        res.t, res.tau, [f"$\\tau_{i}$" for i in range(1, 7)], ("force (N)", "torque (N m)"),
+        f"{title}: actuator forces and torques"),
+    "sliding_vector": sliding_vector_figure,
+}
+
+#: processes that draw the panels of :func:`plot_result` (1: this process);
+#: unset, one per core up to one per panel
+WORKERS_ENV = "AUV_PLOT_WORKERS"
+
+
+def panel_names(res: Any) -> list[str]:
+    """The panels of ``res``: the sliding-vector one only if ``sigma`` was recorded."""
+    return [n for n in PANELS if n != "sliding_vector" or getattr(res, "sigma", None) is not None]
+
+
 def paper_figures(res: Any, title: str, steady_from: float = 10.0) -> dict[str, Figure]:
-    """The figures of one run by file name (without ``.png``); the
-    sliding-vector one only if ``sigma`` was recorded."""
-    figs = {
-        "attitude": attitude_figure(res, title),
-        "velocities": _three_by_two(res.t, res.nu, ("u", "v", "w", "p", "q", "r"),
-                                    ("linear (m/s)", "angular (rad/s)"),
-                                    f"{title}: body velocities"),
-        "quaternion": quaternion_figure(res, title),
-        "position_error": position_error_figure(res, title, steady_from),
-        "forces": _three_by_two(res.t, res.tau, [f"$\\tau_{i}$" for i in range(1, 7)],
-                                ("force (N)", "torque (N m)"),
-                                f"{title}: actuator forces and torques"),
-    }
-    if getattr(res, "sigma", None) is not None:
-        figs["sliding_vector"] = sliding_vector_figure(res, title, steady_from)
-    return figs
+    """The figures of one run by file name (without ``.png``)."""
+    return {name: PANELS[name](res, title, steady_from) for name in panel_names(res)}
+
+
+def draw_panel(name: str, res: Any, title: str, steady_from: float, path: Path) -> Path:
+    """Build the panel ``name`` of ``res`` and write it to ``path``."""
+    return _save(PANELS[name](res, title, steady_from), path)
+
+
+def plot_workers(panels: int) -> int:
+    """How many processes draw ``panels`` panels: ``$AUV_PLOT_WORKERS``, else
+    one per core up to one per panel; 1 where processes cannot be forked."""
+    if "fork" not in multiprocessing.get_all_start_methods():
+        return 1
+    env = os.environ.get(WORKERS_ENV, "").strip()
+    if env:
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise CosimError(f"${WORKERS_ENV} = {env!r}: give a whole number of processes "
+                             f"(1: draw in this process)") from None
+    return max(1, min(panels, os.cpu_count() or 1))
 
 
 def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
-                steady_from: float = 10.0) -> list[Path]:
-    """Write the panels of one run into ``out_dir``; returns the PNG paths."""
+                steady_from: float = 10.0, workers: int | None = None) -> list[Path]:
+    """Write the panels of one run into ``out_dir``; returns the PNG paths.
+
+    ``workers`` processes (default :func:`plot_workers`) draw them side by
+    side, each a copy of this one (forked, so nothing is imported again):
+    matplotlib's cost is per figure (tick and text layout), a second or
+    more per panel set; the pictures are the same bytes either way."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     title = title or getattr(getattr(res, "experiment", None), "name", "run")
-    return [_save(fig, out / f"{name}.png")
-            for name, fig in paper_figures(res, title, steady_from).items()]
+    names = panel_names(res)
+    n = plot_workers(len(names)) if workers is None else workers
+    if n <= 1:
+        return [draw_panel(name, res, title, steady_from, out / f"{name}.png") for name in names]
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
+        jobs = [pool.submit(draw_panel, name, res, title, steady_from, out / f"{name}.png")
+                for name in names]
+        return [job.result() for job in jobs]
 
 
 _RUN_STYLES = ("-", "--", ":", "-.")
