@@ -56,6 +56,7 @@ from fmus.kernels import FOLDER as KERNELS
 from fmus.kernels import compile_kernels, slave_instance, toolchain
 
 from .location import default_fmu_dir
+from cosim.progress import progress_bar
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -449,22 +450,30 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str],
             compile_shim(win64_shim, win64=True)
         else:
             print(f"fmus.build: {NO_WIN64}", file=sys.stderr, flush=True)
-        for name in names:
-            module = FMUS[name]
-            part = part_path(out, name)
-            try:
-                FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
-                                     canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-                rewrite_fmu(part, slave_instance(module), shim, digests[name], standalone,
-                            win64_shim)
-                problems = fmu_problems(part, name, digests[name])
-                if problems:
-                    raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "
-                                     f"({'; '.join(problems)}); {out / (name + '.fmu')} was "
-                                     f"left as it was")
-                os.replace(part, out / f"{name}.fmu")
-            finally:
-                part.unlink(missing_ok=True)
+        with progress_bar(len(names), "building FMUs", "FMU") as bar:
+            for name in names:
+                bar.set_postfix_str(name)
+                _build_one(out, name, project, shim, digests[name], standalone, win64_shim)
+                bar.update()
+
+
+def _build_one(out: Path, name: str, project: list[Path], shim: Path | None, digest: str,
+               standalone: bool, win64_shim: Path | None) -> None:
+    """Build ``name``, check it, and put it in place of ``out/<name>.fmu``."""
+    module = FMUS[name]
+    part = part_path(out, name)
+    try:
+        FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
+                             canGetAndSetFMUstate=True, canSerializeFMUstate=True)
+        rewrite_fmu(part, slave_instance(module), shim, digest, standalone, win64_shim)
+        problems = fmu_problems(part, name, digest)
+        if problems:
+            raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "
+                             f"({'; '.join(problems)}); {out / (name + '.fmu')} was "
+                             f"left as it was")
+        os.replace(part, out / f"{name}.fmu")
+    finally:
+        part.unlink(missing_ok=True)
 
 
 def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:

@@ -1,4 +1,6 @@
-"""Command line of the project: ``auv-cosim --help``."""
+"""Command line of the project: ``auv-cosim --help``.
+
+Each command imports what it needs when it runs (see :mod:`.options`)."""
 from __future__ import annotations
 
 import argparse
@@ -6,30 +8,32 @@ import sys
 from pathlib import Path
 from typing import Any, Sequence
 
-from plant.parameters import ParameterError
-
 from ..errors import CosimError
-from ..scenario import parse_sets
 from .options import (
-    Parser, add_experiment_options, add_progress_option, experiment_flags, output_folder,
-    UsageError, refused_at_start,
-    say_if_kernels_compile, with_progress,
+    Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags,
+    import_ahead, output_folder, refused_at_start, say_if_kernels_compile, with_progress,
 )
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
-    from ..reference.experiments import experiment
-    from ..reference.monolithic import simulate
+    from plant.parameters import ParameterError
 
+    from ..master.recorder import write_csv
+    from ..reference.experiments import experiment, recorded_as_the_scenarios
+    from ..reference.monolithic import simulate
+    from ..scenario import parse_sets
+
+    if not args.no_plots:
+        import_ahead("cosim.studies.plots")
     overrides = parse_sets(args.set)
     try:
-        ex = experiment(args.test, overrides)  # validates before any work
+        ex = recorded_as_the_scenarios(experiment(args.test, overrides))  # validates first
     except ParameterError as exc:
         raise ParameterError(_set_that_gave(str(exc), overrides) + str(exc)) from None
     out = output_folder(args.out or f"results/{ex.name}-reference")
     say_if_kernels_compile()
     res = simulate(ex)
-    paths = res.save(out)
+    paths = res.save(out, write_csv)
     summary = res.summary()
     print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
           f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
@@ -62,6 +66,11 @@ def _set_that_gave(message: str, overrides: dict[str, Any]) -> str:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
+    if args.commands:
+        from ..bench.commands import main as commands
+
+        commands(repeat=args.repeat, json_path=args.json or "results/commands.json")
+        return 0
     t_end = args.t_end if args.t_end is not None else (2.0 if args.side_by_side else 20.0)
     if args.side_by_side:
         from ..bench.side_by_side import main as side_by_side
@@ -78,10 +87,12 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from ..master import Execution, SimulationError
-    from ..scenario import apply_overrides, load_scenario
+    from ..scenario import apply_overrides, load_scenario, parse_sets
     from ..scenario.files import located
     from ..system import SystemStructureError
 
+    if not args.no_plots:
+        import_ahead("cosim.studies.plots")
     sc = load_scenario(args.scenario)
     sets = parse_sets(args.set)
     flags = experiment_flags(args, sets)
@@ -177,7 +188,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     runs = [load_run(p) for p in args.runs]
     labels = args.labels or [str(p) for p in args.runs]
     if len(labels) != len(runs):
-        raise ParameterError(f"--labels: {len(labels)} labels for {len(runs)} runs")
+        raise UsageError(f"--labels: {len(labels)} labels for {len(runs)} runs")
     path = plot_comparison(runs, labels, args.out)
     print(f"overlay of {len(runs)} runs: {path}")
     return 0
@@ -205,7 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("reference", help="run a TEST with the monolithic reference (no FMI)",
                        description="Run one of the paper's TESTs with the monolithic "
-                       "reference; write result.npz, result.csv, summary.json and plots.")
+                       "reference; write result.npz, result.csv, summary.json and plots.  "
+                       "Rows are recorded every 1 ms, as scenarios/TEST3.toml records them "
+                       "(every Ts when 1 ms is not a multiple of it); --set "
+                       "output_interval=2e-4 records every sample of the TESTs' Ts.")
     r.add_argument("test", help="TEST1, TEST2, TEST3, TEST3B or TEST4")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override a setting (Ts, t_end, integrator, substeps, seed, "
@@ -233,12 +247,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="simulated time (s), default 20 (2 with --side-by-side)")
     b.add_argument("--repeat", type=int, default=3, help="timed repetitions (best is kept)")
     b.add_argument("--json", help="JSON output file (default results/benchmark.json, "
-                   "results/side_by_side.json with --side-by-side)")
+                   "results/side_by_side.json with --side-by-side, results/commands.json "
+                   "with --commands)")
     b.add_argument("--no-cosim", action="store_true",
                    help="only the monolithic reference (skip the co-simulation part)")
     b.add_argument("--side-by-side", action="store_true",
                    help="monolithic, this master, the hand loop and the SSP tools on the "
                    "exported TEST 3, each in a fresh process")
+    b.add_argument("--commands", action="store_true",
+                   help="whole-process wall time of run, reference (with and without plots) "
+                   "and --help, each in a fresh process, against the computation they report")
     b.set_defaults(func=_cmd_benchmark)
 
     ls = sub.add_parser("list", help="list the TESTs",
@@ -325,9 +343,22 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _delegate(argv[0], argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
-    except (CosimError, ParameterError, FileNotFoundError) as exc:
+    except Exception as exc:
+        if not _is_bad_input(exc):
+            raise
         print(f"error: {exc}", file=sys.stderr)
         return 2
+
+
+def _is_bad_input(exc: Exception) -> bool:
+    """A :class:`CosimError`, the physics' ``ParameterError`` or a missing
+    file: the user's input, not a bug.  ``ParameterError`` is looked up only
+    where its module was loaded (a command that did not load it cannot have
+    raised it), so that the parser stays free of numpy."""
+    parameters = sys.modules.get("plant.parameters")
+    kinds = (CosimError, FileNotFoundError) + ((parameters.ParameterError,) if parameters
+                                               else ())
+    return isinstance(exc, kinds)
 
 
 if __name__ == "__main__":
