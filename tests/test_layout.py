@@ -38,9 +38,23 @@ def _modules() -> dict[str, Path]:
     return out
 
 
+def _resolve(target: str, modules: dict[str, Path]) -> str:
+    """The most specific project module of a dotted name ('' if none)."""
+    while target and target not in modules:
+        target = target.rpartition(".")[0]
+    return target
+
+
 def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
-    """Project modules that ``name`` imports, resolved to the most specific module."""
+    """Project modules that ``name`` imports, at module level or in a
+    function: each imported name resolved to the most specific module
+    (``from .pkg import a, b`` imports ``pkg.a`` and ``pkg.b`` when they are
+    modules, else ``pkg``), and with each its packages that Python runs on
+    the way (``import a.b.c`` runs ``a.b``'s ``__init__``), except those
+    ``name`` already sits in."""
     is_pkg = path.name == "__init__.py"
+    own = name.split(".") if is_pkg else name.split(".")[:-1]
+    inside = {".".join(own[:i]) for i in range(1, len(own) + 1)} | {name}
     out = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         targets = []
@@ -48,18 +62,16 @@ def _imports(name: str, path: Path, modules: dict[str, Path]) -> set[str]:
             targets = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom):
             if node.level:
-                base = name.split(".") if is_pkg else name.split(".")[:-1]
-                base = base[: len(base) - (node.level - 1)]
+                base = own[: len(own) - (node.level - 1)]
                 mod = ".".join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
-            targets = [f"{mod}.{a.name}" for a in node.names] + [mod]
+            targets = [f"{mod}.{a.name}" for a in node.names]
         for t in targets:
-            while t and t not in modules:
-                t = t.rpartition(".")[0]
-            if t and t != name:
+            t = _resolve(t, modules)
+            while t and t not in inside:
                 out.add(t)
-                break
+                t = _resolve(t.rpartition(".")[0], modules)
     return out
 
 
@@ -73,10 +85,10 @@ def _is_parent(a: str, b: str) -> bool:
 
 
 def test_no_import_cycle_among_the_projects_modules():
-    g = _graph()
-    # a package's __init__ importing its own submodules is not a cycle
-    edges = {n: {m for m in deps if not _is_parent(n, m)} for n, deps in g.items()}
-    cycles = [sorted(c) for c in strongly_connected(edges) if len(c) > 1]
+    """A package's ``__init__`` importing its submodules counts as any
+    import does: a submodule that imports back into the package closes a
+    cycle."""
+    cycles = [sorted(c) for c in strongly_connected(_graph()) if len(c) > 1]
     assert cycles == []
 
 
@@ -111,3 +123,37 @@ def test_the_cycle_check_finds_a_cycle_hidden_in_a_function(tmp_path, monkeypatc
     modules = {"cosim": pkg / "__init__.py", "cosim.a": pkg / "a.py", "cosim.b": pkg / "b.py"}
     assert _imports("cosim.a", modules["cosim.a"], modules) == {"cosim.b"}
     assert _imports("cosim.b", modules["cosim.b"], modules) == {"cosim.a"}
+
+
+def _tree(tmp_path: Path, files: dict[str, str]) -> dict[str, Path]:
+    """Write ``files`` (module name: source) under ``tmp_path``; their paths by name."""
+    modules = {}
+    for name, source in files.items():
+        parts = name.split(".")
+        is_pkg = any(other.startswith(name + ".") for other in files)
+        path = tmp_path.joinpath(*parts, "__init__.py") if is_pkg else \
+            tmp_path.joinpath(*parts[:-1], parts[-1] + ".py")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(source)
+        modules[name] = path
+    return modules
+
+
+def test_the_walker_counts_every_name_of_a_from_import(tmp_path):
+    modules = _tree(tmp_path, {"cosim": "", "cosim.a": "from . import b, c\n",
+                               "cosim.b": "", "cosim.c": ""})
+    assert _imports("cosim.a", modules["cosim.a"], modules) == {"cosim.b", "cosim.c"}
+
+
+def test_the_cycle_check_sees_a_cycle_through_a_packages_init(tmp_path):
+    """The shape of the recorder/native cycle: a module imports a package
+    (or one of its submodules: the package's ``__init__`` runs first) whose
+    ``__init__`` imports a submodule that imports the module back."""
+    for line in ("    from .native import ENV\n", "    from .native.build import lib\n"):
+        modules = _tree(tmp_path / str(len(line)), {
+            "cosim": "", "cosim.recorder": "def f():\n" + line,
+            "cosim.native": "from .build import lib\nfrom .program import ENV\n",
+            "cosim.native.build": "", "cosim.native.program": "from ..recorder import f\n"})
+        g = {n: _imports(n, p, modules) for n, p in modules.items()}
+        assert [sorted(c) for c in strongly_connected(g) if len(c) > 1] == [
+            ["cosim.native", "cosim.native.program", "cosim.recorder"]]
