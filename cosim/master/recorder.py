@@ -41,6 +41,7 @@ from plant.env import flag
 
 from ..errors import CosimError
 from ..system.structure import SystemStructureError, vector_elements
+from .native import ENV, build
 from .observers import Observer
 from .slot import Slot
 
@@ -90,7 +91,6 @@ def native_csv_rows() -> Callable[..., int] | None:
     out, cap)`` (:mod:`.native.build`), or None when the compiled code is
     off (``$AUV_NATIVE_LOOP = 0``) or cannot be built: rows are then
     formatted in Python, to the same bytes."""
-    from .native import ENV, build  # here, not above: the native package imports this module
     if not flag(ENV):
         return None
     lib = build.library()

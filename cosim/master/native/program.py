@@ -21,7 +21,7 @@ Derivatives extrapolated from past samples run in the Python loop.
 from __future__ import annotations
 
 import ctypes
-from typing import Any, NamedTuple, Sequence
+from typing import Any, NamedTuple, Protocol, Sequence
 
 import numpy as np
 
@@ -34,7 +34,6 @@ from ...system.settings import Settings
 from ..algorithm import Algorithm, Op
 from ..derivatives import Derive, DerivativeLink
 from ..observers import CallCounter, CallTimer, Observer
-from ..recorder import RecordingObserver
 from ..slot import Slot
 from . import build
 
@@ -155,6 +154,18 @@ def _array(values: Sequence[Any], dtype: Any) -> np.ndarray:
     return np.ascontiguousarray(np.array(values, dtype=dtype))
 
 
+class Recording(Protocol):
+    """What the compiled loop reads of the recording
+    (:class:`~cosim.master.recorder.RecordingObserver`, which imports this
+    package for its CSV formatter): the value array's offsets of a row,
+    every how many steps a row is taken, and the slots whose inputs are
+    gathered first."""
+
+    index: np.ndarray
+    every: int
+    input_slots: Sequence[Slot]
+
+
 class NativeLoop:
     """The compiled loop over one execution's slots and value array."""
 
@@ -164,7 +175,7 @@ class NativeLoop:
     BUDGET_S = 0.05
 
     def __init__(self, slots: Sequence[Slot], algorithm: Algorithm, values: Any, n_outputs: int,
-                 recording: RecordingObserver, settings: Settings, stop: ctypes.c_int32,
+                 recording: Recording, settings: Settings, stop: ctypes.c_int32,
                  timers: Sequence[CallTimer] = (), counters: Sequence[CallCounter] = ()) -> None:
         """``stop``: set to a signal's number, ends the chunk at the next
         step.  ``timers`` get the wall time inside the FMU calls and their
