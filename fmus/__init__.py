@@ -7,3 +7,14 @@ a thin adapter mapping the port contract of docs/design.md section 4 onto
 ``.fmu`` files, :mod:`fmus.benchmark` measures their call cost and
 :mod:`fmus.hostenv` prints what a non-Python host needs to load them.
 """
+
+#: the project's FMUs: model identifier -> slave module (unique top-level
+#: names: pythonfmu FMUs share one interpreter and ``sys.modules``); the one
+#: list the build, the scenario names and the tests read
+FMUS = {
+    "AUVPlant": "auv2sm_plant",
+    "Actuator": "auv2sm_actuator",
+    "SMController": "auv2sm_controller",
+    "Trajectory": "auv2sm_trajectory",
+    "Disturbance": "auv2sm_disturbance",
+}

@@ -1,4 +1,4 @@
-"""Build the five FMUs: ``python -m fmus.build [--out DIR]``.
+"""Build the project's FMUs (:data:`fmus.FMUS`): ``python -m fmus.build [--out DIR]``.
 
 For each slave module pythonfmu's builder makes the ``.fmu`` (bundling the
 ``plant`` and ``controller`` packages, the slave support code of this
@@ -46,6 +46,7 @@ import fmpy
 import pythonfmu
 from pythonfmu import FmuBuilder
 
+from fmus import FMUS
 from fmus.kernels import FOLDER as KERNELS
 from fmus.kernels import compile_kernels, slave_instance, toolchain
 
@@ -53,15 +54,6 @@ from .location import default_fmu_dir
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
-#: model identifier -> slave module (unique top-level names: pythonfmu FMUs
-#: share one interpreter and ``sys.modules``)
-FMUS = {
-    "AUVPlant": "auv2sm_plant",
-    "Actuator": "auv2sm_actuator",
-    "SMController": "auv2sm_controller",
-    "Trajectory": "auv2sm_trajectory",
-    "Disturbance": "auv2sm_disturbance",
-}
 
 #: SI base-unit exponents of every unit the slaves use
 UNITS = {

@@ -282,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 #: subcommands that hand their arguments to a module's own main()
 _DELEGATED = {
-    "build-fmus": "build the five FMUs into build/fmus (see build-fmus --help)",
+    "build-fmus": "build the project's FMUs into build/fmus (see build-fmus --help)",
     "fmu-benchmark": "call cost of each FMU through fmpy (see fmu-benchmark --help)",
     "hostenv": "environment that preloads this Python into a non-Python FMI host (optional)",
     "study": "step-size / integrator / coupling studies with orders and plots (see study --help)",

@@ -43,8 +43,11 @@ from .recorder import RecordingError, RecordingObserver, recorded_signals
 from .result import CosimResult, Interrupted, SimulationError
 from .slot import Slot, index
 
-#: ``experiment.algorithm`` -> the algorithm's class
-ALGORITHMS: dict[str, type[Algorithm]] = {"jacobi": Jacobi, "gauss-seidel": GaussSeidel}
+#: ``experiment.algorithm`` -> the algorithm's class, by the class's ``name``
+#: (the names a scenario may give, checked where settings are made, are
+#: :data:`cosim.system.settings.ALGORITHMS`: ``tests/test_registries.py``
+#: keeps the two the same)
+ALGORITHMS: dict[str, type[Algorithm]] = {a.name: a for a in (Jacobi, GaussSeidel)}
 
 #: signals that stop a run at the next step with its results written: Ctrl-C,
 #: and what ``timeout``, batch schedulers, container stops and a closed

@@ -1,10 +1,11 @@
-"""Names a scenario may use instead of paths: the project's own five FMUs,
-built on first use (into ``build/fmus`` of a checkout, else a user cache),
-and the paper's scenarios shipped with the package (``TEST3``).
+"""Names a scenario may use instead of paths: the project's own FMUs
+(:data:`fmus.FMUS`), built on first use (into ``build/fmus`` of a checkout,
+else a user cache), and the paper's scenarios shipped with the package
+(``TEST3``).
 
 A scenario reader asks a *resolver* (``name -> Path | None``) before it
-takes ``fmu = "..."`` as a path; this is the only place that knows the
-project's FMU names and calls their build.
+takes ``fmu = "..."`` as a path; this is the only place of the master that
+knows the project's FMU names and calls their build.
 """
 from __future__ import annotations
 
@@ -13,9 +14,11 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from fmus import FMUS
+
 from ..errors import CosimError
 
-PROJECT_FMUS = ("AUVPlant", "Actuator", "SMController", "Trajectory", "Disturbance")
+PROJECT_FMUS = tuple(FMUS)
 
 #: ``resolve(reference) -> path``, or None when the reference is not a name it knows
 Resolver = Callable[[str], "Path | None"]

@@ -9,6 +9,8 @@ from typing import Any
 
 from .structure import SystemStructureError, got, is_number, is_whole, shown
 
+#: the coupling algorithms' names (their classes: :data:`cosim.master.ALGORITHMS`,
+#: a layer above, keyed by these)
 ALGORITHMS = ("jacobi", "gauss-seidel")
 LOOP_HANDLING = ("error", "iterate")
 
