@@ -50,18 +50,36 @@ def test_rotation_angle_is_accurate_for_small_angles():
 
 
 def test_metrics_table_has_every_metric_and_writes_csv_and_markdown(tmp_path):
-    t = np.linspace(0, 20, 401)
-    sig = Signals(t=t, r=np.zeros((401, 3)), quat=np.tile([1.0, 0, 0, 0], (401, 1)),
-                  tau=np.ones((401, 6)), sigma=np.zeros((401, 6)), e_r=np.zeros((401, 3)),
+    """Signals whose metrics are known by hand: |e_r| = 5 m throughout,
+    sigma inside the band from t = 2 s, tau_1 switching +-1 at each sample
+    of [0, 1) s, and a position 0.3 m off the reference's."""
+    t = np.linspace(0, 20, 401)  # 0.05 s apart
+    tau = np.ones((401, 6))
+    tau[t < 1.0, 0] = np.where(np.arange(20) % 2, -1.0, 1.0)  # then 1 again: 20 jumps of 2
+    sigma = np.zeros((401, 6))
+    sigma[t < 2.0, 3] = 0.5
+    e_r = np.tile([3.0, 4.0, 0.0], (401, 1))
+    quat = np.tile([1.0, 0, 0, 0], (401, 1))
+    sig = Signals(t=t, r=np.zeros((401, 3)), quat=quat, tau=tau, sigma=sigma, e_r=e_r,
                   eta_tilde=np.ones(401), wall_time=1.0)
-    row = run_metrics(sig, reference=sig)
-    for k in ("pos_rms_transient", "att_peak_steady", "reaching_time", "sliding_accuracy",
-              "control_effort", "tv_tau1", "ref_position_error_max", "wall_time", "fmu_calls"):
-        assert k in row
-    assert row["control_effort"] == pytest.approx(6 * 20.0)
+    ref = Signals(t=t, r=np.tile([0.0, 0.3, 0.0], (401, 1)), quat=quat)
+    row = run_metrics(sig, reference=ref)
+    want = {"pos_rms_transient": 5.0, "pos_peak_steady": 5.0, "pos_iae_transient": 25.0,
+            "reaching_time": 2.0, "sliding_accuracy": 0.0, "sliding_accuracy_steady": 0.0,
+            "tv_tau1": 40.0, "tv_tau2": 0.0, "tau_jump_max": 2.0, "tv_tau_steady": 0.0,
+            "control_effort": 6 * 20.0, "ref_position_error_max": 0.3,
+            "ref_position_error_final": 0.3, "ref_attitude_error_max": 0.0, "wall_time": 1.0}
+    assert {k: row[k] for k in want} == pytest.approx(want, rel=1e-12, abs=1e-12)
+    assert row["fmu_calls"] is None and row["samples"] == 401 and row["t_end"] == 20.0
     csv_p, md_p = write_table([row], tmp_path / "m.csv", tmp_path / "m.md")
-    assert csv_p.read_text().startswith("kind,")
-    assert "| kind |" in md_p.read_text()
+    import csv
+    with csv_p.open(encoding="utf-8") as fh:
+        (back,) = list(csv.DictReader(fh))
+    assert list(back) == list(row)  # every metric a column, in order
+    assert {k: float(back[k]) for k in want} == {k: row[k] for k in want}  # full precision
+    assert back["fmu_calls"] == ""
+    header = md_p.read_text().splitlines()[0]
+    assert header.startswith("| kind |") and header.count("|") == len(row) + 1
 
 
 def test_observed_order_recovers_a_known_slope():
