@@ -1,6 +1,6 @@
 """The master's parts as a user extends them: the one-call API, observers and
 the call hook, and algorithms that plan multi-rate phases."""
-import math
+import re
 
 import numpy as np
 import pytest
@@ -33,8 +33,12 @@ def test_simulate_reports_a_fault_with_what_was_computed(fmu_dir):
         cosim.simulate(SCENARIOS / "TEST3.toml", {"plant.solver": "euler", "controller.a": 1e12,
                                                   "controller.b": 1.0},
                        fmu_dir=fmu_dir, stop=1.0, step=0.05, output_interval=0.05)
-    assert err.value.result.data.shape[0] >= 1
-    assert "t = " in str(err.value)
+    # the rows are every recorded step before the one that went non-finite
+    t_fail = float(re.search(r"at t = (\S+) s", str(err.value)).group(1))
+    data = err.value.result.data
+    assert t_fail == pytest.approx(0.35, abs=1e-12)
+    assert data[:, 0] == pytest.approx(np.arange(7) * 0.05, abs=1e-12)  # 0 .. t_fail - step
+    assert np.isfinite(data).all() and err.value.result.stats["steps"] == 6
 
 
 class Log(Observer):
@@ -101,11 +105,17 @@ def test_multi_rate_phases_repeat_with_the_period_of_the_rates(fmu_dir, algorith
     ex = _execution(fmu_dir, extra, stop=0.012, output_interval=2e-4, algorithm=algorithm)
     assert ex.algorithm.period == 6
     res = ex.run()
-    cmd = res["controller.cmd"]
-    changed = [k for k in range(1, len(cmd)) if np.any(cmd[k] != cmd[k - 1])]
-    assert changed and all(k % 2 == 0 for k in changed)
+
+    def changed(signal):
+        x = res[signal]
+        return [k for k in range(1, len(x)) if np.any(x[k] != x[k - 1])]
+
+    cmd = changed("controller.cmd")
+    assert cmd and all(k % 2 == 0 for k in cmd)
+    # outputs that move every sample move at each of the component's samples, and only then
+    assert changed("controller.sigma") == list(range(2, 61, 2))
+    assert changed("trajectory.r_d") == list(range(3, 61, 3))
     assert len(ex.algorithm._phases) == 6
-    assert math.isfinite(res.data.sum())
 
 
 def test_fmu_logging_survives_another_user_of_fmpys_logger_proxy(fmu_dir, tmp_path):
