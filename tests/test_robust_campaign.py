@@ -79,6 +79,18 @@ def _left(pids, wait=3.0):
     return {p for p in pids if _alive(p)}
 
 
+#: the figures of a run that do not depend on when or where it ran
+DETERMINED = ("final_attitude_error", "pos_peak_transient", "tv_tau_total", "control_effort",
+              "perturbation")
+
+
+def assert_as_alone(row, t_end):
+    """``row`` holds what its seed computes in a run of its own."""
+    alone = run_one(RunSpec(row["seed"], t_end=t_end))
+    assert {k: row[k] for k in DETERMINED} == {k: alone[k] for k in DETERMINED}, row["seed"]
+    assert row["final_attitude_error"] > 0  # a perturbed vehicle is off its reference
+
+
 needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads /proc")
 
 
@@ -95,7 +107,9 @@ def test_worker_killed_mid_run_is_one_failed_run_and_the_campaign_goes_on(tmp_pa
     assert sorted(seen) == [0, 1, 2, 3]  # each recorded once: no finished run went again
     on_disk = json.loads((tmp_path / "runs" / "seed-000001.json").read_text())
     assert on_disk["status"] == "failed" and "signal 9" in on_disk["error"]
-    assert all(r["final_attitude_error"] >= 0 for r in rows if r["status"] == "ok")
+    for r in rows:
+        if r["status"] == "ok":
+            assert_as_alone(r, T_END)
 
 
 # -- stopped by a signal
@@ -183,7 +197,9 @@ def test_signal_stops_the_command_within_seconds_keeping_the_finished_runs(tmp_p
         assert "Traceback" not in stderr
     rows = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*.json"))]
     assert 1 <= len(rows) < seeds  # the runs not started were not computed
-    assert all(r["status"] == "ok" and r["final_attitude_error"] >= 0 for r in rows)
+    for r in rows:
+        assert r["status"] == "ok"
+        assert_as_alone(r, 5.0)
     summary = json.loads((out / "summary.json").read_text())
     assert (summary["runs"], summary["ok"], summary["asked"]) == (len(rows), len(rows), seeds)
     assert summary["stopped_by"] == name
