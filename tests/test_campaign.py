@@ -4,6 +4,7 @@ any parameter of any scenario, drawn as asked; campaign files checked."""
 import json
 import re
 
+import numpy as np
 import pytest
 
 from cosim.studies.campaign import Campaign, CampaignError, RunSpec, parse_seeds, run_one, summarize
@@ -262,7 +263,19 @@ def test_a_16_run_cosimulated_campaign_on_dask_equals_the_local_pool_bit_for_bit
         assert {k: v for k, v in a.items() if k not in VOLATILE} == \
             {k: v for k, v in b.items() if k not in VOLATILE}
     assert len({r["draws"] for r in local}) == 16  # sixteen different systems
-    assert all(r["status"] == "ok" and 0 < r["steady_error"] < r["sliding"] + 1 for r in local)
+    assert all(r["status"] == "ok" for r in local)
+    assert all(r["steady_error_within"] == (r["steady_error"] <= 1e-3) for r in local)
+    # a row's figures are the statistics of its own run: seed 5 again, alone
+    from cosim.studies.systems import ScenarioSystem
+
+    row = local[5]
+    out = ScenarioSystem(campaign.parent / "TEST3-CActuator3.toml",
+                         {"experiment.stop": 0.2, "experiment.output_interval": 1e-3},
+                         fmu_dir).simulate(json.loads(row["draws"]),
+                                           ["controller.e_r", "controller.sigma"])
+    w = (out.t >= 0.1 - 1e-9) & (out.t <= 0.2 + 1e-9)
+    assert row["steady_error"] == np.abs(out.signal("controller.e_r")[w]).max() > 0
+    assert row["sliding"] == np.linalg.norm(out.signal("controller.sigma")[w], axis=1).max() > 0
     assert all(r["fmu_calls"] >= 5 * r["steps"] for r in local)
     h = [json.loads(r["draws"])["actuator.H"] for r in local]
     assert all(len(x) == 6 and all(-3.0 < v < -1.0 for v in x) for x in h)
@@ -296,7 +309,11 @@ def test_a_failed_draw_is_recorded_with_the_fmus_message_and_the_campaign_goes_o
     for r in failed:
         assert "damping must be >= 0" in r["error"] and "DL[" in r["error"]
         assert min(json.loads(r["draws"])["plant.DL"]) < 0
-    assert all(min(json.loads(r["draws"])["plant.DL"]) >= 0 and r["peak"] >= 0 for r in ok)
+    assert all(min(json.loads(r["draws"])["plant.DL"]) >= 0 for r in ok)
+    # the runs that went on have their own figures: the largest |e_r| of each run
+    for r in ok:
+        out = system.simulate(json.loads(r["draws"]), ["controller.e_r"])
+        assert r["peak"] == np.linalg.norm(out.signal("controller.e_r"), axis=1).max() > 0
 
 
 def test_resuming_a_scenario_campaign_with_another_distribution_is_refused(fmu_dir, tmp_path):
