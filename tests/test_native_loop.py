@@ -84,11 +84,17 @@ def test_input_derivatives_run_in_the_compiled_loop_bit_for_bit(fmu_dir, algorit
 
 def test_fmi3_output_derivatives_run_in_the_compiled_loop(fmu_dir):
     """The C actuator in FMI 3.0 serves its derivatives with
-    fmi3GetOutputDerivatives (one more argument, nValues)."""
+    fmi3GetOutputDerivatives (one more argument, nValues), in the compiled
+    loop, and they reach the plant: its velocity moves by about 5e-4 m/s
+    (of 0.1) in 0.05 s against the run without derivatives."""
     extra = f'[components.actuator]\nfmu = "{fmu_dir / "CActuator3.fmu"}"\n'
     fast, slow = both(fmu_dir, extra, stop=0.05, output_interval=2e-4,
                       algorithm="gauss-seidel", derivative_order=2)
+    assert fast.stats["python_loop_reason"] is None
     assert np.array_equal(fast.data, slow.data)
+    held = execution(fmu_dir, extra, stop=0.05, output_interval=2e-4,
+                     algorithm="gauss-seidel").run()
+    assert np.max(np.abs(fast["plant.nu"] - held["plant.nu"])) > 1e-4
 
 
 def test_extrapolated_input_derivatives_run_in_the_python_loop(fmu_dir):
