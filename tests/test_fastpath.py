@@ -103,8 +103,9 @@ def _ports(fmu: Path) -> tuple[list[int], list[int]]:
 
 
 def _drive(fmu: Path, fast: bool, monkeypatch) -> np.ndarray:
-    """Random inputs for 30 steps, a state saved after 10 and restored after
-    20, then the last 10 again: the outputs of every step."""
+    """Random inputs for 20 steps, a state saved before step 10 and restored
+    before step 20, then steps 10-19 again with their inputs: the outputs
+    before every step and after the last."""
     monkeypatch.setenv("AUV_FMU_FAST", "1" if fast else "0")
     slave, _ = _instance(fmu)
     ins, outs = _ports(fmu)
@@ -112,14 +113,15 @@ def _drive(fmu: Path, fast: bool, monkeypatch) -> np.ndarray:
     drive = rng.normal(size=(30, len(ins)))
     if "SMController" in fmu.name:
         drive[:, 3] += 1.0  # a unit-ish quaternion keeps the controller in its domain
+    drive[20:] = drive[10:20]
     rows, t = [], 0.0
     state = None
     for k in range(30):
         if k == 10:
-            state = slave.getFMUstate()
+            state, t_saved = slave.getFMUstate(), t
         if k == 20:
             slave.setFMUstate(state)
-            t = 10 * TS
+            t = t_saved
         if ins:
             slave.setReal(ins, list(drive[k]))
         rows.append(slave.getReal(outs))
@@ -136,9 +138,14 @@ def _drive(fmu: Path, fast: bool, monkeypatch) -> np.ndarray:
 def test_state_saved_and_restored_on_the_compiled_path_is_bit_identical(fmu_dir, monkeypatch,
                                                                         name):
     fmu = fmu_dir / f"{name}.fmu"
-    fast, slow = _drive(fmu, True, monkeypatch), _drive(fmu, False, monkeypatch)
+    counted = Counted(monkeypatch)
+    fast = _drive(fmu, True, monkeypatch)
+    assert counted.calls == 0  # the compiled path made every step
+    slow = _drive(fmu, False, monkeypatch)
+    assert counted.calls == 30  # the Python slave made them
     assert np.array_equal(fast, slow)
-    assert not np.array_equal(fast[1], fast[-1])
+    assert np.array_equal(fast[20:30], fast[10:20])  # the restore went back to step 10
+    assert not np.array_equal(fast[10], fast[19])  # and those steps moved the outputs
 
 
 def test_non_finite_input_on_the_compiled_path_is_refused_by_the_python_slave(fmu_dir):
@@ -316,8 +323,14 @@ def test_plant_follows_the_taylor_polynomial_of_its_inputs(fmu_dir, monkeypatch,
 def test_the_two_paths_agree_on_input_derivatives_bit_for_bit(fmu_dir, monkeypatch):
     d = {1: SLOPE, 2: np.full(6, 3e4), 3: np.full(6, -1e5)}
     steps = [(TAU0, d), (TAU0 * 1.1, d), (TAU0 * 0.9, {1: SLOPE})]
-    assert np.array_equal(_plant(fmu_dir, monkeypatch, "1", steps),
-                          _plant(fmu_dir, monkeypatch, "0", steps))
+    counted = Counted(monkeypatch)
+    fast = _plant(fmu_dir, monkeypatch, "1", steps)
+    assert counted.calls == 0  # the compiled path served the steps and their derivatives
+    slow = _plant(fmu_dir, monkeypatch, "0", steps)
+    assert counted.calls == 3
+    assert np.array_equal(fast, slow)
+    held = _plant(fmu_dir, monkeypatch, "1", [(v, {}) for v, _ in steps])
+    assert not np.array_equal(fast, held)  # the derivatives were used
 
 
 @pytest.mark.parametrize("vr_name,order,value,what", [
