@@ -442,9 +442,21 @@ def test_loose_loop_tolerance_stops_the_iteration_early(fmu_dir):
     error of order 1e-5 (measured 7.2e-6), so the bound of the test above is
     met by stopping on the tolerance, not by iterating to rounding."""
     k1, c1, k2, c2 = 0.5, 1.0, -0.8, 2.0
+    rho = abs(k1 * k2)
     y1_star = (c1 + k1 * c2) / (1 - k1 * k2)
-    res = gain_ring(fmu_dir, k1, c1, k2, c2, tolerance=1e-4).run()
-    assert abs(res["g1.y"][0] - y1_star) > 1e-9
+    y2_star = k2 * y1_star + c2
+
+    def error(tolerance):
+        return abs(gain_ring(fmu_dir, k1, c1, k2, c2, tolerance=tolerance).run()["g1.y"][0]
+                   - y1_star)
+
+    err = error(1e-4)
+    # within the bound the tolerance promises (the test above) ...
+    assert err <= rho / (1 - rho) * 1e-4 * (1 + max(abs(y1_star), abs(y2_star)))
+    # ... and far from rounding: it stopped on the tolerance
+    assert err > 1e-6
+    # a looser tolerance stops sooner, a tight one iterates to rounding
+    assert error(1e-3) > 4 * err and error(1e-10) < 1e-10
 
 
 def test_expanding_gain_ring_fails_saying_the_loop_did_not_converge(fmu_dir):
