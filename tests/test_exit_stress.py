@@ -23,7 +23,7 @@ import pytest
 from fmus import build
 
 CHILD = r"""
-import os, sys, tempfile
+import os, signal, sys, tempfile
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
@@ -45,8 +45,10 @@ try:
     for k in range(steps):
         for s in slaves:
             s.doStep(k * 2e-4, 2e-4)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     rc = 0
 except KeyboardInterrupt:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the interrupt is taken: no second one
     rc = 1
 finally:
     for s in slaves:
@@ -55,6 +57,7 @@ finally:
         except Exception:
             pass
         s.freeInstance()
+print("exit", rc, flush=True)
 sys.exit(rc)
 """
 
@@ -66,17 +69,29 @@ def fmu_dir(tmp_path_factory) -> Path:
     return out
 
 
-def run_child(fmu_dir: Path, script: Path, interrupt: bool, seed: int) -> tuple[int, str]:
-    """One process; with ``interrupt`` it gets SIGINT while stepping."""
+def run_child(fmu_dir: Path, script: Path, interrupt: bool, seed: int
+              ) -> tuple[int, str, str]:
+    """One process: its exit code, what it printed, its standard error.
+    With ``interrupt`` it gets SIGINT while stepping, again every 0.1 s
+    until it has taken one (a signal that falls into a ctypes callback, as
+    numba's compiler makes, is swallowed there)."""
     proc = subprocess.Popen([sys.executable, str(script), str(fmu_dir),
                              "40000" if interrupt else "20", str(script.parent)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if interrupt:
-        proc.stdout.readline()
+        out = proc.stdout.readline()
         time.sleep(random.Random(seed).uniform(0.0, 0.3))
-        proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=300)
-    return proc.returncode, err
+        while True:
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=0.1)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+    else:
+        out = ""
+    rest, err = proc.communicate(timeout=300)
+    return proc.returncode, out + rest, err
 
 
 def test_processes_that_load_step_interrupt_and_exit_end_with_their_own_exit_code(
@@ -88,10 +103,10 @@ def test_processes_that_load_step_interrupt_and_exit_end_with_their_own_exit_cod
     with ThreadPoolExecutor(max_workers=2) as pool:
         results = list(pool.map(lambda i: run_child(fmu_dir, script, interrupted[i], i),
                                 range(n)))
-    # an interrupted child exits with 1; with 0 when the signal fell into a
-    # ctypes callback (numba's compiler has some), which swallows it
-    wrong = [(i, rc, err.strip().splitlines()[-1:]) for i, (rc, err) in enumerate(results)
-             if rc not in ((0, 1) if interrupted[i] else (0,)) or "fatal" in err.lower()]
+    # each process ends with the exit code it chose: 1 for the interrupted
+    # (every one took its interrupt), 0 for the others
+    wrong = [(i, rc, out.split(), err.strip().splitlines()[-1:])
+             for i, (rc, out, err) in enumerate(results)
+             if out.split()[-2:] != ["exit", str(rc)] or rc != int(interrupted[i])
+             or "fatal" in err.lower()]
     assert wrong == [], f"{len(wrong)} of {n} processes ended badly"
-    stopped = sum(rc == 1 for (rc, _), hit in zip(results, interrupted) if hit)
-    assert stopped >= sum(interrupted) // 2
