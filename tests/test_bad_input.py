@@ -542,10 +542,12 @@ def test_the_written_scenario_is_test3():
     assert toml_text(replaced(("experiment", "start"), math.nan)).count("start = nan") == 1
 
 
-def judge(rc: int, err: str, form: Form, value: Any) -> None:
+def judge(rc: int, err: str, form: Form, value: Any, name: str) -> None:
     """Refused with one ``error:`` line; accepted only when the value is of the
     field's form; a run that started may fail (exit code 1) only as a run
-    does: an FMU's error or a non-finite signal, at a time, results kept."""
+    does: an FMU's error or a non-finite signal, at a time, results kept.
+    A value of the field's form that is refused is out of the field's range,
+    and the message says so by naming the field ``name``."""
     if rc == 0:
         assert form.fits(value), f"accepted {value!r}"
     elif rc == 1:
@@ -554,7 +556,45 @@ def judge(rc: int, err: str, form: Form, value: Any) -> None:
                          err, re.M), err
         assert "the results up to the failure are in" in err and "Traceback" not in err
     else:
-        assert_refused(rc, err)
+        line = assert_refused(rc, err)
+        if form.fits(value):
+            assert name in err, f"{value!r} of the form of {name} refused without naming it: {line}"
+
+
+def field_name(path: tuple) -> str:
+    """The name a message about the field at ``path`` gives it: its last key."""
+    return str([k for k in path if isinstance(k, str)][-1])
+
+
+#: values in range of fields of each form: each runs (exit code 0), so a
+#: checker that refused a valid value fails here, not only one that let a
+#: wrong one through
+VALID = [("experiment", "step", 1e-4), ("experiment", "algorithm", "gauss-seidel"),
+         ("experiment", "output_interval", 4e-4), ("experiment", "loop_tolerance", 1e-8),
+         ("experiment", "max_steps", 200_000), ("components", "controller", "rate", 2),
+         ("components", "plant", "parameters", "solver", "rk4"),
+         ("components", "actuator", "parameters", "H", [-2.0] * 6),
+         ("components", "controller", "parameters", "a", 1500),
+         ("components", "trajectory", "parameters", "profile", "A")]
+
+
+@pytest.mark.parametrize("case", VALID, ids=lambda c: ".".join(map(str, c[:-1])))
+def test_a_field_with_a_value_in_its_range_runs(sandbox, case):
+    *path, value = case
+    assert FIELDS[tuple(path)].fits(value)
+    rc, err, _ = run_scenario(sandbox, toml_text(replaced(tuple(path), value)), *CAPPED)
+    assert rc == 0, err
+
+
+def test_a_refusal_of_a_value_of_the_fields_form_names_the_field():
+    """The judge of the property-based tests: exit 2 passes for a value of
+    the wrong form, and for one of the right form only if the message names
+    the field (its range), never a silent refusal of a valid value."""
+    refused = "error: experiment.step: must be > 0 s, got -1.0\n"
+    judge(2, refused, NUMBER, -1.0, "step")
+    judge(2, "error: bad\n", NUMBER, "abc", "step")
+    with pytest.raises(AssertionError, match="refused without naming it"):
+        judge(2, "error: something else\n", NUMBER, 1e-4, "step")
 
 
 @settings(max_examples=EXAMPLES, deadline=None,
@@ -563,7 +603,7 @@ def judge(rc: int, err: str, form: Form, value: Any) -> None:
 def test_any_field_of_a_scenario_with_a_wrong_value(sandbox, path, value):
     text = toml_text(replaced(path, value))
     rc, err, _ = run_scenario(sandbox, text, *CAPPED)
-    judge(rc, err, FIELDS[path], value)
+    judge(rc, err, FIELDS[path], value, field_name(path))
 
 
 #: flags and the form of their value (``--set`` of a parameter: that of the field)
@@ -591,7 +631,7 @@ def test_any_flag_of_run_with_a_wrong_value(sandbox, flag, raw):
         value = raw
     if option == "--algorithm":
         value = raw
-    judge(rc, err, FLAGS[flag], value)
+    judge(rc, err, FLAGS[flag], value, (key or option.lstrip("-")).rpartition(".")[2])
 
 
 #: ``auv-cosim reference --set``: settings and parameters -> the form of their value
