@@ -4,11 +4,13 @@ that cannot be written."""
 import errno
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -187,30 +189,51 @@ def test_an_npz_that_cannot_be_written_leaves_the_whole_csv_and_no_partial_npz(
     assert sorted(p.name for p in tmp_path.iterdir()) == [".lock", "result.csv"]
 
 
+def fill_a_full_disk(fmu_dir, disk):
+    """Run into the 2 MB file system at ``disk`` and check what is left
+    (called in the child of the test below, where that file system is)."""
+    with pytest.raises(SimulationError) as err:
+        run(fmu_dir, stop=1.0, output_interval=2e-4, out_dir=disk)
+    msg = str(err.value)
+    assert re.match(rf"cannot write {re.escape(str(disk / 'result.csv'))} at t = [0-9.]+ s: "
+                    r"No space left on device \(it keeps the rows up to t = ", msg), msg
+    res = err.value.result
+    csv = read_csv(disk / "result.csv")
+    assert 0 < len(csv) < len(res.t), (len(csv), len(res.t))
+    assert np.allclose(csv, res.data[:len(csv)], rtol=1e-11, atol=1e-300), "rows differ"
+    if (disk / "result.npz").exists():
+        assert np.array_equal(np.load(disk / "result.npz")["data"], res.data), "npz differs"
+    else:
+        assert f"cannot write {disk / 'result.npz'}: No space left on device" in msg, msg
+    print(f"{len(csv)} whole rows of {len(res.t)} kept")
+
+
+#: a private mount namespace (root), else one in a user namespace of its own
+#: (no root needed where the kernel allows unprivileged user namespaces)
+NAMESPACES = (["unshare", "--mount"], ["unshare", "--user", "--map-root-user", "--mount"])
+
+
 def test_a_real_full_tmpfs_stops_the_run_with_whole_rows(fmu_dir, tmp_path):
-    """A 2 MB tmpfs as the output folder (needs the right to mount)."""
+    """A 2 MB tmpfs as the output folder, mounted in a mount namespace of a
+    child process: the run there fills it (the tmpfs goes with the child)."""
     disk = tmp_path / "disk"
     disk.mkdir()
-    mounted = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)],
-                             capture_output=True)
-    if mounted.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here")
-    try:
-        with pytest.raises(SimulationError) as err:
-            run(fmu_dir, stop=1.0, output_interval=2e-4, out_dir=disk)
-        msg = str(err.value)
-        assert re.match(rf"cannot write {re.escape(str(disk / 'result.csv'))} at t = [0-9.]+ s: "
-                        r"No space left on device \(it keeps the rows up to t = ", msg), msg
-        res = err.value.result
-        csv = read_csv(disk / "result.csv")
-        assert 0 < len(csv) < len(res.t)
-        assert np.allclose(csv, res.data[:len(csv)], rtol=1e-11, atol=1e-300)
-        if (disk / "result.npz").exists():
-            assert np.array_equal(np.load(disk / "result.npz")["data"], res.data)
-        else:
-            assert f"cannot write {disk / 'result.npz'}: No space left on device" in msg
-    finally:
-        subprocess.run(["umount", "--lazy", str(disk)], check=True)  # even if a file is open
+    probe = ["mount", "-t", "tmpfs", "-o", "size=2m", "tmpfs", str(disk)]
+    for namespace in NAMESPACES:
+        if shutil.which("unshare") and subprocess.run([*namespace, *probe],
+                                                      capture_output=True).returncode == 0:
+            break
+    else:
+        pytest.skip("cannot mount a tmpfs here, even in a user namespace")
+    code = (f"import sys; sys.path[:0] = [{str(Path(__file__).parent)!r}]; "
+            "from test_robust_run import fill_a_full_disk; "
+            "from pathlib import Path; fill_a_full_disk(Path(sys.argv[1]), Path(sys.argv[2]))")
+    script = 'mount -t tmpfs -o size=2m tmpfs "$1" && exec "$2" -c "$3" "$4" "$1"'
+    child = subprocess.run([*namespace, "sh", "-c", script, "sh", str(disk), sys.executable,
+                            code, str(fmu_dir)], capture_output=True, text=True, timeout=600)
+    assert child.returncode == 0, child.stderr
+    assert re.fullmatch(r"(\d+) whole rows of (\d+) kept\n", child.stdout), child.stdout
+    assert list(disk.iterdir()) == []  # the files were on the tmpfs, gone with it
 
 
 class SendsSignal(Observer):
