@@ -9,6 +9,7 @@ import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -25,7 +26,7 @@ def test_every_algorithm_a_scenario_may_name_has_its_class():
 
 def test_the_project_fmus_are_one_list_with_a_slave_module_each():
     assert resolver.PROJECT_FMUS == tuple(fmus.FMUS)
-    on_disk = {f.stem for f in build.Path(fmus.__file__).parent.glob("auv2sm_*.py")}
+    on_disk = {f.stem for f in Path(fmus.__file__).parent.glob("auv2sm_*.py")}
     assert set(fmus.FMUS.values()) == on_disk
 
 
