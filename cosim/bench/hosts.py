@@ -11,7 +11,7 @@ FMUs' fmusim and of fmuCheck; left out if absent), the project's C host
 a Python child.  Each row gives the exit code, the wall time of the process
 (its first instantiate dominates it) and the largest difference of the
 final state (r, quat, nu) from fmpy's in this process, the master's
-reference.  Then, for each of the five FMUs with no environment set (the
+reference.  Then, for each of the project's FMUs with no environment set (the
 user's HOME, a warm cache): its size, fmusim's exit code and fmuCheck's
 counts of warnings and errors.
 """
