@@ -40,6 +40,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+import time
 import zipfile
 from collections import Counter
 from contextlib import contextmanager
@@ -57,7 +58,6 @@ from fmus.kernels import FOLDER as KERNELS
 from fmus.kernels import compile_kernels, slave_instance, toolchain
 
 from .location import default_fmu_dir
-from cosim.progress import progress_bar
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -442,11 +442,14 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str],
             compile_shim(win64_shim, win64=True)
         else:
             print(f"fmus.build: {NO_WIN64}", file=sys.stderr, flush=True)
-        with progress_bar(len(names), "building FMUs", "FMU") as bar:
-            for name in names:
-                bar.set_postfix_str(name)
-                _build_one(out, name, project, shim, digests[name], standalone, win64_shim)
-                bar.update()
+        t0 = time.monotonic()
+        for i, name in enumerate(names, 1):
+            _build_one(out, name, project, shim, digests[name], standalone, win64_shim)
+            if len(names) > 1:  # what is done and what is left (fmus is below cosim.progress)
+                spent = time.monotonic() - t0
+                print(f"fmus.build: {name}.fmu built ({i} of {len(names)}, {spent:.1f} s; "
+                      f"about {spent / i * (len(names) - i):.0f} s left)", file=sys.stderr,
+                      flush=True)
 
 
 def _build_one(out: Path, name: str, project: list[Path], shim: Path | None, digest: str,
