@@ -10,7 +10,6 @@ the computation the command reports, and writes them as JSON.
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
 import re
@@ -24,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from ..progress import progress_bar
+from . import write_json
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -111,8 +111,5 @@ def main(repeat: int = 5, json_path: str | Path | None = None) -> dict[str, Any]
         comp = r["computation_median_s"]
         print(f"  {name:28s} {r['best_s']:9.2f} {r['median_s']:11.2f} {r['cpu_median_s']:8.2f} "
               f"{'-' if comp is None else f'{comp:.2f}':>16s}")
-    if json_path is not None:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(res, indent=2))
-        print(f"  written to {json_path}")
+    write_json(res, json_path)
     return res

@@ -13,7 +13,6 @@ tool that holds every output, ``max |r - r_hold|`` against this master with
 """
 from __future__ import annotations
 
-import json
 import tempfile
 from pathlib import Path
 from typing import Any, Sequence
@@ -21,6 +20,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..errors import CosimError
+from . import write_json
 from .side_by_side import SCENARIO, run_fresh, unavailable
 from .ssp import PEERS, Job, Recording, prepared_job
 
@@ -135,8 +135,5 @@ def main(stop: float = 20.0, json_path: str | Path | None = None) -> dict[str, A
     """Run, print the figures, write them as JSON."""
     r = run_tracking(stop=stop)
     print_figures(r)
-    if json_path is not None:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(r, indent=2))
-        print(f"  written to {json_path}")
+    write_json(r, json_path)
     return r

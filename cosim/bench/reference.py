@@ -8,7 +8,6 @@ them as JSON.
 """
 from __future__ import annotations
 
-import json
 import os
 import platform
 import subprocess
@@ -19,6 +18,7 @@ from typing import Any
 
 from ..progress import progress_bar
 from ..reference.monolithic import simulate
+from . import write_json
 
 _COLD = (
     "import time; t0 = time.perf_counter(); "
@@ -98,8 +98,5 @@ def main(t_end: float = 20.0, repeat: int = 3, json_path: str | Path | None = No
         from ..scenario import ensure_project_fmus
 
         res["cosim"] = cosim_main(ensure_project_fmus(), stop=t_end)
-    if json_path is not None:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(res, indent=2))
-        print(f"  written to {json_path}")
+    write_json(res, json_path)
     return res

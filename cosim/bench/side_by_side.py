@@ -27,6 +27,7 @@ import numpy as np
 from ..errors import CosimError
 from ..progress import progress_bar
 from ..scenario.resolver import scenarios_dir
+from . import write_json
 from .ssp import PEERS, Job, Peer, Recording, prepared_job, run_master
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -212,10 +213,7 @@ def main(stop: float = 2.0, repeat: int = 3, json_path: str | Path | None = None
     """Run, print the figures, write them as JSON."""
     r = run_side_by_side(stop=stop, repeat=repeat, fmu_dir=fmu_dir)
     print_figures(r)
-    if json_path is not None:
-        Path(json_path).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_path).write_text(json.dumps(r, indent=2))
-        print(f"  written to {json_path}")
+    write_json(r, json_path)
     return r
 
 

@@ -110,69 +110,6 @@ fmi2Status fmi2SetReal(fmi2Component comp, const fmi2ValueReference vr[], size_t
 }
 
 /* ------------------------------------------------------------------------
- * FMU state and partial derivatives: not offered
- * --------------------------------------------------------------------- */
-
-#define NO_STATE "canGetAndSetFMUstate is false"
-
-fmi2Status fmi2GetFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate)
-{
-    (void)FMUstate;
-    UNSUPPORTED("fmi2GetFMUstate", NO_STATE);
-}
-
-fmi2Status fmi2SetFMUstate(fmi2Component comp, fmi2FMUstate FMUstate)
-{
-    (void)FMUstate;
-    UNSUPPORTED("fmi2SetFMUstate", NO_STATE);
-}
-
-fmi2Status fmi2FreeFMUstate(fmi2Component comp, fmi2FMUstate *FMUstate)
-{
-    (void)FMUstate;
-    UNSUPPORTED("fmi2FreeFMUstate", NO_STATE);
-}
-
-fmi2Status fmi2SerializedFMUstateSize(fmi2Component comp, fmi2FMUstate FMUstate, size_t *size)
-{
-    (void)FMUstate;
-    (void)size;
-    UNSUPPORTED("fmi2SerializedFMUstateSize", NO_STATE);
-}
-
-fmi2Status fmi2SerializeFMUstate(fmi2Component comp, fmi2FMUstate FMUstate,
-                                 fmi2Byte serializedState[], size_t size)
-{
-    (void)FMUstate;
-    (void)serializedState;
-    (void)size;
-    UNSUPPORTED("fmi2SerializeFMUstate", NO_STATE);
-}
-
-fmi2Status fmi2DeSerializeFMUstate(fmi2Component comp, const fmi2Byte serializedState[],
-                                   size_t size, fmi2FMUstate *FMUstate)
-{
-    (void)serializedState;
-    (void)size;
-    (void)FMUstate;
-    UNSUPPORTED("fmi2DeSerializeFMUstate", NO_STATE);
-}
-
-fmi2Status fmi2GetDirectionalDerivative(fmi2Component comp, const fmi2ValueReference vUnknown_ref[],
-                                        size_t nUnknown, const fmi2ValueReference vKnown_ref[],
-                                        size_t nKnown, const fmi2Real dvKnown[],
-                                        fmi2Real dvUnknown[])
-{
-    (void)vUnknown_ref;
-    (void)nUnknown;
-    (void)vKnown_ref;
-    (void)nKnown;
-    (void)dvKnown;
-    (void)dvUnknown;
-    UNSUPPORTED("fmi2GetDirectionalDerivative", "providesDirectionalDerivative is false");
-}
-
-/* ------------------------------------------------------------------------
  * Model Exchange
  * --------------------------------------------------------------------- */
 
