@@ -40,14 +40,9 @@ def library_needs(binary: bytes) -> dict[str, str]:
     """The newest version of each versioned library ``binary`` (an ELF shared
     object) needs, e.g. ``{"GLIBC": "2.34", "GLIBCXX": "3.4.30"}``; {} if
     ``objdump`` cannot read it."""
-    with tempfile.NamedTemporaryFile(suffix=".so") as f:
-        f.write(binary)
-        f.flush()
-        try:
-            out = subprocess.run(["objdump", "-p", f.name], capture_output=True, text=True,
-                                 check=True).stdout
-        except (OSError, subprocess.CalledProcessError):
-            return {}
+    out = _objdump(binary, ".so")
+    if out is None:
+        return {}
     needs: dict[str, str] = {}
     for name, version in re.findall(r"\b(GLIBC|GLIBCXX|CXXABI|GCC)_([0-9][0-9.]*)\b", out):
         if name not in needs or _version_key(version) > _version_key(needs[name]):
@@ -55,17 +50,24 @@ def library_needs(binary: bytes) -> dict[str, str]:
     return needs
 
 
-def dll_imports(binary: bytes) -> list[str]:
-    """The DLLs ``binary`` (a Windows PE DLL) imports, as ``objdump -p`` lists
-    them; [] if ``objdump`` cannot read it."""
-    with tempfile.NamedTemporaryFile(suffix=".dll") as f:
+def _objdump(binary: bytes, suffix: str) -> str | None:
+    """What ``objdump -p`` prints of ``binary``; None if it cannot read it."""
+    with tempfile.NamedTemporaryFile(suffix=suffix) as f:
         f.write(binary)
         f.flush()
         try:
-            out = subprocess.run(["objdump", "-p", f.name], capture_output=True, text=True,
-                                 check=True).stdout
+            return subprocess.run(["objdump", "-p", f.name], capture_output=True, text=True,
+                                  check=True).stdout
         except (OSError, subprocess.CalledProcessError):
-            return []
+            return None
+
+
+def dll_imports(binary: bytes) -> list[str]:
+    """The DLLs ``binary`` (a Windows PE DLL) imports, as ``objdump -p`` lists
+    them; [] if ``objdump`` cannot read it."""
+    out = _objdump(binary, ".dll")
+    if out is None:
+        return []
     return re.findall(r"DLL Name: (\S+)", out)
 
 
