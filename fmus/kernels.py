@@ -32,7 +32,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 from typing import Optional, Sequence
 
@@ -128,15 +127,15 @@ def collect(out: Path) -> None:
     (out / jit.MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
 
 
-def _portable_cache() -> Optional[Path]:
+def _portable_cache() -> Path:
     """Where this machine keeps the portable compile of the current sources
-    (None if numba's cache folder cannot be written)."""
+    (beside numba's cache folder)."""
     from plant import jit
 
     here = jit.kernel_cache_dir()
     target = dict(jit.kernel_target(), sources=jit.SOURCES)
     tag = hashlib.sha256(json.dumps(target, sort_keys=True).encode()).hexdigest()[:16]
-    return None if here is None else Path(here).parent / f"portable-{tag}"
+    return Path(here).parent / f"portable-{tag}"
 
 
 def compile_kernels(out: Path, modules: Sequence[str]) -> Optional[Path]:
@@ -149,14 +148,12 @@ def compile_kernels(out: Path, modules: Sequence[str]) -> Optional[Path]:
     if not jit.HAVE_NUMBA:
         return None
     out = Path(out)
-    with tempfile.TemporaryDirectory(prefix="auv2sm_kernels_") as tmp:
-        cache = _portable_cache() or Path(tmp)
-        env = {k: v for k, v in os.environ.items() if k not in _CLEARED}
-        env.update(NUMBA_CPU_NAME=jit.PORTABLE_CPU, AUV_NUMBA_CACHE=str(cache),
-                   AUV_FMU_FAST="1", PYTHONPATH=os.pathsep.join(
-                       [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
-        cmd = [sys.executable, "-m", "fmus.kernels", str(out), *modules]
-        proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    env = {k: v for k, v in os.environ.items() if k not in _CLEARED}
+    env.update(NUMBA_CPU_NAME=jit.PORTABLE_CPU, AUV_NUMBA_CACHE=str(_portable_cache()),
+               AUV_FMU_FAST="1", PYTHONPATH=os.pathsep.join(
+                   [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
+    cmd = [sys.executable, "-m", "fmus.kernels", str(out), *modules]
+    proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
     if proc.returncode != 0:
         raise SystemExit(f"fmus.kernels: compiling the FMUs' kernels failed:\n"
                          f"{proc.stdout}{proc.stderr}")

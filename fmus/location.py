@@ -16,8 +16,9 @@ def running_from_checkout() -> bool:
 
 def user_cache() -> Path:
     """``$XDG_CACHE_HOME/auv2sm`` (else ``~/.cache/auv2sm``)."""
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "auv2sm"
+    from plant.env import cache_home  # here: this module is read at start-up, plant loads numpy
+
+    return cache_home() / "auv2sm"
 
 
 def default_fmu_dir() -> Path:

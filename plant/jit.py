@@ -24,6 +24,7 @@ turns the shipped folders off.
 """
 from __future__ import annotations
 
+import functools
 import hashlib
 import io
 import json
@@ -33,6 +34,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
+from .env import cache_folder, cache_home
 from .sources import source_hash
 
 try:
@@ -45,7 +47,12 @@ except ImportError:  # numba is optional: the same functions run uncompiled
 
 HAVE_NUMBA = _numba is not None and not getattr(_numba.config, "DISABLE_JIT", False)
 
-def kernel_cache_dir() -> str | None:
+#: the hash of the sources: the name of the cache folder and the stamp of every entry
+SOURCES = source_hash(Path(__file__).resolve().parent.parent)
+
+
+@functools.lru_cache(maxsize=None)  # one folder a process (a temporary one made once)
+def kernel_cache_dir() -> str:
     """Where the compiled kernels are cached: a folder named by a hash of the
     sources of :data:`plant.sources.PACKAGES`.
 
@@ -58,34 +65,11 @@ def kernel_cache_dir() -> str | None:
     from the FMU's shipped ones or compile for this process only, and an
     installation that cannot be written to still runs.
     """
-    digest = source_hash(Path(__file__).resolve().parent.parent)
-    base = os.environ.get("AUV_NUMBA_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
-        "auv2sm-numba")
-    path = os.path.join(base, digest)
-    try:
-        os.makedirs(path, exist_ok=True)
-        if os.access(path, os.W_OK):
-            return path
-        why = "not writable"
-    except OSError as exc:
-        why = exc.strerror or str(exc)
-    import atexit
-    import shutil
-    import sys
-    import tempfile
-
-    private = tempfile.mkdtemp(prefix="auv2sm-numba-")
-    atexit.register(shutil.rmtree, private, ignore_errors=True)
-    print(f"warning: the compiled kernels cannot be cached in {path} ({why}); they are kept "
-          f"in a temporary folder for this process (set AUV_NUMBA_CACHE to a writable "
-          f"folder to keep them)", file=sys.stderr)
-    return private
+    base = Path(os.environ.get("AUV_NUMBA_CACHE") or cache_home() / "auv2sm-numba")
+    return str(cache_folder(base / SOURCES, "the compiled kernels", "AUV_NUMBA_CACHE"))
 
 
 _CACHE_DIR = kernel_cache_dir() if _numba is not None else None
-#: the hash of the sources: the stamp of every cache entry
-SOURCES = source_hash(Path(__file__).resolve().parent.parent)
 
 #: the file of a shipped folder that says what it fits and what it holds
 MANIFEST = "manifest.json"

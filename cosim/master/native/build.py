@@ -21,17 +21,17 @@ master runs its Python loop and the recorder formats its rows in Python.
 """
 from __future__ import annotations
 
-import atexit
 import ctypes
 import hashlib
 import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator, Sequence
+
+from plant.env import cache_folder, cache_home
 
 try:
     import fcntl
@@ -55,8 +55,7 @@ def cache_root() -> Path:
     env = os.environ.get(CACHE_ENV)
     if env:
         return Path(env)
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    return Path(base) / "auv2sm-native"
+    return cache_home() / "auv2sm-native"
 
 
 def command(sources: Sequence[Path], out: Path) -> list[str]:
@@ -126,21 +125,7 @@ def compile_loop(folder: Path) -> Path:
 def _folder(key: str) -> Path:
     """The cache folder for ``key``, or a private temporary one when the
     cache cannot be written."""
-    folder = cache_root() / key
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        if os.access(folder, os.W_OK):
-            return folder
-        why = "it is not writable"
-    except OSError as exc:
-        why = exc.strerror or str(exc)
-    source = (f"${CACHE_ENV}" if os.environ.get(CACHE_ENV) else
-              "$XDG_CACHE_HOME" if os.environ.get("XDG_CACHE_HOME") else "~/.cache")
-    print(f"warning: the compiled loop cannot be cached in {folder} ({why}; set by {source}); "
-          f"it is compiled into a temporary folder for this process", file=sys.stderr)
-    private = Path(tempfile.mkdtemp(prefix="auv2sm-native-"))
-    atexit.register(shutil.rmtree, private, ignore_errors=True)
-    return private
+    return cache_folder(cache_root() / key, "the compiled loops", f"${CACHE_ENV}")
 
 
 def _load() -> ctypes.CDLL:
