@@ -17,7 +17,7 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
-from ..errors import CosimError
+from ..errors import CosimError, path_problem, short_path
 
 if TYPE_CHECKING:
     from ..system import Scenario
@@ -53,25 +53,9 @@ def output_folder(path: str | Path, option: str = "--out") -> Path:
                                      f"a folder to write the results into")
                 break
     except OSError as exc:  # a name longer than the file system takes, a loop of links
-        raise UsageError(f"{option} {_short_path(out)}: {path_problem(exc)}; give another "
+        raise UsageError(f"{option} {short_path(out)}: {path_problem(exc)}; give another "
                          f"folder") from None
     return out
-
-
-def path_problem(exc: OSError) -> str:
-    """What is wrong with a path the system refused, in words."""
-    import errno
-
-    if exc.errno == errno.ENAMETOOLONG:
-        return "a name in it is longer than the file system allows (255 bytes at most)"
-    if exc.errno == errno.ELOOP:
-        return "it goes through a loop of symbolic links"
-    return exc.strerror or str(exc)
-
-
-def _short_path(p: Path) -> str:
-    text = str(p)
-    return text if len(text) <= 80 else f"{text[:40]}...{text[-30:]} ({len(text)} characters)"
 
 
 def add_experiment_options(parser: argparse.ArgumentParser, source: str) -> None:

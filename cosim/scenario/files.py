@@ -15,7 +15,7 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from ..errors import CosimError
+from ..errors import CosimError, path_problem, short_path
 from ..ssp.format import SSPError
 from ..ssp.reader import ssp_document
 from ..system.description import Scenario
@@ -164,12 +164,9 @@ def _read(path: Path, what: str = "scenario file") -> str:
     try:
         os.stat(path)
     except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            raise ScenarioError(f"{what} {path} is a loop of symbolic links; point it at a "
+        if exc.errno in (errno.ELOOP, errno.ENAMETOOLONG):
+            raise ScenarioError(f"{what} {short_path(path)}: {path_problem(exc)}; give the "
                                 f".toml file") from None
-        if exc.errno == errno.ENAMETOOLONG:
-            raise ScenarioError(f"{what} {str(path)[:60]}...: a name in the path is longer "
-                                f"than the file system allows") from None
         if path.is_symlink():
             raise ScenarioError(f"{what} {path} is a symbolic link to {os.readlink(path)}, "
                                 f"which does not exist") from None
