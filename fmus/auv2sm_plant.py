@@ -108,8 +108,6 @@ class AUVPlant(PortSlave):
         if bad is not None:
             raise ParameterError(f"initial state {bad} is not finite")
         self.p = self.vehicle.packed()
-        if self.value("max_substeps") < 1:
-            raise ParameterError(f"max_substeps: must be >= 1, got {self.value('max_substeps')}")
         self.stepper = Stepper(PLANT, 13, solver, substeps, self.value("rtol"), self.value("atol"),
                                self.value("max_substeps"))
         self.stepper.h_adaptive = self.h_adaptive  # saved with the FMU state

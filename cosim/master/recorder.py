@@ -343,7 +343,6 @@ def recorded_signals(texts: Sequence[str], slots: dict[str, Slot]) -> list[tuple
     named twice (``plant.r`` and ``plant.r[1]``) is recorded once, where it
     is first named."""
     out: list[tuple[str, str]] = []
-    have: set[tuple[str, str]] = set()
     for text in texts:
         if "." not in text:
             raise SystemStructureError(f"experiment.record: {text!r} is not component.variable")
@@ -365,10 +364,8 @@ def recorded_signals(texts: Sequence[str], slots: dict[str, Slot]) -> list[tuple
                 raise SystemStructureError(
                     f"experiment.record: {c}.{e} is a {var.causality}; inputs and outputs are "
                     f"recorded (a parameter's value is in the scenario)")
-            if (c, e) not in have:
-                have.add((c, e))
-                out.append((c, e))
-    return out
+            out.append((c, e))
+    return list(dict.fromkeys(out))
 
 
 def memory_bytes() -> int | None:
