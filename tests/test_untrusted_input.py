@@ -509,3 +509,37 @@ def test_a_damaged_kernel_cache_is_compiled_again_with_one_line(tmp_path):
     err = once()
     assert err.count("warning: the cached kernel quaternion.cross") == 1 and "damaged" in err
     assert "damaged" not in once()  # compiled again into the cache
+
+
+@pytest.mark.parametrize("argv", [["ssp", "tracking", "--stop", "0.01"],
+                                  ["benchmark", "--t-end", "0.01", "--repeat", "1"]])
+def test_a_json_path_that_cannot_be_written_is_refused_before_the_work(tmp_path, capsys, argv):
+    """``--json`` under a file: refused at once (it was a traceback after
+    the whole study, its figures lost)."""
+    from cosim.cli import main
+
+    f = tmp_path / "file"
+    f.write_text("")
+    assert main([*argv, "--json", str(f / "out.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: --json {f}: {f} is a file, not a folder") and \
+        err.count("\n") == 1
+
+
+def test_write_json_says_what_it_could_not_write(tmp_path):
+    from cosim.bench import write_json
+
+    f = tmp_path / "file"
+    f.write_text("")
+    with pytest.raises(CosimError, match=r"cannot write the figures to .*out.json: .*\(they are "
+                       r"printed above\)"):
+        write_json({"a": 1}, f / "out.json")
+
+
+def test_a_bad_component_setting_is_named_as_it_was_given(fmu_dir):
+    from cosim.scenario import apply_overrides, load_scenario
+
+    sc = load_scenario(SCENARIOS / "TEST3.toml", fmu_dir=fmu_dir)
+    with pytest.raises(CosimError, match=r'^--set components.plant.rate="x": '
+                       r"components.plant.rate: must be a whole number >= 1"):
+        apply_overrides(sc, {"components.plant.rate": "x"})

@@ -11,7 +11,7 @@ from typing import Any, Sequence
 from ..errors import CosimError
 from .options import (
     Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags,
-    import_ahead, output_folder, refused_at_start, say_if_kernels_compile, with_progress,
+    import_ahead, json_file, output_folder, refused_at_start, say_if_kernels_compile, with_progress,
 )
 
 
@@ -69,18 +69,19 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
     if args.commands:
         from ..bench.commands import main as commands
 
-        commands(repeat=args.repeat, json_path=args.json or "results/commands.json")
+        commands(repeat=args.repeat, json_path=json_file(args.json or "results/commands.json"))
         return 0
     t_end = args.t_end if args.t_end is not None else (2.0 if args.side_by_side else 20.0)
     if args.side_by_side:
         from ..bench.side_by_side import main as side_by_side
 
         side_by_side(stop=t_end, repeat=args.repeat,
-                     json_path=args.json or "results/side_by_side.json")
+                     json_path=json_file(args.json or "results/side_by_side.json"))
         return 0
     from ..bench.reference import main as bench
 
-    bench(t_end=t_end, repeat=args.repeat, json_path=args.json or "results/benchmark.json",
+    bench(t_end=t_end, repeat=args.repeat,
+          json_path=json_file(args.json or "results/benchmark.json"),
           cosim=not args.no_cosim)
     return 0
 

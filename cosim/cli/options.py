@@ -58,6 +58,13 @@ def output_folder(path: str | Path, option: str = "--out") -> Path:
     return out
 
 
+def json_file(path: str | Path) -> str | Path:
+    """``--json PATH`` checked before the work: its folder must be one (the
+    figures are written at the end)."""
+    output_folder(Path(path).parent, "--json")
+    return path
+
+
 def add_experiment_options(parser: argparse.ArgumentParser, source: str) -> None:
     """--set, --step, --stop and --algorithm, whose defaults come from ``source``
     (``"the scenario's"``, ``"the .ssd's"``)."""

@@ -19,7 +19,7 @@ from ..errors import CosimError
 from ..ssp import NS, SSD_NAME, SSPError, export_ssp, load_ssp, validate_ssp
 from ..system import SystemStructureError
 from .options import (
-    Parser, add_experiment_options, add_progress_option, experiment_flags, output_folder,
+    Parser, add_experiment_options, add_progress_option, experiment_flags, json_file, output_folder,
     refused_at_start,
     say_if_kernels_compile, with_progress,
 )
@@ -142,7 +142,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "benchmark":
             from ..bench.side_by_side import main as bench
 
-            bench(stop=args.stop, repeat=args.repeat, json_path=args.json)
+            bench(stop=args.stop, repeat=args.repeat, json_path=json_file(args.json))
             return 0
         if args.command == "tracking":
             from ..bench.exchange import main as tracking
@@ -150,7 +150,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not (0 < args.stop < float("inf")):
                 raise CosimError(f"--stop {args.stop:g}: the simulated time must be > 0 s "
                                  f"(the paper's TEST 3 is 20 s)")
-            tracking(stop=args.stop, json_path=args.json)
+            tracking(stop=args.stop, json_path=json_file(args.json))
             return 0
         sets = parse_sets(args.set)
         flags = experiment_flags(args, sets)

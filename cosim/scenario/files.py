@@ -684,7 +684,7 @@ def apply_overrides(sc: Scenario, sets: Mapping[str, Any],
                     f"(components.{head}.parameters.NAME, or one of "
                     f"{', '.join(COMPONENT_SETTINGS)})")
             elif head in names:
-                settings.setdefault(head, {})[rest] = value
+                settings.setdefault(head, {})[rest] = (key, value)
                 continue
         if head == "experiment":
             if rest not in _SETTINGS:
@@ -692,7 +692,7 @@ def apply_overrides(sc: Scenario, sets: Mapping[str, Any],
                                     f"(settings: {', '.join(sorted(_SETTINGS))})")
             exp_changes[rest] = value
         elif head in names and rest == "feedthrough" and not key.startswith("components."):
-            settings.setdefault(head, {})[rest] = value
+            settings.setdefault(head, {})[rest] = (key, value)
         elif head in names:
             names[head].parameters[rest] = value
         else:
@@ -700,9 +700,9 @@ def apply_overrides(sc: Scenario, sets: Mapping[str, Any],
                                 f"{', '.join(names)}, or experiment)")
     for name, changes in settings.items():
         try:
-            new = replace(names[name], **changes)
+            new = replace(names[name], **{k: v for k, (_, v) in changes.items()})
         except SystemStructureError as exc:
-            given = ", ".join(f"--set {name}.{k}={shown(v)}" for k, v in changes.items())
+            given = ", ".join(f"--set {key}={shown(v)}" for key, v in changes.values())
             raise ScenarioError(f"{given}: {exc}") from None
         sc.components[sc.components.index(names[name])] = names[name] = new
     if exp_changes:
