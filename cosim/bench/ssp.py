@@ -268,26 +268,56 @@ def fmpy_container(ssp: Path, workdir: Path, step: float) -> tuple[Path, dict[st
     ``k - 1``, while fmpy's writer numbers them from 0: the model
     description is written with references from 1."""
     import attrs
-    from fmpy import read_model_description
     from fmpy.container_fmu import Configuration, write_configuration
-    from fmpy.container_fmu.config import Component, Connection
+    from fmpy.container_fmu.config import Connection
     from fmpy.model_description import (
-        CoSimulation, DefaultExperiment, ModelDescription, ModelVariable, write_model_description,
+        CoSimulation, DefaultExperiment, ModelDescription, write_model_description,
     )
 
     unpacked = workdir / "ssp"
     with zipfile.ZipFile(ssp) as zf:
         zf.extractall(unpacked)
     ssd = etree.parse(str(unpacked / SSD_NAME)).getroot()
+    components, declared, mappings = _container_components(ssd, unpacked, workdir)
+
+    def float64(comp: str, var: str) -> Any:
+        return attrs.evolve(declared[comp][var], type="Float64")
+
+    connections = [
+        Connection(startElement=components[c.get("startElement")],
+                   startConnectors=[float64(c.get("startElement"), c.get("startConnector"))],
+                   endElement=components[c.get("endElement")],
+                   endConnectors=[float64(c.get("endElement"), c.get("endConnector"))])
+        for c in ssd.findall("ssd:System/ssd:Connections/ssd:Connection", NS)]
+    token = f"{{{uuid.uuid4()}}}"
+    md = ModelDescription(fmiVersion="2.0", modelName=ssd.get("name"), instantiationToken=token,
+                          coSimulation=CoSimulation(modelIdentifier="container_fmu",
+                                                    fixedInternalStepSize=step),
+                          defaultExperiment=DefaultExperiment(stepSize=str(step)),
+                          modelVariables=list(mappings))
+    config = Configuration(parallelDoStep=False, modelDescription=md,
+                           components=list(components.values()), connections=connections,
+                           variableMappings=mappings)
+    return _zip_container(config, workdir / "container", write_model_description,
+                          write_configuration), {}
+
+
+def _container_components(ssd: Any, unpacked: Path, workdir: Path
+                          ) -> tuple[dict[str, Any], dict[str, dict[str, Any]], dict[Any, list]]:
+    """The container's components by name, their declared variables by name,
+    and the container's variables (in order) mapped to what each exposes:
+    every parameter of a component's sets, with its start value, and every
+    output."""
+    from fmpy import read_model_description
+    from fmpy.container_fmu.config import Component
+    from fmpy.model_description import ModelVariable
+
     components: dict[str, Any] = {}
     declared: dict[str, dict[str, Any]] = {}
-    variables: list[Any] = []
     mappings: dict[Any, list[tuple[Any, Any]]] = {}
 
     def expose(name: str, type_: str, target: Any, **kw: Any) -> None:
-        v = ModelVariable(name=name, type=type_, **kw)
-        variables.append(v)
-        mappings[v] = [target]
+        mappings[ModelVariable(name=name, type=type_, **kw)] = [target]
 
     for el in ssd.findall("ssd:System/ssd:Elements/ssd:Component", NS):
         name = el.get("name")
@@ -307,27 +337,7 @@ def fmpy_container(ssp: Path, workdir: Path, step: float) -> tuple[Path, dict[st
         for c in el.findall("ssd:Connectors/ssd:Connector[@kind='output']", NS):
             expose(f"{name}.{c.get('name')}", "Real", (comp, declared[name][c.get("name")]),
                    causality="output", variability="continuous", initial="calculated")
-
-    def float64(comp: str, var: str) -> Any:
-        return attrs.evolve(declared[comp][var], type="Float64")
-
-    connections = [
-        Connection(startElement=components[c.get("startElement")],
-                   startConnectors=[float64(c.get("startElement"), c.get("startConnector"))],
-                   endElement=components[c.get("endElement")],
-                   endConnectors=[float64(c.get("endElement"), c.get("endConnector"))])
-        for c in ssd.findall("ssd:System/ssd:Connections/ssd:Connection", NS)]
-    token = f"{{{uuid.uuid4()}}}"
-    md = ModelDescription(fmiVersion="2.0", modelName=ssd.get("name"), instantiationToken=token,
-                          coSimulation=CoSimulation(modelIdentifier="container_fmu",
-                                                    fixedInternalStepSize=step),
-                          defaultExperiment=DefaultExperiment(stepSize=str(step)),
-                          modelVariables=variables)
-    config = Configuration(parallelDoStep=False, modelDescription=md,
-                           components=list(components.values()), connections=connections,
-                           variableMappings=mappings)
-    return _zip_container(config, workdir / "container", write_model_description,
-                          write_configuration), {}
+    return components, declared, mappings
 
 
 def _zip_container(config: Any, folder: Path, write_md: Callable, write_config: Callable) -> Path:

@@ -67,9 +67,20 @@ class Settings:
             raise _bad("max_steps", f"must be a whole number >= 1, {got(self.max_steps)}")
         self.max_steps = int(self.max_steps)
         self._check_steps()
-        if self.algorithm not in ALGORITHMS:
-            raise _bad("algorithm", f"{shown(self.algorithm)} is unknown (choose "
-                                    f"{' or '.join(map(shown, ALGORITHMS))})")
+        self._check_recording()
+        self._check_coupling()
+        if not isinstance(self.progress, bool):
+            raise _bad("progress", f"must be true or false, {got(self.progress)}")
+        if not isinstance(self.fmu_logging, bool):
+            raise _bad("fmu_logging", f"must be true or false, {got(self.fmu_logging)}")
+        if not is_whole(self.derivative_order, 0) or self.derivative_order > MAX_DERIVATIVE_ORDER:
+            raise _bad("derivative_order", f"must be a whole number from 0 to "
+                                           f"{MAX_DERIVATIVE_ORDER} (0: values only), "
+                                           f"{got(self.derivative_order)}")
+        self.derivative_order = int(self.derivative_order)
+        self._check_extrapolation()
+
+    def _check_recording(self) -> None:
         if self.output_interval is not None:
             self._check_output_interval()
         if not (isinstance(self.record, (list, tuple))
@@ -82,6 +93,11 @@ class Settings:
             if not (comp and dot and var):
                 raise _bad("record", f"{shown(text)} is not component.variable "
                                      f'(e.g. "plant.r")')
+
+    def _check_coupling(self) -> None:
+        if self.algorithm not in ALGORITHMS:
+            raise _bad("algorithm", f"{shown(self.algorithm)} is unknown (choose "
+                                    f"{' or '.join(map(shown, ALGORITHMS))})")
         if self.order is not None:
             if not (isinstance(self.order, (list, tuple))
                     and all(isinstance(x, str) for x in self.order)):
@@ -103,16 +119,6 @@ class Settings:
             raise _bad("loop_max_iterations", f"must be a whole number >= 1, "
                                               f"{got(self.loop_max_iterations)}")
         self.loop_max_iterations = int(self.loop_max_iterations)
-        if not isinstance(self.progress, bool):
-            raise _bad("progress", f"must be true or false, {got(self.progress)}")
-        if not isinstance(self.fmu_logging, bool):
-            raise _bad("fmu_logging", f"must be true or false, {got(self.fmu_logging)}")
-        if not is_whole(self.derivative_order, 0) or self.derivative_order > MAX_DERIVATIVE_ORDER:
-            raise _bad("derivative_order", f"must be a whole number from 0 to "
-                                           f"{MAX_DERIVATIVE_ORDER} (0: values only), "
-                                           f"{got(self.derivative_order)}")
-        self.derivative_order = int(self.derivative_order)
-        self._check_extrapolation()
 
     def _check_extrapolation(self) -> None:
         x = self.extrapolation
