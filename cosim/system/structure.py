@@ -354,36 +354,44 @@ def expand_values(comp: Component, values: Mapping[str, Any], what: str) -> dict
         if isinstance(value, Mapping):
             raise bad(f"{got(value)}; a value is a number, a string, true or false, a list "
                       f"(a vector) or a list of lists (a matrix)")
-        if isinstance(value, (list, tuple)):
-            if not shape:
-                raise bad(_shape_mismatch(comp, name, shape, ()))
-            try:
-                given = _shape(value)
-            except ValueError as exc:
-                raise bad(f"{exc}, got {shown(value)}") from None
-            if given != shape:
-                raise bad(_shape_mismatch(comp, name, shape, given))
-            if len(given) == 1:
-                flat = [(f"{name}[{i}]", x) for i, x in enumerate(value, 1)]
-            else:
-                flat = [(f"{name}[{i},{j}]", x) for i, row in enumerate(value, 1)
-                        for j, x in enumerate(row, 1)]
-            if any(n not in comp.variables for n, _ in flat):  # gaps in the numbering
-                missing = next(n for n, _ in flat if n not in comp.variables)
-                raise bad(f"{comp.name} has no variable {missing!r}; set the elements by name")
-        elif shape:
-            n = math.prod(shape)
-            form = "a list" if len(shape) == 1 else f"a {shape[0]}x{shape[1]} list of lists"
-            raise bad(f"{got(value)}, but {name} has {n} elements "
-                      f"({summarise(vector_elements(comp, name), 4)}): give {form}, or "
-                      f"set one element by name (\"{vector_elements(comp, name)[0]}\" = ...)")
-        else:
-            flat = [(name, value)]
+        flat = _elements(comp, name, value, shape, bad)
         for n, x in flat:
             out[n] = _checked_value(comp, n, x, what, initial.get(n), bad)
     # structural parameters first: an FMU may reset what depends on them when they are set
     first = [n for n in out if comp.variables[n].causality == "structuralParameter"]
     return {n: out[n] for n in first + [n for n in out if n not in first]}
+
+
+def _elements(comp: Component, name: str, value: Any, shape: tuple[int, ...],
+              bad: Callable[[str], SystemStructureError]) -> list[tuple[str, Any]]:
+    """``(element name, value)`` of a value for the variable ``name`` of that
+    declared shape: a list for a vector, a list of lists for a matrix, else
+    one value for a scalar."""
+    if isinstance(value, (list, tuple)):
+        if not shape:
+            raise bad(_shape_mismatch(comp, name, shape, ()))
+        try:
+            given = _shape(value)
+        except ValueError as exc:
+            raise bad(f"{exc}, got {shown(value)}") from None
+        if given != shape:
+            raise bad(_shape_mismatch(comp, name, shape, given))
+        if len(given) == 1:
+            flat = [(f"{name}[{i}]", x) for i, x in enumerate(value, 1)]
+        else:
+            flat = [(f"{name}[{i},{j}]", x) for i, row in enumerate(value, 1)
+                    for j, x in enumerate(row, 1)]
+        if any(n not in comp.variables for n, _ in flat):  # gaps in the numbering
+            missing = next(n for n, _ in flat if n not in comp.variables)
+            raise bad(f"{comp.name} has no variable {missing!r}; set the elements by name")
+        return flat
+    if shape:
+        n = math.prod(shape)
+        form = "a list" if len(shape) == 1 else f"a {shape[0]}x{shape[1]} list of lists"
+        raise bad(f"{got(value)}, but {name} has {n} elements "
+                  f"({summarise(vector_elements(comp, name), 4)}): give {form}, or "
+                  f"set one element by name (\"{vector_elements(comp, name)[0]}\" = ...)")
+    return [(name, value)]
 
 
 def _shape_mismatch(comp: Component, name: str, shape: tuple[int, ...],
