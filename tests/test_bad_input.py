@@ -155,7 +155,8 @@ FILE_CASES = [
      "output_interval", ["1.0 s is longer than the run (0.002 s)", "choose at most 0.002 s",
                          "leave it out to record every step"]),
     ("step of 1e-12 s in the file", TEST3_TEXT.replace("step = 2e-4", "step = 1e-12"), (),
-     "step = 1e-12", ["experiment.step: 1e-12 s from 0.0 s to 20.0 s is 2e+13 macro steps",
+     "step = 1e-12", ["experiment.step: 1e-12 s from start = 0.0 s to stop = 20.0 s is 2e+13 macro "
+                      "steps",
                       "more than max_steps = 1e+08", "choose a larger step",
                       "experiment.max_steps = 20000000000000"]),
     ("substeps = 1.5", _in_table("components.plant", "substeps = 1.5"), (), "substeps = 1.5",
@@ -250,7 +251,8 @@ FLAG_CASES = [
     ("--set an output interval that is no number", ["--set", "experiment.output_interval=abc"],
      ['--set experiment.output_interval="abc": experiment.output_interval: must be a number']),
     ("--step of 1e-12 s", ["--step", "1e-12"],
-     ["--step 1e-12: experiment.step: 1e-12 s from 0.0 s to 0.002 s is 2e+09 macro steps, more "
+     ["--step 1e-12: experiment.step: 1e-12 s from start = 0.0 s to stop = 0.002 s is "
+      "2e+09 macro steps, more "
       "than max_steps = 1e+08", "--set experiment.max_steps=2000000000"]),
     ("--step that is no number", ["--step", "abc"],
      ["auv-cosim run: argument --step: invalid float value: 'abc'"]),
@@ -542,6 +544,12 @@ def test_the_written_scenario_is_test3():
     assert toml_text(replaced(("experiment", "start"), math.nan)).count("start = nan") == 1
 
 
+#: a field that another of the base scenario needs, and what the refusal of
+#: the other says instead of naming the field: the base's event adds a bias
+#: to plant.tau[1], which only a connected input takes
+NEEDED_BY = {"connections": "plant.tau[1] is not connected"}
+
+
 def judge(rc: int, err: str, form: Form, value: Any, name: str) -> None:
     """Refused with one ``error:`` line; accepted only when the value is of the
     field's form; a run that started may fail (exit code 1) only as a run
@@ -558,7 +566,8 @@ def judge(rc: int, err: str, form: Form, value: Any, name: str) -> None:
     else:
         line = assert_refused(rc, err)
         if form.fits(value):
-            assert name in err, f"{value!r} of the form of {name} refused without naming it: {line}"
+            assert name in err or (name in NEEDED_BY and NEEDED_BY[name] in err), \
+                f"{value!r} of the form of {name} refused without naming it: {line}"
 
 
 def field_name(path: tuple) -> str:

@@ -148,8 +148,8 @@ class Settings:
         if not n <= self.max_steps:  # also an overflow to inf
             allow = (f", or if you mean it set experiment.max_steps = {math.ceil(n)} "
                      f"(--set experiment.max_steps={math.ceil(n)})" if n < 2**53 else "")
-            raise _bad("step", f"{shown(self.step)} s from {shown(self.start)} s to "
-                               f"{shown(self.stop)} s is {n:.3g} macro steps, more than "
+            raise _bad("step", f"{shown(self.step)} s from start = {shown(self.start)} s to "
+                               f"stop = {shown(self.stop)} s is {n:.3g} macro steps, more than "
                                f"max_steps = {self.max_steps:.3g}; choose a larger step or a "
                                f"shorter run{allow}")
         if round(n) < 1:
