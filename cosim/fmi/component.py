@@ -34,7 +34,7 @@ import time
 from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, NamedTuple, Sequence
 
 import fmpy
 import numpy as np
@@ -366,6 +366,22 @@ def _mislabelled(path: Path) -> str | None:
     return (f"its modelDescription.xml says fmiVersion=\"{version}\" but its variables are "
             f"written as FMI {written} declares them; the version attribute is wrong, or the "
             f"file is not the FMU's own")
+
+
+class FunctionTable(NamedTuple):
+    """The C functions behind a co-simulation component's raw calls, for a
+    loop that calls them itself (the master's compiled loop): the FMI
+    version (2 or 3), the instance handle every call takes first, the Real
+    (FMI 3.0: Float64) setter and getter, the step, and the output and input
+    derivative calls (None where the version has none)."""
+
+    version: int
+    instance: int
+    set_real: Any
+    get_real: Any
+    do_step: Any
+    get_output_derivatives: Any | None
+    set_input_derivatives: Any | None
 
 
 class Component:
@@ -709,6 +725,12 @@ class Component:
         st = self.raw_derivative_writer(buf)()
         if st > WARNING:
             raise self.fail("fmi2SetRealInputDerivatives", st, self.time)
+
+    def function_table(self) -> FunctionTable | None:
+        """The C functions of the raw calls, once instantiated (None: the
+        calls are Python's, as the master's integrator of a model-exchange
+        FMU)."""
+        return None
 
     def raw_stepper(self) -> Callable[[float, float, int], int]:
         """``step(t, h, 1)`` returning the FMI status (errors may also raise);

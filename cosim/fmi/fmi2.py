@@ -13,7 +13,8 @@ import numpy as np
 from plant.integrators import rk_step, tableau
 from plant.jit import py_func
 
-from .component import Component, ComponentError, DerivativeBuffer, RealBuffer
+from .component import (Component, ComponentError, DerivativeBuffer, FunctionTable,
+                        RealBuffer)
 from .events import (DiscreteStatesUpdate, TerminationRequested, crossed, locate_crossing,
                      time_tolerance)
 from .status import ERROR, OK, WARNING
@@ -186,6 +187,10 @@ class FMI2CoSimulation(_FMI2Mixin, Component):
 
     def raw_stepper(self) -> Callable[[float, float, int], int]:
         return functools.partial(self._f_step, self._c)
+
+    def function_table(self) -> FunctionTable:
+        return FunctionTable(2, self._c, self._f_set, self._f_get, self._f_step,
+                             self._f_get_der, self._f_set_der)
 
     def step(self, t: float, h: float) -> None:
         st = self._f_step(self._c, t, h, 1)

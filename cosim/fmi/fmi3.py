@@ -16,7 +16,7 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from .component import (
-    EXACT_IN_FLOAT64, EXCHANGE_TYPES, Component, ComponentError, DerivativeBuffer, RealBuffer, ValueType, Variable,
+    EXACT_IN_FLOAT64, EXCHANGE_TYPES, Component, ComponentError, DerivativeBuffer, FunctionTable, RealBuffer, ValueType, Variable,
     value_type,
 )
 from .events import TerminationRequested
@@ -303,6 +303,10 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
     def raw_derivative_reader(self, buf: DerivativeBuffer) -> Callable[[], int]:
         return functools.partial(self._f_get_der, self._c, buf.c_vr, buf.count, buf.c_orders,
                                  buf.c_values, buf.count)
+
+    def function_table(self) -> FunctionTable:
+        return FunctionTable(3, self._c, self._f_set, self._f_get, self._f_step,
+                             self._f_get_der, None)
 
     def step(self, t: float, h: float) -> None:
         st = self._f_step(self._c, t, h, True, *self._refs)
