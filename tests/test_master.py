@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.master import CallCounter, Execution, Observer, SimulationError
+from cosim.master import (Algorithm, CallCounter, Execution, Manipulator, Observer,
+                          SimulationError)
+from cosim.system.structure import SystemStructureError
 
 from conftest import SCENARIOS, scenario
 
@@ -115,7 +117,7 @@ def test_multi_rate_phases_repeat_with_the_period_of_the_rates(fmu_dir, algorith
     # outputs that move every sample move at each of the component's samples, and only then
     assert changed("controller.sigma") == list(range(2, 61, 2))
     assert changed("trajectory.r_d") == list(range(3, 61, 3))
-    assert len(ex.algorithm._phases) == 6
+    assert len(ex.algorithm._actions) == 6
 
 
 def test_fmu_logging_survives_another_user_of_fmpys_logger_proxy(fmu_dir, tmp_path):
@@ -189,3 +191,107 @@ def test_recording_a_parameter_is_refused_naming_what_is_recorded(fmu_dir):
     with pytest.raises(SystemStructureError,
                        match=r"controller.a is a parameter; inputs and outputs are recorded"):
         _execution(fmu_dir, '[experiment]\nrecord = ["controller.a"]\n', stop=0.01)
+
+
+class CountsOnly(Observer):
+    """Counts the calls by wrapping them, and says that counting is all it
+    does: a capability, not a known type."""
+
+    watches_calls = "count"
+
+    def __init__(self):
+        self.by_function = {}
+
+    def wrap_call(self, component, function, call):
+        def counted(*args):
+            self.by_function[function] = self.by_function.get(function, 0) + 1
+            return call(*args)
+        return counted
+
+    def calls_made(self, by_function, seconds):
+        for f, n in by_function.items():
+            self.by_function[f] = self.by_function.get(f, 0) + n
+
+
+def test_an_observer_that_only_counts_the_calls_is_served_by_the_compiled_loop(fmu_dir):
+    """Its own class, not CallCounter: the compiled loop runs and reports the
+    calls it makes, by FMI function, as many as the Python loop wraps (TEST 3
+    under Jacobi: 13 a step after the initialization's)."""
+    counts = {}
+    for native in (True, False):
+        sc = scenario(fmu_dir, stop=0.02)
+        ex = Execution.from_scenario(sc, native=native)
+        ob = ex.add_observer(CountsOnly())
+        res = ex.run()
+        assert res.stats["loop"] == ("native" if native else "python")
+        counts[native] = ob.by_function
+    assert counts[True] == counts[False]
+    assert set(counts[True]) == {"fmi2SetReal", "fmi2GetReal", "fmi2DoStep"}
+    assert sum(counts[True].values()) - sum(_counted(fmu_dir, 0.01).values()) == 13 * 50
+
+
+def _counted(fmu_dir, stop):
+    ex = _execution(fmu_dir, stop=stop)
+    ob = ex.add_observer(CountsOnly())
+    ex.run()
+    return ob.by_function
+
+
+class PushAt(Manipulator):
+    """Adds ``bias`` to the plant's ``tau[1]`` from ``time`` on (what an
+    ``add`` event does), through the manipulator interface."""
+
+    def __init__(self, ex, time, bias):
+        self.slot, self.time, self.bias = ex.slots["plant"], time, bias
+
+    def inputs(self):
+        return [("plant", "tau[1]")]
+
+    @property
+    def next_time(self):
+        return self.time
+
+    def apply(self, t):
+        self.slot.override_add[self.slot.in_names.index("tau[1]")] = self.bias
+        self.time = float("inf")
+        return True, self.slot.ft
+
+
+@pytest.mark.parametrize("native", [True, False], ids=["compiled", "python"])
+def test_a_manipulator_acts_between_steps_as_the_timed_event_it_mimics(fmu_dir, native):
+    """A manipulator of a test's own gives the run of the scenario's ``add``
+    event bit for bit, in either loop, and the push moves the vehicle."""
+    event = '[[events]]\ntime = 0.0101\nadd = { "plant.tau[1]" = 30.0 }\n'
+    sc = scenario(fmu_dir, event, stop=0.03, output_interval=2e-4)
+    ref = Execution.from_scenario(sc, native=native).run()
+    sc = scenario(fmu_dir, stop=0.03, output_interval=2e-4)
+    ex = Execution.from_scenario(sc, native=native)
+    ex.add_manipulator(PushAt(ex, 0.0101, 30.0))
+    res = ex.run()
+    plain = Execution.from_scenario(sc, native=native).run()
+    assert res.stats["loop"] == ("native" if native else "python")
+    assert np.array_equal(res.data, ref.data)
+    assert not np.array_equal(res["plant.nu"], plain["plant.nu"])
+
+
+def test_a_manipulator_of_an_input_outside_the_exchange_is_refused_by_name(fmu_dir):
+    ex = _execution(fmu_dir, stop=0.01)
+    push = PushAt(ex, 0.005, 1.0)
+    push.inputs = lambda: [("plant", "tau[9]")]
+    with pytest.raises(SystemStructureError,
+                       match=r"manipulator PushAt: plant.tau\[9\] is not an input in the "
+                             r"exchange; connect it, or set it by an event"):
+        ex.add_manipulator(push)
+    ex.close()
+
+
+def test_an_algorithm_is_its_program_alone(fmu_dir):
+    """A subclass without ``program`` cannot be made: the step has no other
+    definition to fall back on."""
+    class NoProgram(Algorithm):
+        name = "none"
+
+    ex = _execution(fmu_dir, stop=0.01)
+    with pytest.raises(TypeError, match="abstract method program"):
+        NoProgram(list(ex.slots.values()), ex.ft_order, ex.loops, ex.settings)
+    ex.close()

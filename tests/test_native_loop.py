@@ -223,11 +223,14 @@ class Sparse(EveryStep):
     step_interval = 7
 
 
-def test_observers_are_called_at_their_step_interval_and_the_last_step(fmu_dir):
-    ex = execution(fmu_dir, stop=0.01)  # 50 steps
+@pytest.mark.parametrize("native", [True, False], ids=["compiled", "python"])
+def test_observers_are_called_at_their_step_interval_and_the_last_step(fmu_dir, native):
+    """The same steps in either loop: the execution calls the observers
+    between chunks of steps, whichever loop makes them."""
+    ex = execution(fmu_dir, native=native, stop=0.01)  # 50 steps
     every, sparse = ex.add_observer(EveryStep()), ex.add_observer(Sparse())
     res = ex.run()
-    assert res.stats["loop"] == "native"
+    assert res.stats["loop"] == ("native" if native else "python")
     assert [k for k, _ in every.steps] == list(range(1, 51))
     assert [k for k, _ in sparse.steps] == [7, 14, 21, 28, 35, 42, 49, 50]
     assert max(abs(t - k * 2e-4) for k, t in every.steps) < 1e-15

@@ -6,11 +6,11 @@ from .algorithm import Algorithm
 from .execution import ALGORITHMS, Execution
 from .gauss_seidel import GaussSeidel
 from .jacobi import Jacobi
-from .manipulators import TimedEvents
+from .manipulators import Manipulator, TimedEvents
 from .observers import CallCounter, CallTimer, Observer, Progress
 from .recorder import Recorder, RecordingError, RecordingObserver
 from .result import CosimResult, Interrupted, SimulationError
 
-__all__ = ["Algorithm", "ALGORITHMS", "Execution", "GaussSeidel", "Jacobi", "TimedEvents",
-           "CallCounter", "CallTimer", "Observer", "Progress", "Recorder", "RecordingObserver",
+__all__ = ["Algorithm", "ALGORITHMS", "Execution", "GaussSeidel", "Jacobi", "Manipulator",
+           "TimedEvents", "CallCounter", "CallTimer", "Observer", "Progress", "Recorder", "RecordingObserver",
            "CosimResult", "Interrupted", "RecordingError", "SimulationError"]

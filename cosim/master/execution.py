@@ -1,13 +1,17 @@
 """The execution: owns time and the loop of a co-simulation.
 
-It loads the components, lays out their exchange buffers, initializes them
-in dependency order, and then, for every macro step: applies the timed
-events that are due (manipulators), lets the algorithm step the system
-(``jacobi.py``, ``gauss_seidel.py``), advances time, checks that every
-exchanged signal is finite, and tells the observers (recording, progress,
-call counting).  The steps run in the compiled loop (``native/``) where it
-can, in chunks between which events, observers and signals are handled as
-here, and in Python otherwise (docs/design.md section 5 says when).
+It loads the components, lays out their exchange buffers and, as libcosim's
+execution does, runs in three parts: :meth:`Execution.start` initializes the
+components in dependency order and tells the observers;
+:meth:`Execution.step_chunk` applies what is due between steps (a signal,
+the manipulators: timed events), then lets the algorithm's program make the
+macro steps up to the next event or the next step an observer watches
+(``jacobi.py``, ``gauss_seidel.py``), each checked for non-finite signals
+and recorded, then tells the observers; :meth:`Execution.finish`
+terminates the components and writes what was recorded.  The steps of a
+chunk run in the compiled loop (``native/``) where it can and in Python
+otherwise (docs/design.md section 5 says when); the rest is the same for
+both.
 Faults (an FMU error, discard or fatal status, a non-finite exchanged
 signal, a result file that cannot be written) and signals (Ctrl-C,
 SIGTERM, SIGHUP) stop the run with a message naming the component, the
@@ -36,10 +40,10 @@ from ..system.structure import (
 from .algorithm import Algorithm
 from .gauss_seidel import GaussSeidel
 from .jacobi import Jacobi
-from .manipulators import TimedEvents
+from .manipulators import Manipulator, TimedEvents
 from .native import NativeLoop, python_loop_reason
 from .native.program import NON_FINITE
-from .observers import CallCounter, CallTimer, Observer, Progress
+from .observers import Observer, Progress
 from .recorder import RecordingError, RecordingObserver, recorded_signals
 from .result import CosimResult, Interrupted, SimulationError
 from .slot import Slot, index
@@ -91,9 +95,30 @@ class Execution:
             self.close()
             raise
 
+    @classmethod
+    def from_scenario(cls, scenario: Any, **options: Any) -> "Execution":
+        """The execution of a loaded scenario
+        (:func:`cosim.scenario.load_scenario`): its components,
+        connections, settings and events; ``options`` as for the
+        constructor (``out_dir``, ``metadata``, ``observers``, ``native``)."""
+        return cls(scenario.components, scenario.connections, scenario.settings,
+                   scenario.events, **options)
+
     def add_observer(self, observer: Observer) -> Observer:
         self.observers.append(observer)
         return observer
+
+    def add_manipulator(self, manipulator: Manipulator) -> Manipulator:
+        """Let ``manipulator`` act between steps, after the timed events.
+        The inputs it changes must be in the exchange (connected, or set by
+        an event)."""
+        for c, v in manipulator.inputs():
+            if c not in self.slots or v not in self.slots[c].in_names:
+                raise SystemStructureError(
+                    f"manipulator {type(manipulator).__name__}: {c}.{v} is not an input in "
+                    f"the exchange; connect it, or set it by an event")
+        self.manipulators.append(manipulator)
+        return manipulator
 
     # -- set-up -------------------------------------------------------------
 
@@ -107,6 +132,7 @@ class Execution:
                        for n, s in zip(slots, self.specs)}
         record = recorded_signals(st.record, slots)
         self.events = TimedEvents(events, slots, self.connections, st, self.parameters)
+        self.manipulators: list[Manipulator] = [self.events]
         for s in slots.values():
             if s.rate > 1 and st.n_steps % s.rate:
                 raise SystemStructureError(
@@ -231,27 +257,10 @@ class Execution:
             for n, v in {**self.parameters[s.name], **self.starts[s.name]}.items():
                 s.comp.set_value(n, v)
             s.comp.enter_initialization()
-        self._exchange_all()
+        self.algorithm.exchange(st.start)
         for s in self.slots.values():
             s.comp.exit_initialization()
-        self._exchange_all()
-
-    def _exchange_all(self) -> None:
-        """Outputs out, feedthrough evaluated, inputs in: every component."""
-        t = self.settings.start
-        calls = self.algorithm.calls
-        for s in self.slots.values():
-            c = calls[s.name]
-            if not s.ft and c.read is not None:
-                s.check(c.read(), "GetReal", t)
-        self.algorithm.propagate(0, t)
-        for s in self.slots.values():
-            c = calls[s.name]
-            if not s.ft:
-                if c.gather is not None:
-                    c.gather()
-                if c.write is not None:
-                    s.check(c.write(), "SetReal", t)
+        self.algorithm.exchange(st.start)
 
     def _wrapper(self) -> Callable | None:
         """The observers' ``wrap_call``s composed into one (None if none)."""
@@ -265,7 +274,148 @@ class Execution:
             return call
         return wrap
 
-    # -- the loop -------------------------------------------------------------------
+    # -- the run: start, chunks of steps, finish ------------------------------------
+
+    def run(self) -> CosimResult:
+        """Initialize, step to ``stop``, terminate; always writes what was recorded."""
+        self.k, self.failure, self.terminated, self.stopped_by = 0, None, None, None
+        self.loop_kind = self.python_reason = None
+        self._started: list[Observer] = []
+        self._compiled: NativeLoop | None = None
+        self._wall0, self._loop0 = time.perf_counter(), None
+        # a non-finite signal is reported by name (_check_finite), not warned about
+        saved_err = np.seterr(invalid="ignore", over="ignore")
+        saved_handlers = self._catch_interrupts()
+        try:
+            try:
+                self.start()
+                while self.k < self.settings.n_steps:
+                    self.step_chunk()
+                if self.interrupted:  # arrived during the last step
+                    raise KeyboardInterrupt
+            except TerminationRequested as exc:  # an FMU ended the run: a normal end
+                self.terminated = str(exc)
+            except (ComponentError, RecordingError) as exc:
+                self.failure = str(exc)
+            except KeyboardInterrupt:
+                self._interrupted()
+        finally:
+            np.seterr(**saved_err)
+            data = self.finish(saved_handlers)
+        return self._result(data)
+
+    def start(self) -> None:
+        """Initialize, apply what is due at the start, tell the observers,
+        and choose the loop of the steps."""
+        st = self.settings
+        self._wrap = self._wrapper()
+        try:
+            self.initialize(self._wrap)
+        except ComponentError as exc:
+            raise ComponentError(f"initialization failed: {exc}") from None
+        self._apply_manipulators(st.start)
+        if any(m.planned() for m in self.manipulators):
+            self.algorithm.exchange(st.start)
+        self._check_finite(st.start)
+        self._observing = [self.recording] + self.observers
+        if st.progress and not any(isinstance(ob, Progress) for ob in self._observing):
+            self._observing.append(Progress())
+        for ob in self._observing:
+            ob.started(self, st.start)
+            self._started.append(ob)
+        self._watching = [ob for ob in self._observing[1:]
+                          if type(ob).step_complete is not Observer.step_complete]
+        self.python_reason = ("Execution(native=False)" if not self.native else
+                              python_loop_reason(list(self.slots.values()), self.algorithm,
+                                                 self.observers))
+        self.loop_kind = "python" if self.python_reason else "native"
+        self._loop0 = time.perf_counter()  # the loop's time includes its translation
+        self._compiled = None if self.python_reason else NativeLoop(
+            list(self.slots.values()), self.algorithm, self._values_c, len(self._outputs),
+            self.recording, st, self._stop,
+            watchers=[ob for ob in self.observers if ob.watches_calls is not None])
+
+    def step_chunk(self) -> None:
+        """The steps from ``k`` to the next event, the next step an
+        observer watches, or the end (the compiled loop may stop sooner):
+        what is due between steps first, then the steps, then the
+        observers."""
+        k = self.k
+        self._manipulate(k)
+        k_end = self._chunk_end(k)
+        if self._compiled is not None:
+            self._native_steps(k, k_end)
+        else:
+            self._python_steps(k, k_end)
+        if self.k > k:
+            n = self.settings.n_steps
+            for ob in self._watching:
+                if self.k % ob.step_interval == 0 or self.k == n:
+                    ob.step_complete(self.k, self.settings.start + self.k * self.settings.step)
+
+    def _manipulate(self, k: int) -> None:
+        """Between steps, for both loops: a signal stops the run; the
+        manipulators due at ``t_k`` act (the algorithm re-plans its calls when
+        an input changed, the feedthrough components are evaluated again when
+        one of them changed)."""
+        if self.interrupted:
+            raise KeyboardInterrupt
+        t = self.settings.start + k * self.settings.step
+        if self._apply_manipulators(t):
+            self.algorithm.propagate(k, t)
+
+    def _apply_manipulators(self, t: float) -> bool:
+        """Apply what the manipulators have due at ``t``, re-planning the
+        calls when an input changed; whether a feedthrough component changed."""
+        inputs = feedthrough = False
+        for m in self.manipulators:
+            if t >= m.next_time - 1e-9 * self.settings.step:
+                changed = m.apply(t)
+                inputs, feedthrough = inputs or changed[0], feedthrough or changed[1]
+        if inputs:
+            self.algorithm.plan(self._wrap)
+            if self._compiled is not None:
+                self._compiled.translate()
+        return feedthrough
+
+    def _chunk_end(self, k: int) -> int:
+        """The step before which the chunk from ``k`` returns: the first an
+        event is due at or an observer watches, else the last."""
+        st = self.settings
+        t0, h, n = st.start, st.step, st.n_steps
+        next_time = min((m.next_time for m in self.manipulators), default=math.inf)
+        return min([n, first_step_at(next_time, k, t0, h, n)]
+                   + [(k // ob.step_interval + 1) * ob.step_interval for ob in self._watching])
+
+    def _python_steps(self, k: int, k_end: int) -> None:
+        """Steps ``k .. k_end - 1`` in Python: the algorithm's program, the
+        finiteness check, the recording; ``self.k`` counts those completed."""
+        st = self.settings
+        t0, h = st.start, st.step
+        step, outputs, record = self.algorithm.step, self._outputs, self.recording.step_complete
+        isfinite = math.isfinite
+        for j in range(k, k_end):
+            if self.interrupted:
+                raise KeyboardInterrupt
+            t1 = t0 + (j + 1) * h
+            step(j, t0 + j * h, t1)
+            if not isfinite(outputs.sum()):
+                self._check_finite(t1)
+            self.k = j + 1
+            record(j + 1, t1)
+
+    def _native_steps(self, k: int, k_end: int) -> None:
+        """Steps ``k .. k_end - 1`` in the compiled loop, which records as it
+        goes; it returns sooner when the recorder's chunk is full, after
+        ``NativeLoop.BUDGET_S`` of wall time, or on a signal or a fault."""
+        recorder, h, t0 = self.recording.recorder, self.settings.step, self.settings.start
+        self.k, rows, end = self._compiled.run(k, k_end, recorder.free_rows())
+        recorder.commit_rows(rows)
+        self._compiled.check(end, self.k)
+        if end == NON_FINITE:
+            self._check_finite(t0 + (self.k + 1) * h)  # names the signal and raises
+            raise ComponentError(f"the compiled loop found a non-finite output at t = "
+                                 f"{t0 + (self.k + 1) * h:.9g} s")  # if it did not
 
     def _check_finite(self, t: float) -> None:
         for s in self.slots.values():
@@ -277,172 +427,53 @@ class Execution:
                         f"signal {s.name}.{bad[0]} is {vals[s.out_names.index(bad[0])]} at "
                         f"t = {t:.9g} s" + (f" (also {', '.join(bad[1:4])})" if len(bad) > 1 else ""))
 
-    def run(self) -> CosimResult:
-        """Initialize, step to ``stop``, terminate; always writes what was recorded."""
-        st = self.settings
-        h, t0, n = st.step, st.start, st.n_steps
-        observers = [self.recording] + self.observers
-        if st.progress and not any(isinstance(ob, Progress) for ob in observers):
-            observers.append(Progress())
-        failure: str | None = None
-        terminated: str | None = None  # why an FMU ended the run before stop
-        stopped_by: int | None = None
-        loop_kind: str | None = None  # "native" or "python" once the steps start
-        python_reason: str | None = None
-        self._k = 0
-        started: list[Observer] = []
-        loop0 = None
-        wall0 = time.perf_counter()
-        # a non-finite signal is reported by name (_check_finite), not warned about
-        saved_err = np.seterr(invalid="ignore", over="ignore")
-        saved_handlers = self._catch_interrupts()
+    def _interrupted(self) -> None:
+        """The failure of a run a signal stopped."""
+        self.stopped_by = self.interrupted or signal.SIGINT
+        t = f"t = {self.settings.start + self.k * self.settings.step:.9g} s"
+        self.failure = (f"interrupted at {t}" if self.stopped_by == signal.SIGINT else
+                        f"terminated by {signal.Signals(self.stopped_by).name} at {t}")
+
+    def finish(self, saved_handlers: dict[int, Any]) -> np.ndarray:
+        """Terminate the components, tell the observers, write what was
+        recorded (the signal handlers stay until it is written); the data."""
+        end = time.perf_counter()
+        self._wall = end - self._wall0
+        self._loop_s = end - self._loop0 if self._loop0 is not None else 0.0
         try:
-            wrap = self._wrapper()
-            try:
-                self.initialize(wrap)
-            except ComponentError as exc:
-                raise ComponentError(f"initialization failed: {exc}") from None
-            events, algorithm = self.events, self.algorithm
-            if events.apply(t0)[0]:
-                algorithm.plan(wrap)
-            if events.events:
-                self._exchange_all()
-            self._check_finite(t0)
-            for ob in observers:
-                ob.started(self, t0)
-                started.append(ob)
-            python_reason = ("Execution(native=False)" if not self.native else
-                             python_loop_reason(list(self.slots.values()), algorithm,
-                                                self.observers))
-            loop0 = time.perf_counter()
-            if python_reason is None:
-                loop_kind = "native"
-                compiled = NativeLoop(
-                    list(self.slots.values()), algorithm, self._values_c, len(self._outputs),
-                    self.recording, st, self._stop,
-                    timers=[ob for ob in self.observers if type(ob) is CallTimer],
-                    counters=[ob for ob in self.observers if type(ob) is CallCounter])
-                self._native_loop(compiled, events, observers, wrap, t0, h, n)
-            else:
-                loop_kind = "python"
-                self._loop(algorithm, events, observers, wrap, t0, h, n)
-            if self.interrupted:  # arrived during the last step
-                raise KeyboardInterrupt
-        except TerminationRequested as exc:  # an FMU ended the run: a normal end
-            terminated = str(exc)
-        except (ComponentError, RecordingError) as exc:
-            failure = str(exc)
-        except KeyboardInterrupt:
-            stopped_by = self.interrupted or signal.SIGINT
-            t = f"t = {t0 + self._k * h:.9g} s"
-            failure = (f"interrupted at {t}" if stopped_by == signal.SIGINT else
-                       f"terminated by {signal.Signals(stopped_by).name} at {t}")
+            for s in self.slots.values():
+                s.comp.terminate()
+            for ob in self._started[1:]:
+                ob.ended(self, self.k, self.failure)
+            return self.recording.close({**self.metadata, "failure": self.failure,
+                                         "terminated": self.terminated,
+                                         "steps_completed": self.k})
         finally:
-            k = self._k
-            np.seterr(**saved_err)
-            end = time.perf_counter()
-            wall = end - wall0
-            loop = end - loop0 if loop0 is not None else 0.0
-            try:
-                for s in self.slots.values():
-                    s.comp.terminate()
-                for ob in started[1:]:
-                    ob.ended(self, k, failure)
-                data = self.recording.close({**self.metadata, "failure": failure,
-                                             "terminated": terminated,
-                                             "steps_completed": k})
-            finally:
-                for sig, handler in saved_handlers.items():
-                    signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
-                self.close()
-        rec = self.recording.recorder
+            for sig, handler in saved_handlers.items():
+                signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+            self.close()
+
+    def _result(self, data: np.ndarray) -> CosimResult:
+        """The run's result; raises :class:`Interrupted` or
+        :class:`SimulationError` (holding it) when it did not end well."""
+        rec, st = self.recording.recorder, self.settings
+        failure = self.failure
         if rec.close_failures:
             failure = "; ".join(([failure] if failure else []) + rec.close_failures)
         res = CosimResult(
-            names=rec.names, units=rec.units, data=data, wall_time=wall,
-            stats={"steps": k, "algorithm": st.algorithm, "step": h, "loop_s": loop,
-                   "loop": loop_kind,
-                   "python_loop_reason": python_reason,
-                   "initialization_s": wall - loop,
-                   "terminated": terminated,
+            names=rec.names, units=rec.units, data=data, wall_time=self._wall,
+            stats={"steps": self.k, "algorithm": st.algorithm, "step": st.step,
+                   "loop_s": self._loop_s, "loop": self.loop_kind,
+                   "python_loop_reason": self.python_reason,
+                   "initialization_s": self._wall - self._loop_s,
+                   "terminated": self.terminated,
                    "feedthrough_order": [s.name for s in self.ft_order]},
-            failure=failure, metadata=self.metadata,
-            paths=rec.paths,
-        )
-        if stopped_by is not None:
-            raise Interrupted(failure, res, stopped_by)
+            failure=failure, metadata=self.metadata, paths=rec.paths)
+        if self.stopped_by is not None:
+            raise Interrupted(failure, res, self.stopped_by)
         if failure is not None:
             raise SimulationError(failure, res)
         return res
-
-    def _loop(self, algorithm: Algorithm, events: TimedEvents, observers: list[Observer],
-              wrap: Callable | None, t0: float, h: float, n: int) -> None:
-        """The macro steps in Python; ``self._k`` counts those completed."""
-        step = algorithm.step
-        outputs = self._outputs
-        isfinite = math.isfinite
-        done = [ob.step_complete for ob in observers]
-        next_event = events.next_time
-        for k in range(n):
-            t = t0 + k * h
-            if self.interrupted:
-                raise KeyboardInterrupt
-            if t >= next_event - 1e-9 * h:
-                inputs, feedthrough = events.apply(t)
-                if inputs:
-                    algorithm.plan(wrap)
-                if feedthrough:
-                    algorithm.propagate(k, t)
-                next_event = events.next_time
-            t1 = t0 + (k + 1) * h
-            step(k, t, h, t1)
-            if not isfinite(outputs.sum()):
-                self._check_finite(t1)
-            self._k = k + 1
-            for cb in done:
-                cb(k + 1, t1)
-
-    def _native_loop(self, compiled: NativeLoop, events: TimedEvents, observers: list[Observer],
-                     wrap: Callable | None, t0: float, h: float, n: int) -> None:
-        """The macro steps of :meth:`_loop` in chunks of the compiled loop,
-        which records as it goes; between chunks what :meth:`_loop` does
-        between steps: signals, events, the observers' ``step_complete``
-        (at their ``step_interval``), errors.  A chunk ends before the step
-        an event is due at, at the observers' steps, when the recorder's
-        chunk is full, after ``NativeLoop.BUDGET_S`` of wall time, or on a
-        signal or a fault."""
-        algorithm, recorder = self.algorithm, self.recording.recorder
-        watching = [ob for ob in observers[1:]
-                    if type(ob).step_complete is not Observer.step_complete]
-        next_event = events.next_time
-        k = 0
-        while k < n:
-            if self.interrupted:
-                raise KeyboardInterrupt
-            t = t0 + k * h
-            if t >= next_event - 1e-9 * h:
-                inputs, feedthrough = events.apply(t)
-                if inputs:
-                    algorithm.plan(wrap)
-                    compiled.translate()
-                if feedthrough:
-                    algorithm.propagate(k, t)
-                next_event = events.next_time
-            k_end = min([first_step_at(next_event, k, t0, h, n)]
-                        + [(k // ob.step_interval + 1) * ob.step_interval for ob in watching])
-            before = k
-            k, rows, end = compiled.run(k, min(k_end, n), recorder.free_rows())
-            self._k = k
-            recorder.commit_rows(rows)
-            compiled.check(end, k)
-            if end == NON_FINITE:
-                self._check_finite(t0 + (k + 1) * h)  # names the signal and raises
-                raise ComponentError(f"the compiled loop found a non-finite output at t = "
-                                     f"{t0 + (k + 1) * h:.9g} s")  # if it did not
-            if k > before:
-                for ob in watching:
-                    if k % ob.step_interval == 0 or k == n:
-                        ob.step_complete(k, t0 + k * h)
 
     def _catch_interrupts(self) -> dict[int, Any]:
         """Turn Ctrl-C, SIGTERM and SIGHUP into a flag (the signal's number)

@@ -1,4 +1,11 @@
-"""Manipulators: what the scenario changes while the system runs.
+"""Manipulators: what changes the system while it runs.
+
+A :class:`Manipulator` (libcosim's and Ecos's word) is asked between macro
+steps, in both loops alike, when it next acts (:attr:`Manipulator.next_time`)
+and, at that step, applies its changes (:meth:`Manipulator.apply`): the
+execution then lets the algorithm take the calls again when an input
+changed, and evaluates the feedthrough components again when one of them
+changed.  The steps between run without it.
 
 :class:`TimedEvents` applies the scenario's ``[[events]]``: from ``time`` on,
 an input is set to a value (replacing what its connection carries) or
@@ -8,6 +15,7 @@ parameter may still change).
 """
 from __future__ import annotations
 
+import abc
 import math
 from typing import Any, Mapping, Sequence
 
@@ -17,7 +25,34 @@ from ..system.structure import Connection, SystemStructureError, VALUE_TYPES, go
 from .slot import Slot
 
 
-class TimedEvents:
+class Manipulator(abc.ABC):
+    """What changes the running system between macro steps."""
+
+    def inputs(self) -> list[tuple[str, str]]:
+        """``(component, input)`` it may change: they get a place in the
+        exchange (an input it sets holds its start value until then)."""
+        return []
+
+    def planned(self) -> bool:
+        """Whether it changes anything in this run (after initialization
+        the components exchange once more when one does)."""
+        return True
+
+    @property
+    @abc.abstractmethod
+    def next_time(self) -> float:
+        """When it acts next (inf: never again); it is applied at the first
+        macro step that starts at or after that time (within ``1e-9 h``)."""
+
+    @abc.abstractmethod
+    def apply(self, t: float) -> tuple[bool, bool]:
+        """Make the changes due at ``t``: ``(an input changed, a feedthrough
+        component changed)``.  An input is changed through its slot's
+        ``override_set`` (a value in place of its connection's) or
+        ``override_add`` (a bias)."""
+
+
+class TimedEvents(Manipulator):
     """The scenario's timed events, checked against the FMUs once."""
 
     def __init__(self, events: Sequence[Event], slots: dict[str, Slot],
@@ -42,9 +77,11 @@ class TimedEvents:
         self._next = 0
 
     def inputs(self) -> list[tuple[str, str]]:
-        """``(component, input)`` that events change (they need an input buffer)."""
         return [(ev.component, ev.variable) for ev in self.events
                 if self.slots[ev.component].comp.variables[ev.variable].causality == "input"]
+
+    def planned(self) -> bool:
+        return bool(self.events)
 
     @property
     def next_time(self) -> float:
@@ -52,8 +89,6 @@ class TimedEvents:
         return self.events[self._next].time if self._next < len(self.events) else math.inf
 
     def apply(self, t: float) -> tuple[bool, bool]:
-        """Apply the events due at ``t``: ``(an input changed, a feedthrough
-        component changed)``."""
         inputs = feedthrough = False
         while self._next < len(self.events) and self.events[self._next].time <= t + 1e-9 * self.h:
             ev = self.events[self._next]

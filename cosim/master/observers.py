@@ -6,9 +6,12 @@ every macro step (or only at every ``step_interval``-th, when it says so),
 and :meth:`Observer.ended` when the run stops, whatever the reason.  An
 observer that defines :meth:`Observer.wrap_call` sees every FMU call the
 algorithm makes (it returns the call to make instead, as FMPy's
-``fmi_call_logger`` does); the steps then run in the Python loop, except
-for the two below, whose work the compiled loop does itself.  Recording
-(``recorder.py``), the progress line and call counting are observers.
+``fmi_call_logger`` does); the steps then run in the Python loop, unless
+the observer says that all it wants of the calls is their number or the
+time inside them (:attr:`Observer.watches_calls`): a loop that counts and
+times its own calls, as the compiled loop does, gives it those through
+:meth:`Observer.calls_made` instead.  Recording (``recorder.py``), the
+progress line and call counting are observers.
 """
 from __future__ import annotations
 
@@ -41,6 +44,17 @@ class Observer:
 
     #: set to a method ``wrap_call(component, function, call) -> call`` to see FMU calls
     wrap_call: Callable[[str, str, Callable[..., int]], Callable[..., int]] | None = None
+
+    #: what :meth:`wrap_call` takes of the calls when that is all it does:
+    #: ``"count"`` (how many, by FMI function) or ``"time"`` (also the wall
+    #: time inside them); a loop that makes its calls without the wrappers
+    #: reports them to :meth:`calls_made`.  None: it needs the calls themselves.
+    watches_calls: str | None = None
+
+    def calls_made(self, by_function: dict[str, int], seconds: float) -> None:
+        """Calls made without :meth:`wrap_call`: their number by FMI
+        function, and the wall time inside them (0 unless
+        :attr:`watches_calls` is ``"time"``)."""
 
 
 class Progress(Observer):
@@ -83,12 +97,18 @@ class Progress(Observer):
 
 class CallCounter(Observer):
     """Counts the FMU calls of a run (one batched set, get or step is one
-    call); ``by_function`` splits the count by FMI function.  The compiled
-    loop counts its calls itself and adds them here."""
+    call); ``by_function`` splits the count by FMI function."""
+
+    watches_calls = "count"
 
     def __init__(self) -> None:
         self.count = 0
         self.by_function: dict[str, int] = {}
+
+    def calls_made(self, by_function: dict[str, int], seconds: float) -> None:
+        for function, n in by_function.items():
+            self.count += n
+            self.by_function[function] = self.by_function.get(function, 0) + n
 
     def wrap_call(self, component: str, function: str,
                   call: Callable[..., int]) -> Callable[..., int]:
@@ -102,12 +122,17 @@ class CallCounter(Observer):
 
 
 class CallTimer(Observer):
-    """Wall time spent inside FMU calls, and how many calls.  The compiled
-    loop reads the clock around its calls itself and adds them here."""
+    """Wall time spent inside FMU calls, and how many calls."""
+
+    watches_calls = "time"
 
     def __init__(self) -> None:
         self.seconds = 0.0
         self.calls = 0
+
+    def calls_made(self, by_function: dict[str, int], seconds: float) -> None:
+        self.seconds += seconds
+        self.calls += sum(by_function.values())
 
     def wrap_call(self, component: str, function: str,
                   call: Callable[..., int]) -> Callable[..., int]:

@@ -10,6 +10,10 @@ from ..fmi import Component, RealBuffer
 from ..fmi.status import WARNING
 from ..system.structure import ComponentSpec
 
+#: the FMI function of each raw call that returns a status, by the call's
+#: name (as :meth:`Slot.check` and ``Component.call_name`` take it)
+CALLED = {"write": "SetReal", "read": "GetReal", "step": "DoStep"}
+
 #: ``wrap(component, fmi_function, call) -> call``: how observers see FMU calls
 CallWrapper = Callable[[str, str, Callable[..., int]], Callable[..., int]]
 
@@ -70,13 +74,6 @@ class Slot:
             for i, v in self.override_add.items():
                 vals[i] += v
 
-    def evaluate(self) -> None:
-        """Feed the current outputs of the sources in and read the outputs
-        back (a feedthrough component computes them from those inputs)."""
-        self.gather()
-        self.comp.write(self.inbuf)
-        self.comp.read(self.outbuf)
-
     def calls(self, wrap: CallWrapper | None = None) -> Calls:
         """The raw calls, each passed through ``wrap`` when given."""
         vals = self.inbuf.values
@@ -106,9 +103,9 @@ class Slot:
         read = c.raw_reader(self.outbuf) if self.outbuf.n else None
         step = c.raw_stepper()
         if wrap is not None:
-            write = wrap(self.name, c.call_name("SetReal"), write) if write else None
-            read = wrap(self.name, c.call_name("GetReal"), read) if read else None
-            step = wrap(self.name, c.call_name("DoStep"), step)
+            write = wrap(self.name, c.call_name(CALLED["write"]), write) if write else None
+            read = wrap(self.name, c.call_name(CALLED["read"]), read) if read else None
+            step = wrap(self.name, c.call_name(CALLED["step"]), step)
         return Calls(self, gather, write, step, read)
 
     def check(self, status: int, what: str, t: float) -> None:

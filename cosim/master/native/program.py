@@ -1,12 +1,13 @@
-"""The plan of a macro step as a flat op program, run by the compiled loop.
+"""The program of a macro step as a flat op program, run by the compiled loop.
 
 :class:`NativeLoop` reads the actions the algorithm lists for each phase
-of the period ``lcm(rates)`` (:meth:`~cosim.master.algorithm.Algorithm.program`,
-taken from the same plan the Python loop runs) and writes them as the ops of
+of the period ``lcm(rates)`` (:meth:`~cosim.master.algorithm.Algorithm.actions`,
+the same list the Python loop runs) and writes them as the ops of
 ``loop.c``: six ints each, the kind first; connections and events are copies
 and assignments between offsets of the system's value array, FMI calls name
-a function pointer (the address of the ctypes function the component
-calls), an instance, a range of value references and an offset.  So the
+a function pointer (from the component's public function table,
+:meth:`~cosim.fmi.Component.function_table`), an instance, a range of value
+references and an offset.  So the
 FMUs see the same calls in the same order with the same values as from the
 Python loop, without the interpreter between them.
 
@@ -27,15 +28,13 @@ import numpy as np
 
 from plant.env import flag
 
-from ...fmi import Component, ComponentError
+from ...fmi import Component, ComponentError, FunctionTable
 from ...fmi.events import TerminationRequested
-from ...fmi.fmi2 import FMI2CoSimulation
-from ...fmi.fmi3 import FMI3CoSimulation
 from ...system.settings import Settings
-from ..algorithm import Algorithm, Op
-from ..derivatives import Derive, DerivativeLink
-from ..observers import CallCounter, CallTimer, Observer
-from ..slot import Slot
+from ..algorithm import Action, Algorithm, Op
+from ..derivatives import DerivativeLink
+from ..observers import Observer
+from ..slot import CALLED, Slot
 from . import build
 
 #: setting ``AUV_NATIVE_LOOP=0`` runs every co-simulation in the Python loop
@@ -50,8 +49,6 @@ OP_WIDTH = 6
 #: the op kinds of ``write``, ``read`` and ``step`` by FMI version
 FMI_KINDS = {2: (FMI2_SET_REAL, FMI2_GET_REAL, FMI2_DO_STEP),
              3: (FMI3_SET_FLOAT64, FMI3_GET_FLOAT64, FMI3_DO_STEP)}
-#: the FMI function of an action, for messages
-CALLED = {"write": "SetReal", "read": "GetReal", "step": "DoStep"}
 
 
 class _Loop(ctypes.Structure):
@@ -75,12 +72,10 @@ class _Loop(ctypes.Structure):
 
 
 def fmi_version(comp: Component) -> int | None:
-    """2 or 3 for a co-simulation component the compiled loop calls, else None."""
-    if isinstance(comp, FMI2CoSimulation):
-        return 2
-    if isinstance(comp, FMI3CoSimulation):
-        return 3
-    return None
+    """2 or 3 for a component the compiled loop calls (it has a function
+    table), else None."""
+    table = comp.function_table()
+    return table.version if table is not None else None
 
 
 def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
@@ -89,7 +84,7 @@ def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
     if not flag(ENV):
         return f"${ENV} = 0"
     wrapping = [type(ob).__name__ for ob in observers
-                if ob.wrap_call is not None and type(ob) not in (CallCounter, CallTimer)]
+                if ob.wrap_call is not None and ob.watches_calls is None]
     if wrapping:
         return f"an observer wraps the FMU calls ({', '.join(wrapping)})"
     if algorithm.loops:
@@ -106,19 +101,6 @@ def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
         if not s.comp.scalar_exchange(s.in_names + s.out_names):
             return f"component {s.name} exchanges FMI 3.0 arrays or values other than Float64"
     return build.unavailable()
-
-
-def fmi_functions(comp: Component) -> tuple[Any, Any, Any]:
-    """The ctypes functions behind the component's raw calls: its Real
-    (Float64) setter, getter and ``DoStep``; the compiled loop calls them
-    at their addresses, with the component's instance handle (``_c``)."""
-    return comp._f_set, comp._f_get, comp._f_step
-
-
-def derivative_functions(comp: Component) -> tuple[Any, Any]:
-    """The ctypes functions of the component's output and input derivatives
-    (None where its FMI version or kind has none)."""
-    return getattr(comp, "_f_get_der", None), getattr(comp, "_f_set_der", None)
 
 
 class _LinkCall(NamedTuple):
@@ -177,11 +159,13 @@ class NativeLoop:
 
     def __init__(self, slots: Sequence[Slot], algorithm: Algorithm, values: Any, n_outputs: int,
                  recording: Recording, settings: Settings, stop: ctypes.c_int32,
-                 timers: Sequence[CallTimer] = (), counters: Sequence[CallCounter] = ()) -> None:
+                 watchers: Sequence[Observer] = ()) -> None:
         """``stop``: set to a signal's number, ends the chunk at the next
-        step.  ``timers`` get the wall time inside the FMU calls and their
-        number (the clock read around each call), ``counters`` the calls by
-        FMI function: what they would see of the Python loop's calls."""
+        step.  ``watchers``: the observers that watch the calls
+        (:attr:`~cosim.master.observers.Observer.watches_calls`), told of
+        each chunk's calls by FMI function and, for ``"time"``, of the wall
+        time inside them (the clock read around each call): what they would
+        see of the Python loop's calls."""
         lib = build.library()
         if lib is None:
             raise ComponentError(f"the compiled loop is not available: {build.unavailable()}")
@@ -193,13 +177,8 @@ class NativeLoop:
         vrs: list[int] = []
         self._entries: dict[str, _Entry] = {}
         for s in self.slots:
-            fns = [self._function(f) for f in fmi_functions(s.comp)]
-            self._instances.append(s.comp._c)
-            self._entries[s.name] = _Entry(*FMI_KINDS[fmi_version(s.comp)], *fns,
-                                           len(self._instances) - 1, len(vrs),
-                                           len(vrs) + len(s.in_names),
-                                           *(self._function(f) if f is not None else -1
-                                             for f in derivative_functions(s.comp)))
+            self._entries[s.name] = self._entry(s.comp.function_table(), len(vrs),
+                                                len(vrs) + len(s.in_names))
             vrs += [s.comp.variables[v].vr for v in s.in_names + s.out_names]
         self._tables = (_array(self._functions, np.uintp), _array(self._instances, np.uintp),
                         _array(vrs or [0], np.uint32),
@@ -213,12 +192,23 @@ class NativeLoop:
         L.n_steps, L.record_every = settings.n_steps, recording.every
         L.stop = ctypes.addressof(stop)
         L.budget_s = self.BUDGET_S
-        self.timers, self.counters = list(timers), list(counters)
+        self.watchers = list(watchers)
+        # loop.c adds the time and the number of the calls it times here; the
+        # counts per op (op_calls) give the number by FMI function
         self._call_seconds, self._calls = ctypes.c_double(0.0), ctypes.c_int64(0)
-        if self.timers:
+        if any(ob.watches_calls == "time" for ob in self.watchers):
             L.call_seconds = ctypes.addressof(self._call_seconds)
             L.calls = ctypes.addressof(self._calls)
         self.translate()
+
+    def _entry(self, table: FunctionTable, vr_in: int, vr_out: int) -> _Entry:
+        """A slot's entry: its functions and instance added to the tables."""
+        self._instances.append(table.instance)
+        return _Entry(*FMI_KINDS[table.version], self._function(table.set_real),
+                      self._function(table.get_real), self._function(table.do_step),
+                      len(self._instances) - 1, vr_in, vr_out,
+                      *(self._function(f) if f is not None else -1
+                        for f in (table.get_output_derivatives, table.set_input_derivatives)))
 
     def _function(self, fn: Any) -> int:
         """The index of ``fn`` in the table of functions (added once)."""
@@ -230,7 +220,7 @@ class NativeLoop:
     # -- the program ------------------------------------------------------------
 
     def translate(self) -> None:
-        """The op program of every phase, from the algorithm's current plan
+        """The op program of every phase, from the algorithm's current actions
         (again after an event changed an input)."""
         ops: list[tuple[int, ...]] = []
         self._where: list[Op | _LinkCall | None] = []  # the action of each op (FMI ops)
@@ -239,7 +229,7 @@ class NativeLoop:
         self._kept: list[Any] = []  # the arrays made here, alive while the program is
         starts = [0]
         for p in range(min(self.algorithm.period, self.settings.n_steps)):
-            for op in self.algorithm.program(p):
+            for op in self.algorithm.actions(p):
                 self._emit(op, ops)
             starts.append(len(ops))
         record: list[tuple[int, ...]] = []
@@ -256,7 +246,7 @@ class NativeLoop:
         L.ops, L.phase_start, L.record_ops, L.constants, L.arrays = (
             a.ctypes.data for a in self._program)
         L.period, L.n_record_ops = len(starts) - 1, len(record)
-        L.op_calls = self._op_calls.ctypes.data if self.counters else None
+        L.op_calls = self._op_calls.ctypes.data if self.watchers else None
 
     def _constant(self, x: float) -> int:
         self._constants.append(float(x))
@@ -270,10 +260,12 @@ class NativeLoop:
         self._kept += arrays
         return len(self._arrays) - len(arrays)
 
-    def _emit(self, op: Op | Derive, out: list[tuple[int, ...]]) -> None:
+    def _emit(self, op: Action, out: list[tuple[int, ...]]) -> None:
         """Append the ops of one action to ``out``."""
+        if op.kind == "iterate":
+            raise ValueError("an algebraic loop's fixed point has no op in the compiled loop")
         s, e = op.slot, self._entries[op.slot.name]
-        if isinstance(op, Derive):
+        if op.kind == "derive":
             self._emit_derive(op.link, op.delta, out)
         elif op.kind == "gather":
             for dst, src, n in _copies(s):
@@ -339,24 +331,23 @@ class NativeLoop:
         L.k, L.k_end = k, k_end
         L.rows, L.rows_room = rows.ctypes.data, len(rows)
         end = self._run(ctypes.byref(L))
-        if self.timers:
-            for timer in self.timers:
-                timer.seconds += self._call_seconds.value
-                timer.calls += self._calls.value
+        if self.watchers:
+            by_function = self._calls_by_function()
+            for ob in self.watchers:
+                ob.calls_made(by_function, self._call_seconds.value)
             self._call_seconds.value, self._calls.value = 0.0, 0
-        if self.counters:
-            self._count_calls()
         return L.k, L.rows_written, end
 
-    def _count_calls(self) -> None:
-        """Add the chunk's calls to the counters, by FMI function."""
-        for i in np.flatnonzero(self._op_calls).tolist():  # the link's calls are not counted
-            op, n = self._where[i], int(self._op_calls[i])
+    def _calls_by_function(self) -> dict[str, int]:
+        """The chunk's calls by FMI function (the links' calls are not
+        counted: the Python loop makes them outside the wrappers too)."""
+        out: dict[str, int] = {}
+        for i in np.flatnonzero(self._op_calls).tolist():
+            op = self._where[i]
             function = op.slot.comp.call_name(CALLED[op.kind])
-            for counter in self.counters:
-                counter.count += n
-                counter.by_function[function] = counter.by_function.get(function, 0) + n
+            out[function] = out.get(function, 0) + int(self._op_calls[i])
         self._op_calls[:] = 0
+        return out
 
     def check(self, end: int, k: int) -> None:
         """Raise the error of a chunk that ended on a failed call at step ``k``,
