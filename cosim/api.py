@@ -34,8 +34,8 @@ def simulate(scenario: str | Path, overrides: Mapping[str, Any] | None = None, *
     sets.update({f"experiment.{k}": v for k, v in settings.items()})
     if sets:
         sc = apply_overrides(sc, sets)
-    ex = Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir,
-                   metadata={"scenario": str(scenario)}, observers=observers)
+    ex = Execution.from_scenario(sc, out_dir=out_dir, metadata={"scenario": str(scenario)},
+                                 observers=observers)
     return ex.run()
 
 

@@ -109,8 +109,7 @@ def _execution(fmu_dir: Path, stop: float, native: bool = True, record: bool = T
     if not record:
         sets["experiment.record"] = []
     sc = apply_overrides(load_scenario(SCENARIO, fmu_dir=fmu_dir), sets)
-    return Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir,
-                     native=native)
+    return Execution.from_scenario(sc, out_dir=out_dir, native=native)
 
 
 def _master_run(fmu_dir: Path, stop: float, variant: str) -> CosimResult:

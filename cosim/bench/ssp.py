@@ -111,7 +111,7 @@ def run_master(job: Job) -> Recording:
     if job.signals:
         sets["experiment.record"] = list(job.signals)
     sc = apply_overrides(sc, sets)
-    res = Execution(sc.components, sc.connections, sc.settings, sc.events).run()
+    res = Execution.from_scenario(sc).run()
     wall = time.perf_counter() - t0
     values = np.column_stack([res[s] for s in job.signals]) if job.signals else \
         np.empty((len(res.t), 0))

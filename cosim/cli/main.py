@@ -103,8 +103,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = output_folder(args.out or f"results/{name}")
     st = sc.settings
     try:
-        ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
-                       metadata={"scenario": str(args.scenario), "set": sets})
+        ex = Execution.from_scenario(sc, out_dir=out,
+                                     metadata={"scenario": str(args.scenario), "set": sets})
     except SystemStructureError as exc:
         raise located(exc, sc.path, sets, flags) from None
     say_if_kernels_compile()

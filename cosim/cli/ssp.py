@@ -159,8 +159,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         sc = apply_overrides(sc, sets, flags)
         sc = with_progress(sc, args.progress)
         try:
-            ex = Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out,
-                           metadata={"ssp": str(args.path), "set": sets})
+            ex = Execution.from_scenario(sc, out_dir=out,
+                                         metadata={"ssp": str(args.path), "set": sets})
         except SystemStructureError as exc:
             raise located(exc, None, sets, flags) from None
         say_if_kernels_compile()
