@@ -98,7 +98,9 @@ class Algorithm(abc.ABC):
         return acts
 
     def _moves(self, a: Action) -> bool:
-        return not isinstance(a, Op) or getattr(self.calls[a.slot.name], a.kind) is not None
+        """Whether ``a`` makes a call (an action of an unknown kind is kept,
+        for the loop to refuse by name)."""
+        return not isinstance(a, Op) or getattr(self.calls[a.slot.name], a.kind, a) is not None
 
     def phase(self, k: int) -> Callable[[float, float], None]:
         """Macro step ``k`` in Python, ``run(t_k, t_k+1)`` (made on first use)."""
@@ -107,10 +109,6 @@ class Algorithm(abc.ABC):
         if run is None:
             run = self._phases[p] = python_step(self.actions(p), self)
         return run
-
-    def step(self, k: int, t: float, t1: float) -> None:
-        """Macro step ``k`` from ``t`` to ``t1`` in Python."""
-        self.phase(k)(t, t1)
 
     def run(self, actions: Sequence[Action], t: float) -> None:
         """``actions`` at ``t`` (initialization, events), in Python."""

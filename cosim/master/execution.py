@@ -2,13 +2,14 @@
 
 It loads the components, lays out their exchange buffers and, as libcosim's
 execution does, runs in three parts: :meth:`Execution.start` initializes the
-components in dependency order and tells the observers;
-:meth:`Execution.step_chunk` applies what is due between steps (a signal,
-the manipulators: timed events), then lets the algorithm's program make the
-macro steps up to the next event or the next step an observer watches
-(``jacobi.py``, ``gauss_seidel.py``), each checked for non-finite signals
-and recorded, then tells the observers; :meth:`Execution.finish`
-terminates the components and writes what was recorded.  The steps of a
+components in dependency order, applies the manipulators (timed events)
+due at the start and tells the observers; :meth:`Execution.step_chunk`
+lets the algorithm's program make the macro steps up to the next event or
+the next step an observer watches (``jacobi.py``, ``gauss_seidel.py``),
+each checked for non-finite signals and recorded, then does what comes
+between steps: the observers, a signal's stop, the manipulators due;
+:meth:`Execution.finish` terminates the components and writes what was
+recorded.  The steps of a
 chunk run in the compiled loop (``native/``) where it can and in Python
 otherwise (docs/design.md section 5 says when); the rest is the same for
 both.
@@ -291,8 +292,6 @@ class Execution:
                 self.start()
                 while self.k < self.settings.n_steps:
                     self.step_chunk()
-                if self.interrupted:  # arrived during the last step
-                    raise KeyboardInterrupt
             except TerminationRequested as exc:  # an FMU ended the run: a normal end
                 self.terminated = str(exc)
             except (ComponentError, RecordingError) as exc:
@@ -337,31 +336,30 @@ class Execution:
 
     def step_chunk(self) -> None:
         """The steps from ``k`` to the next event, the next step an
-        observer watches, or the end (the compiled loop may stop sooner):
-        what is due between steps first, then the steps, then the
-        observers."""
+        observer watches, or the end (the compiled loop may stop sooner),
+        then what comes between steps."""
         k = self.k
-        self._manipulate(k)
-        k_end = self._chunk_end(k)
         if self._compiled is not None:
-            self._native_steps(k, k_end)
+            self._native_steps(k, self._chunk_end(k))
         else:
-            self._python_steps(k, k_end)
-        if self.k > k:
-            n = self.settings.n_steps
-            for ob in self._watching:
-                if self.k % ob.step_interval == 0 or self.k == n:
-                    ob.step_complete(self.k, self.settings.start + self.k * self.settings.step)
+            self._python_steps(k, self._chunk_end(k))
+        self._between_steps(k)
 
-    def _manipulate(self, k: int) -> None:
-        """Between steps, for both loops: a signal stops the run; the
-        manipulators due at ``t_k`` act (the algorithm re-plans its calls when
-        an input changed, the feedthrough components are evaluated again when
-        one of them changed)."""
+    def _between_steps(self, k_before: int) -> None:
+        """After the steps from ``k_before`` to ``k``, whichever loop made
+        them: the observers that watch a step among them, then a signal
+        stops the run, then the manipulators due at ``t_k`` act (the
+        feedthrough components are evaluated again when one of them
+        changed)."""
+        st = self.settings
+        k, t = self.k, st.start + self.k * st.step
+        if k > k_before:
+            for ob in self._watching:
+                if k % ob.step_interval == 0 or k == st.n_steps:
+                    ob.step_complete(k, t)
         if self.interrupted:
             raise KeyboardInterrupt
-        t = self.settings.start + k * self.settings.step
-        if self._apply_manipulators(t):
+        if k < st.n_steps and self._apply_manipulators(t):
             self.algorithm.propagate(k, t)
 
     def _apply_manipulators(self, t: float) -> bool:
@@ -392,13 +390,13 @@ class Execution:
         finiteness check, the recording; ``self.k`` counts those completed."""
         st = self.settings
         t0, h = st.start, st.step
-        step, outputs, record = self.algorithm.step, self._outputs, self.recording.step_complete
+        phase, outputs, record = self.algorithm.phase, self._outputs, self.recording.step_complete
         isfinite = math.isfinite
         for j in range(k, k_end):
             if self.interrupted:
                 raise KeyboardInterrupt
             t1 = t0 + (j + 1) * h
-            step(j, t0 + j * h, t1)
+            phase(j)(t0 + j * h, t1)
             if not isfinite(outputs.sum()):
                 self._check_finite(t1)
             self.k = j + 1
