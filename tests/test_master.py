@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.master import (Algorithm, CallCounter, Execution, Manipulator, Observer,
+from cosim.master import (Algorithm, CallCounter, Execution, Jacobi, Manipulator, Observer,
                           SimulationError)
+from cosim.master.algorithm import Op
 from cosim.system.structure import SystemStructureError
 
 from conftest import SCENARIOS, scenario
@@ -295,3 +296,19 @@ def test_an_algorithm_is_its_program_alone(fmu_dir):
     with pytest.raises(TypeError, match="abstract method program"):
         NoProgram(list(ex.slots.values()), ex.ft_order, ex.loops, ex.settings)
     ex.close()
+
+
+@pytest.mark.parametrize("native", [True, False], ids=["compiled", "python"])
+def test_an_action_neither_loop_makes_is_refused_by_name(fmu_dir, native):
+    """A misspelt kind in a program stops the run before its first step, in
+    either loop, naming the action and the component."""
+    class Misspelt(Jacobi):
+        def program(self, p):
+            return [Op("wirte", self.slots[0])] + super().program(p)
+
+    sc = scenario(fmu_dir, stop=0.01)
+    ex = Execution.from_scenario(sc, native=native)
+    ex.algorithm = Misspelt(list(ex.slots.values()), ex.ft_order, ex.loops, ex.settings)
+    where = "has no op in the compiled loop" if native else "is not one the Python loop makes"
+    with pytest.raises(ValueError, match=f"action 'wirte' of trajectory {where}"):
+        ex.run()
