@@ -16,7 +16,8 @@ from typing import Any, Callable, NamedTuple
 import numpy as np
 
 from .component import (
-    EXACT_IN_FLOAT64, EXCHANGE_TYPES, Component, ComponentError, DerivativeBuffer, FunctionTable, RealBuffer, ValueType, Variable,
+    EXACT_IN_FLOAT64, EXCHANGE_TYPES, Component, ComponentError, DerivativeBuffer, FunctionTable,
+    RealBuffer, ValueType, Variable,
     value_type,
 )
 from .events import TerminationRequested
