@@ -308,7 +308,11 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
             if not info.update_needed:
                 self.next_event_time = info.next_time if info.next_time_defined else None
                 return changed
-        raise ComponentError(
+        raise self.no_convergence(t)
+
+    def no_convergence(self, t: float) -> ComponentError:
+        """The event iteration at ``t`` that never ends."""
+        return ComponentError(
             f"component {self.name}: the event iteration at t = {t:.9g} s does not converge: "
             f"{self.UPDATE_DISCRETE_STATES} still asks for new discrete states after "
             f"{self.MAX_EVENT_ITERATIONS} calls")
@@ -401,8 +405,19 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
                 y[:] = y_new
             self._put_state(t + h, y)
         if not math.isfinite(float(np.sum(y))):
-            raise ComponentError(f"component {self.name}: states became non-finite at t = {t + h:.9g} s")
+            raise self.non_finite(t + h)
         self.time = t + h
+
+    def non_finite(self, t: float) -> ComponentError:
+        """States that became infinite or NaN by ``t``."""
+        return ComponentError(f"component {self.name}: states became non-finite at t = {t:.9g} s")
+
+    def chatter(self, t_a: float, t_b: float, t: float) -> ComponentError:
+        """Too many events in the integrator step from ``t_a`` to ``t_b``, the last at ``t``."""
+        return ComponentError(
+            f"component {self.name}: more than {self.MAX_EVENTS_PER_STEP} events "
+            f"between t = {t_a:.9g} s and {t_b:.9g} s (the last at {t:.9g} s): "
+            f"the model chatters, or its next time event does not advance")
 
     def _advance(self, t_a: float, t_b: float, hs: float, y: np.ndarray) -> None:
         """One integrator step of size ``hs`` from ``(t_a, y)`` to ``t_b``, in
@@ -420,10 +435,7 @@ class FMI2ModelExchange(_FMI2Mixin, Component):
             if event:
                 events += 1
                 if events > self.MAX_EVENTS_PER_STEP:
-                    raise ComponentError(
-                        f"component {self.name}: more than {self.MAX_EVENTS_PER_STEP} events "
-                        f"between t = {t_a:.9g} s and {t_b:.9g} s (the last at {t_end:.9g} s): "
-                        f"the model chatters, or its next time event does not advance")
+                    raise self.chatter(t_a, t_b, t_end)
                 self._handle_event(t_end, y)
             t0 = t_end
 

@@ -39,8 +39,9 @@ except ImportError:  # Windows: no advisory lock; concurrent compiles each renam
     fcntl = None
 
 SOURCE = Path(__file__).resolve().parent / "loop.c"
-#: everything compiled into the library: the loop and the CSV rows' text
-SOURCES = (SOURCE, SOURCE.with_name("csv.c"))
+#: everything compiled into the library: the loop, the master's integrator of
+#: model-exchange FMUs (me.c) and the CSV rows' text
+SOURCES = (SOURCE, SOURCE.with_name("me.c"), SOURCE.with_name("csv.c"))
 #: the compiler command without its file arguments; -ffp-contract=off keeps
 #: ``t0 + k h`` the two roundings Python makes (no fused multiply-add)
 CFLAGS = ["-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall"]
@@ -134,6 +135,8 @@ def _load() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(compile_loop(_folder(digest()))))
     lib.run_steps.restype = ctypes.c_int
     lib.run_steps.argtypes = [ctypes.c_void_p]
+    lib.me_layout.restype = ctypes.c_int64
+    lib.me_layout.argtypes = [ctypes.c_void_p, ctypes.c_int64]
     lib.format_csv_rows.restype = ctypes.c_long
     lib.format_csv_rows.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long,
                                     ctypes.c_void_p, ctypes.c_long]

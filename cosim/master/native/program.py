@@ -29,14 +29,15 @@ from plant.env import flag
 
 from ...fmi import Component, ComponentError
 from ...fmi.events import TerminationRequested
-from ...fmi.fmi2 import FMI2CoSimulation
-from ...fmi.fmi3 import FMI3CoSimulation
+from ...fmi.fmi2 import FMI2CoSimulation, FMI2ModelExchange
+from ...fmi.fmi3 import FMI3CoSimulation, FMI3ModelExchange
 from ...system.settings import Settings
 from ..algorithm import Algorithm, Op
 from ..derivatives import Derive, DerivativeLink
 from ..observers import CallCounter, CallTimer, Observer
 from ..slot import Slot
 from . import build
+from .me import MEStepper
 
 #: setting ``AUV_NATIVE_LOOP=0`` runs every co-simulation in the Python loop
 ENV = "AUV_NATIVE_LOOP"
@@ -75,11 +76,12 @@ class _Loop(ctypes.Structure):
 
 
 def fmi_version(comp: Component) -> int | None:
-    """2 or 3 for a co-simulation component the compiled loop calls, else None."""
-    if isinstance(comp, FMI2CoSimulation):
-        return 2
-    if isinstance(comp, FMI3CoSimulation):
+    """2 or 3 for a component the compiled loop calls (co-simulation, or
+    model exchange stepped by :mod:`.me`), else None."""
+    if isinstance(comp, (FMI3CoSimulation, FMI3ModelExchange)):
         return 3
+    if isinstance(comp, (FMI2CoSimulation, FMI2ModelExchange)):
+        return 2
     return None
 
 
@@ -102,17 +104,17 @@ def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
                 f"({', '.join(extrapolated)})")
     for s in slots:
         if fmi_version(s.comp) is None:
-            return f"component {s.name} is stepped by the master's integrator (model exchange)"
+            return f"component {s.name} is a {type(s.comp).__name__}, which the compiled loop does not call"
         if not s.comp.scalar_exchange(s.in_names + s.out_names):
             return f"component {s.name} exchanges FMI 3.0 arrays or values other than Float64"
     return build.unavailable()
 
 
-def fmi_functions(comp: Component) -> tuple[Any, Any, Any]:
-    """The ctypes functions behind the component's raw calls: its Real
-    (Float64) setter, getter and ``DoStep``; the compiled loop calls them
-    at their addresses, with the component's instance handle (``_c``)."""
-    return comp._f_set, comp._f_get, comp._f_step
+def fmi_functions(comp: Component) -> tuple[Any, Any]:
+    """The ctypes functions behind the component's raw exchange: its Real
+    (Float64) setter and getter; the compiled loop calls them at their
+    addresses, with the component's instance handle (``_c``)."""
+    return comp._f_set, comp._f_get
 
 
 def derivative_functions(comp: Component) -> tuple[Any, Any]:
@@ -141,6 +143,7 @@ class _Entry(NamedTuple):
     f_get: int
     f_step: int
     instance: int
+    step_instance: int
     vr_in: int
     vr_out: int
     f_get_der: int
@@ -192,11 +195,22 @@ class NativeLoop:
         self._instances: list[int] = []
         vrs: list[int] = []
         self._entries: dict[str, _Entry] = {}
+        #: the C integrators of the model-exchange components, by slot
+        self.steppers: dict[str, MEStepper] = {}
         for s in self.slots:
+            set_kind, get_kind, step_kind = FMI_KINDS[fmi_version(s.comp)]
             fns = [self._function(f) for f in fmi_functions(s.comp)]
             self._instances.append(s.comp._c)
-            self._entries[s.name] = _Entry(*FMI_KINDS[fmi_version(s.comp)], *fns,
-                                           len(self._instances) - 1, len(vrs),
+            instance = len(self._instances) - 1
+            if isinstance(s.comp, FMI2ModelExchange):
+                # me_do_step has the shape of fmi2DoStep, its stepper for the instance
+                stepper = self.steppers[s.name] = MEStepper(s.comp, lib)
+                step_kind, f_step = FMI2_DO_STEP, self._function(stepper.function)
+                self._instances.append(stepper.address)
+            else:
+                f_step = self._function(s.comp._f_step)
+            self._entries[s.name] = _Entry(set_kind, get_kind, step_kind, *fns, f_step,
+                                           instance, len(self._instances) - 1, len(vrs),
                                            len(vrs) + len(s.in_names),
                                            *(self._function(f) if f is not None else -1
                                              for f in derivative_functions(s.comp)))
@@ -221,8 +235,9 @@ class NativeLoop:
         self.translate()
 
     def _function(self, fn: Any) -> int:
-        """The index of ``fn`` in the table of functions (added once)."""
-        a = _address(fn)
+        """The index of ``fn`` (a ctypes function or an address) in the
+        table of functions (added once)."""
+        a = fn if isinstance(fn, int) else _address(fn)
         if a not in self._functions:
             self._functions.append(a)
         return self._functions.index(a)
@@ -289,7 +304,7 @@ class NativeLoop:
             self._add(out, op, e.get_kind, e.f_get, e.instance, e.vr_out, len(s.out_names),
                       s.out_offset)
         elif op.kind == "step":
-            self._add(out, op, e.step_kind, e.f_step, e.instance, self._constant(op.h))
+            self._add(out, op, e.step_kind, e.f_step, e.step_instance, self._constant(op.h))
         else:
             raise ValueError(f"action {op.kind!r} of {s.name} has no op in the compiled loop")
 
@@ -338,7 +353,11 @@ class NativeLoop:
         L = self._loop
         L.k, L.k_end = k, k_end
         L.rows, L.rows_room = rows.ctypes.data, len(rows)
+        for stepper in self.steppers.values():
+            stepper.load()
         end = self._run(ctypes.byref(L))
+        for stepper in self.steppers.values():
+            stepper.store()
         if self.timers:
             for timer in self.timers:
                 timer.seconds += self._call_seconds.value
@@ -368,6 +387,8 @@ class NativeLoop:
         t = L.t0 + k * L.h
         if isinstance(op, _LinkCall):
             raise op.link.failure(op.call, int(L.status), t, op.delta)
+        if op.kind == "step" and op.slot.name in self.steppers:
+            raise self.steppers[op.slot.name].failure()
         if end == TERMINATE:
             raise TerminationRequested(f"component {op.slot.name}: the FMU requested "
                                        f"termination at t = {t + op.h:.9g} s")
