@@ -169,15 +169,9 @@ class Logs(Observer):
         return logged
 
 
-def test_what_the_compiled_loop_does_not_do_runs_in_the_python_loop(fmu_dir):
-    """A model-exchange component (the master's integrator is Python) and an
-    observer that wraps the calls with its own code."""
-    me = (f'[components.actuator]\nfmu = "{fmu_dir / "CActuator.fmu"}"\n'
-          'interface = "model-exchange"\n')
-    res = execution(fmu_dir, me, stop=0.01).run()
-    assert res.stats["loop"] == "python"
-    assert res.stats["python_loop_reason"] == ("component actuator is stepped by the master's "
-                                               "integrator (model exchange)")
+def test_an_observer_that_wraps_the_calls_runs_in_the_python_loop(fmu_dir):
+    """Its own code around every FMU call (a model-exchange component runs
+    compiled: tests/test_native_me.py)."""
     logged = execution(fmu_dir, stop=0.01)
     log = logged.add_observer(Logs())
     res = logged.run()

@@ -1,6 +1,7 @@
 """The master's compiled loop: the macro steps of a co-simulation run in C
 (``loop.c``, compiled with gcc on first use, :mod:`.build`) from an op
-program translated from the algorithm's plan (:mod:`.program`).  Python
+program translated from the algorithm's plan (:mod:`.program`), with the
+master's integrator of model-exchange FMUs in C (``me.c``, :mod:`.me`).  Python
 keeps time, events, observers and errors between chunks of steps, and runs
 the steps itself where the compiled loop cannot (:func:`python_loop_reason`)."""
 from .build import library, unavailable

@@ -16,7 +16,9 @@
  *   OP_ADD_VALUE     dst, c            values[dst] += constants[c]        (an event's add)
  *   OP_FMI2_SET_REAL fn, inst, vr, n, v   fmi2SetReal(inst, vrs + vr, n, values + v)
  *   OP_FMI2_GET_REAL fn, inst, vr, n, v   fmi2GetReal(...)
- *   OP_FMI2_DO_STEP  fn, inst, c       fmi2DoStep(inst, t_k, constants[c], 1)
+ *   OP_FMI2_DO_STEP  fn, inst, c       fmi2DoStep(inst, t_k, constants[c], 1); for a
+ *                                      model-exchange FMU me_do_step (me.c, the master's
+ *                                      integrator) in its place, its stepper for inst
  *   OP_FMI3_SET_FLOAT64, OP_FMI3_GET_FLOAT64, OP_FMI3_DO_STEP: the same in FMI 3.0
  * `fn` and `inst` index the tables of function pointers and instances.
  *
