@@ -20,7 +20,7 @@ from cosim.master.native import build
 from cosim.master.native.me import layout_problem
 from cosim.scenario import load_scenario
 
-from conftest import scenario
+from conftest import SCENARIOS, scenario
 
 ACTUATORS = ("CActuator", "CActuator3")
 BALLS = ("CBouncingBall", "CBouncingBall3")
@@ -178,3 +178,28 @@ def test_a_chattering_model_stops_the_compiled_run_with_the_python_loops_message
     assert f_err == s_err
     assert "component ball: more than 1000 events between t = 0.55" in f_err
     assert np.array_equal(fast.data, slow.data) and len(fast.data) == 56
+
+
+# -- the benchmark's case ----------------------------------------------------------------------
+
+
+def test_the_model_exchange_benchmark_times_a_scenarios_me_fmu_beside_its_cosimulation(
+        fmu_dir, tmp_path):
+    """Any scenario with a model-exchange component is a case: the C
+    actuator's (both interfaces) runs three ways; the ball's (model exchange
+    only) says why it has no co-simulation run."""
+    from cosim.bench.model_exchange import run_me_benchmark
+
+    actuator_case = tmp_path / "actuator.toml"
+    actuator_case.write_text(f'extends = "{SCENARIOS / "TEST3.toml"}"\n'
+                             + actuator(fmu_dir, "CActuator"))
+    r = run_me_benchmark(actuator_case, stop=0.02, repeat=1)
+    assert r["loops"] == {"compiled": "native", "co-simulation": "native", "python": "python"}
+    assert r["steps"] == 100 and r["python_loop_reason"] is None
+    assert r["compiled_over_cosimulation"] == r["loop_s"]["compiled"] / r["loop_s"]["co-simulation"]
+    ball_case = tmp_path / "ball.toml"
+    ball_case.write_text(f'[experiment]\nstop = 1.0\nstep = 0.01\n[components.ball]\n'
+                         f'fmu = "{fmu_dir / "CBouncingBall.fmu"}"\ninterface = "model-exchange"\n')
+    r = run_me_benchmark(ball_case, stop=0.5, repeat=1)
+    assert set(r["loop_s"]) == {"compiled", "python"} and r["steps"] == 50
+    assert "no co-simulation interface" in r["no_cosimulation_because"]

@@ -81,7 +81,10 @@ def run_benchmark(t_end: float = 20.0, repeat: int = 3, plain_steps: int = 200) 
 
 
 def main(t_end: float = 20.0, repeat: int = 3, json_path: str | Path | None = None,
-         cosim: bool = True) -> dict[str, Any]:
+         cosim: bool = True, me_scenario: str | Path | None = None) -> dict[str, Any]:
+    """The monolithic reference's figures; with ``cosim``, the master's on
+    the project's FMUs and on model exchange (``me_scenario``, default
+    :data:`.model_exchange.DEFAULT_SCENARIO`)."""
     res = run_benchmark(t_end=t_end, repeat=repeat)
     print(f"{res['benchmark']}: {res['steps']} steps")
     print(f"  wall time          {res['wall_s']:.3f} s (best of {repeat}), "
@@ -98,5 +101,9 @@ def main(t_end: float = 20.0, repeat: int = 3, json_path: str | Path | None = No
         from ..scenario import ensure_project_fmus
 
         res["cosim"] = cosim_main(ensure_project_fmus(), stop=t_end)
+        from .model_exchange import DEFAULT_SCENARIO, main as me_main
+
+        res["model_exchange"] = me_main(me_scenario or DEFAULT_SCENARIO, stop=t_end,
+                                        repeat=repeat)
     write_json(res, json_path)
     return res

@@ -82,7 +82,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
     bench(t_end=t_end, repeat=args.repeat,
           json_path=json_file(args.json or "results/benchmark.json"),
-          cosim=not args.no_cosim)
+          cosim=not args.no_cosim, me_scenario=args.me_scenario)
     return 0
 
 
@@ -237,7 +237,9 @@ def build_parser() -> argparse.ArgumentParser:
                        "reference: in this process, in a fresh process loading the cached "
                        "kernels, with every integrator, and uncompiled; then (unless "
                        "--no-cosim) the co-simulation master on the project's FMUs against a "
-                       "hand-written loop making the same FMI calls.  With --side-by-side: "
+                       "hand-written loop making the same FMI calls, and a scenario with "
+                       "model-exchange components (--me-scenario) integrated by the master "
+                       "beside the same FMUs as co-simulation.  With --side-by-side: "
                        "the monolithic reference, this master on the exported .ssp, the hand "
                        "loop and the SSP tools installed (libcosim, Ecos, fmpy's simulate_ssp "
                        "and container, fmu-manipulation-toolbox's container), each in a fresh "
@@ -252,6 +254,11 @@ def build_parser() -> argparse.ArgumentParser:
                    "with --commands)")
     b.add_argument("--no-cosim", action="store_true",
                    help="only the monolithic reference (skip the co-simulation part)")
+    b.add_argument("--me-scenario", metavar="FILE",
+                   help="the model-exchange case: a scenario whose model-exchange components "
+                   "the master integrates, timed in the compiled and the Python loop and "
+                   "beside the same FMUs as co-simulation (default "
+                   "examples/TEST3-CActuator.toml, the C actuator)")
     b.add_argument("--side-by-side", action="store_true",
                    help="monolithic, this master, the hand loop and the SSP tools on the "
                    "exported TEST 3, each in a fresh process")
