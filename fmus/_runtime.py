@@ -24,7 +24,9 @@ import shutil
 import sys
 from pathlib import Path
 
-PACKAGES = ("plant", "controller")
+#: the bundled packages: ``plant.sources.PACKAGES`` (which this file cannot
+#: import before they are on the path; tests/test_registries.py compares them)
+PACKAGES = ("numerics", "plant", "controller")
 #: the folder of ``resources/`` with the kernels compiled at build (``fmus/kernels.py``)
 KERNELS = "auv2sm-kernels"
 

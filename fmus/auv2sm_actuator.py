@@ -18,7 +18,7 @@ from fmus.fastpath import DERIVATIVES, STEP, Table  # noqa: E402
 from fmus.slave import INPUT, MAX_ORDER, OUTPUT, PARAMETER, PortSlave  # noqa: E402
 from plant import ckernels  # noqa: E402
 from plant.dynamics import actuator_output_derivatives  # noqa: E402
-from plant.integrators import FIXED_STEP  # noqa: E402
+from numerics.integrators import FIXED_STEP  # noqa: E402
 from plant.parameters import ActuatorParameters, ParameterError  # noqa: E402
 from plant.stepping import ACTUATOR, Stepper  # noqa: E402
 

@@ -22,7 +22,7 @@ import numpy as np  # noqa: E402
 from fmus.fastpath import STEP, Table  # noqa: E402
 from fmus.slave import INPUT, MAX_ORDER, OUTPUT, PARAMETER, PortSlave  # noqa: E402
 from plant import ckernels  # noqa: E402
-from plant.integrators import TABLEAUS  # noqa: E402
+from numerics.integrators import TABLEAUS  # noqa: E402
 from plant.parameters import PAPER_M, ParameterError, VehicleParameters  # noqa: E402
 from plant.stepping import MAX_SUBSTEPS, PLANT, WORK_LIMIT, Stepper  # noqa: E402
 

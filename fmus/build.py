@@ -54,6 +54,7 @@ import pythonfmu
 from pythonfmu import FmuBuilder
 
 from fmus import FMUS
+from fmus._runtime import PACKAGES
 from fmus.kernels import FOLDER as KERNELS
 from fmus.kernels import compile_kernels, slave_instance, toolchain
 
@@ -176,7 +177,7 @@ def complete_model_description(xml: bytes, slave) -> bytes:
     module = HERE / f"{type(slave).__module__.rsplit('.', 1)[-1]}.py"
     sources = [module, *shim_sources()]
     sources += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py")]
-    sources += sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).glob("*.py"))
+    sources += sorted(f for pkg in PACKAGES for f in (ROOT / pkg).glob("*.py"))
     for f in sources:
         digest.update(f"{f.relative_to(ROOT)}\n".encode())
         digest.update(f.read_bytes())
@@ -297,13 +298,13 @@ def _hash_files(h, files: Sequence[Path]) -> None:
 def sources_digests(names: Sequence[str] = tuple(FMUS),
                     standalone: bool = False) -> dict[str, str]:
     """SHA-256 of what each FMU of ``names`` is made of: the files it bundles
-    (``plant/``, ``controller/``, the slave support, its slave module), this
+    (``numerics/``, ``plant/``, ``controller/``, the slave support, its slave module), this
     build script and the shim's sources, pythonfmu's version, the
     requirements, what the shipped kernels are compiled with
     (:func:`fmus.kernels.toolchain`) and (``standalone``) the runtime it
     carries, by the interpreter's path and version; an FMU recording another
     digest is out of date."""
-    common = sorted(f for pkg in ("plant", "controller") for f in (ROOT / pkg).rglob("*")
+    common = sorted(f for pkg in PACKAGES for f in (ROOT / pkg).rglob("*")
                     if f.is_file() and "__pycache__" not in f.parts)
     common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py",
                                   "kernels.py")]
@@ -389,15 +390,15 @@ def build_lock(out: Path) -> Iterator[None]:
 
 
 def stage_support(tmp: Path) -> list[Path]:
-    """The project files every FMU bundles: ``plant/``, ``controller/``, the
-    slave support of this package and ``requirements.txt``."""
+    """The project files every FMU bundles: ``numerics/``, ``plant/``,
+    ``controller/``, the slave support of this package and ``requirements.txt``."""
     support = tmp / "fmus"
     support.mkdir()
     for name in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py"):
         shutil.copy2(HERE / name, support / name)
     req = tmp / "requirements.txt"
     req.write_text(REQUIREMENTS)
-    return [ROOT / "plant", ROOT / "controller", support, req]
+    return [*(ROOT / pkg for pkg in PACKAGES), support, req]
 
 
 def build(out: Path | None = None, names: Sequence[str] = tuple(FMUS),

@@ -2,7 +2,7 @@
 
 Every right-hand side has the signature ``fun(t, y, u, p, out)``: time, state,
 inputs held over the step, packed parameters, and the derivative written into
-``out``.  That is the form the integrators in :mod:`plant.integrators` step.
+``out``.  That is the form the integrators in :mod:`numerics.integrators` step.
 
 State layouts:
 - plant (13): ``[r (3), q (4), nu (6)]``

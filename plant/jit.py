@@ -34,6 +34,8 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
+from numerics.compiled import py_func  # noqa: F401 - the kernels' callers take it from here
+
 from .env import cache_folder, cache_home
 from .sources import source_hash
 
@@ -294,9 +296,6 @@ def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
     return wrap(fn) if fn is not None else wrap
 
 
-def py_func(f: Any) -> Callable:
-    """The plain Python function behind a (possibly) compiled one."""
-    return getattr(f, "py_func", f)
 
 
 def cfunc(signature: Any) -> Callable[[Callable], Any]:

@@ -1,6 +1,7 @@
 """The fingerprint of the physics' sources.
 
-Two caches are keyed on it: numba's compiled kernels (:mod:`plant.jit`) and
+Two caches are keyed on it (``numerics/`` counts: its integrators are
+inlined into the kernels): numba's compiled kernels (:mod:`plant.jit`) and
 the copy of the packages an FMU imports from (``fmus/_runtime.py``).  The
 FMU loads this file by its path, before ``plant`` can be imported, so it
 imports nothing of the project.
@@ -11,8 +12,9 @@ import hashlib
 from pathlib import Path
 from typing import Sequence
 
-#: the packages whose compiled functions call one another across files
-PACKAGES = ("plant", "controller")
+#: the packages whose compiled functions call one another across files (the
+#: plant's kernels inline the integrators of numerics); an FMU bundles them
+PACKAGES = ("numerics", "plant", "controller")
 
 
 def source_hash(root: Path, packages: Sequence[str] = PACKAGES) -> str:

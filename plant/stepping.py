@@ -14,7 +14,7 @@ from numpy.typing import NDArray
 
 from .jit import njit
 from .dynamics import actuator_rhs, closed_rhs, plant_rhs
-from .integrators import rk_adaptive, rk_fixed, tableau
+from numerics.integrators import rk_adaptive, rk_fixed, tableau
 
 Arr = NDArray[np.float64]
 
@@ -119,7 +119,7 @@ def advance_taylor(system, y, t, h, n_sub, u, du, order, p, adaptive, rtol, atol
 
 
 class Stepper:
-    """Steps one system with a named integrator (see :data:`plant.integrators.TABLEAUS`).
+    """Steps one system with a named integrator (see :data:`numerics.integrators.TABLEAUS`).
 
     >>> s = Stepper(PLANT, 13, "dopri5", substeps=1)
     >>> ok = s.advance(y, t, h, u, p)

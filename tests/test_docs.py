@@ -40,12 +40,12 @@ ELSEWHERE = ("resources/", "documentation/", "fmpy/", "OUT/")
 
 #: the project's top-level folders: a path that starts with one is checked even
 #: after the folder is gone
-PROJECT = ("plant", "controller", "cosim", "fmus", "tests", "scenarios", "docs")
+PROJECT = ("numerics", "plant", "controller", "cosim", "fmus", "tests", "scenarios", "docs")
 
 _PATH = re.compile(r"^[\w.*-]+(/[\w.*-]+)*/?$")
 _FILE = re.compile(r"\.[A-Za-z]\w*$")
 _SEPARATORS = re.compile(r"[\s\"'`=,;:()\[\]{}<>|]+")
-_NAME = re.compile(r"^(cosim|fmus|plant|controller)(\.\w+)+$")
+_NAME = re.compile(r"^(cosim|fmus|numerics|plant|controller)(\.\w+)+$")
 _DESIGN_REF = re.compile(
     r"([\w./-]*design\.md)\W{0,2}\s*(?:(?:section|sections|sec\.)\s+(\d+)"
     r"(?:\s*(?:-|and|,)\s*(\d+))?)?", re.IGNORECASE)

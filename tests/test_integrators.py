@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from plant.jit import py_func
-from plant.integrators import TABLEAUS, rk_step, tableau
+from numerics.compiled import py_func
+from numerics.integrators import TABLEAUS, rk_step, tableau
 from plant.parameters import VehicleParameters
+from plant.sources import PACKAGES
 from plant.stepping import PLANT, Stepper
 
 # Smooth problem: the vehicle with its quadratic damping removed (|nu| is not
@@ -86,7 +87,7 @@ def test_kernel_cache_is_keyed_on_the_sources(tmp_path):
     from pathlib import Path
 
     root = Path(__file__).resolve().parents[1]
-    for pkg in ("plant", "controller"):
+    for pkg in PACKAGES:
         shutil.copytree(root / pkg, tmp_path / pkg, ignore=shutil.ignore_patterns("__pycache__"))
     code = "import plant.jit as j; print(j.kernel_cache_dir())"
     env = {"AUV_NUMBA_CACHE": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
@@ -96,10 +97,11 @@ def test_kernel_cache_is_keyed_on_the_sources(tmp_path):
                               capture_output=True, text=True).stdout.strip()
 
     first = cache_dir()
-    dyn = tmp_path / "plant" / "dynamics.py"
-    original = dyn.read_text()
-    dyn.write_text(original + "\n# edited\n")
-    edited = cache_dir()
-    dyn.write_text(original)
-    assert first != edited and cache_dir() == first
+    for edited_file in ("plant/dynamics.py", "numerics/integrators.py"):  # both are inlined
+        source = tmp_path / edited_file
+        original = source.read_text()
+        source.write_text(original + "\n# edited\n")
+        edited = cache_dir()
+        source.write_text(original)
+        assert first != edited and cache_dir() == first, edited_file
     assert first.startswith(str(tmp_path / "cache"))

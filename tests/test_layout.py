@@ -9,10 +9,11 @@ from pathlib import Path
 from cosim.system.graph import strongly_connected
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("plant", "controller", "fmus", "cosim")
+PACKAGES = ("numerics", "plant", "controller", "fmus", "cosim")
 
 #: the layers, lowest first: a module may import from its own layer or a lower one
 LAYERS = [
+    ("numerics",),
     ("plant",),
     ("controller",),
     ("fmus", "cosim.errors", "cosim.progress"),
@@ -111,6 +112,19 @@ def test_imports_go_one_way_from_the_command_line_down_to_the_physics():
             if _layer(m) > _layer(n):
                 wrong.append(f"{n} imports {m}")
     assert wrong == []
+
+
+#: the generic layers: what they share with the physics (the integrators of
+#: model exchange) comes from numerics, never from plant or controller
+FREE_OF_THE_PHYSICS = ("numerics", "cosim.fmi", "cosim.system", "cosim.master.native.me")
+
+
+def test_the_fmi_layer_and_the_system_take_their_integrators_from_numerics_not_the_physics():
+    wrong = [f"{n} imports {m}" for n, deps in _graph().items()
+             if any(n == g or n.startswith(g + ".") for g in FREE_OF_THE_PHYSICS)
+             for m in deps if m.split(".")[0] in ("plant", "controller")]
+    assert wrong == []
+    assert "numerics.integrators" in _graph()["cosim.fmi.fmi2"]
 
 
 def test_the_cycle_check_finds_a_cycle_hidden_in_a_function(tmp_path, monkeypatch):

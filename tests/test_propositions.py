@@ -8,8 +8,8 @@ from controller.references import (
     attitude_error, fossen_attitude_reference, position_reference, proposed_attitude_reference,
 )
 from controller.trajectory import trajectory
-from plant.jit import py_func
-from plant.integrators import rk_step, tableau
+from numerics.compiled import py_func
+from numerics.integrators import rk_step, tableau
 from plant.quaternion import Rquat, Uquat, quat_from_euler
 
 K_GAIN, LAM = 2.0, 2.0

@@ -79,3 +79,31 @@ def test_op_kinds_and_end_reasons_have_the_c_values(compiled):
     # every kind the program emits for an FMI call is one loop.c knows
     emitted = {k for kinds_ in program.FMI_KINDS.values() for k in kinds_}
     assert emitted <= {compiled[m] for m in kinds}
+
+
+def test_the_model_exchange_steppers_enums_are_me_c_s():
+    """What a failed step names (``enum me_failure``, ``enum me_function``
+    of me.c) is read by position in cosim/master/native/me.py."""
+    from cosim.master.native import me
+
+    source = build.SOURCE.with_name("me.c").read_text()
+
+    def members(name: str) -> list[str]:
+        body = re.search(r"enum %s \{(.*?)\};" % name, source, re.S).group(1)
+        return re.findall(r"\b([A-Z][A-Z0-9_]*)\b", body)
+
+    assert members("me_failure") == ["ME_" + n for n in (
+        "NONE", "CALL", "TERMINATE", "NON_FINITE", "CHATTER", "NO_CONVERGENCE")]
+    assert [getattr(me, m.removeprefix("ME_")) for m in members("me_failure")] == list(range(6))
+    suffixes = [m.removeprefix("F_") for m in members("me_function")]
+    assert len(suffixes) == len(me.FUNCTIONS) == 8
+    for suffix, name in zip(suffixes, me.FUNCTIONS):  # a component's name or the FMI suffix
+        assert suffix == name or suffix.replace("_", "").lower() == name.lower(), (suffix, name)
+
+
+def test_the_bundled_packages_are_one_list():
+    """An FMU bundles and hashes the packages the kernels' cache is keyed on."""
+    from fmus import _runtime
+    from plant import sources
+
+    assert _runtime.PACKAGES == sources.PACKAGES == ("numerics", "plant", "controller")

@@ -444,7 +444,7 @@ def test_an_edited_unpacked_copy_of_the_fmu_sources_is_unpacked_again(tmp_path, 
 
     root = Path(__file__).resolve().parents[1]
     resources = tmp_path / "resources"
-    for pkg in ("plant", "controller"):
+    for pkg in _runtime.PACKAGES:
         shutil.copytree(root / pkg, resources / pkg,
                         ignore=shutil.ignore_patterns("__pycache__"))
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "cache"))

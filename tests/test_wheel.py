@@ -26,7 +26,7 @@ def test_the_listed_packages_are_the_trees():
     and every listed one exists."""
     conf = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     tree = {".".join(p.parent.relative_to(ROOT).parts)
-            for top in ("plant", "controller", "fmus", "cosim")
+            for top in ("numerics", "plant", "controller", "fmus", "cosim")
             for p in (ROOT / top).rglob("__init__.py")}
     mapped = conf["package-dir"]
     assert set(conf["packages"]) == tree | set(mapped)

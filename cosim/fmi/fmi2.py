@@ -10,8 +10,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from plant.integrators import rk_step, tableau
-from plant.jit import py_func
+from numerics.compiled import py_func
+from numerics.integrators import rk_step, tableau
 
 from .component import Component, ComponentError, DerivativeBuffer, RealBuffer
 from .events import (DiscreteStatesUpdate, TerminationRequested, crossed, locate_crossing,

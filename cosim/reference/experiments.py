@@ -13,7 +13,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from controller.parameters import ControllerParameters, TrajectoryParameters
-from plant.integrators import TABLEAUS
+from numerics.integrators import TABLEAUS
 from plant.parameters import (
     ActuatorParameters,
     DisturbanceParameters,

@@ -17,7 +17,7 @@ import numpy as np
 
 from controller.laws import LAWS
 from plant.dynamics import N_PLANT
-from plant.integrators import tableau
+from numerics.integrators import tableau
 from plant.parameters import ParameterError
 
 from .experiments import experiment

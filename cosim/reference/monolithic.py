@@ -24,7 +24,7 @@ from controller.smc import sliding_vector, twisting_law
 from controller.trajectory import trajectory
 from plant.jit import njit
 from plant.dynamics import NV, body_acceleration, closed_rhs, disturbance, kinematics
-from plant.integrators import rk_adaptive, rk_fixed, tableau
+from numerics.integrators import rk_adaptive, rk_fixed, tableau
 from plant.parameters import DISTURBANCE_LAYOUT
 from plant.quaternion import euler_from_quat
 

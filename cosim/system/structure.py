@@ -17,7 +17,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
-from plant.integrators import FIXED_STEP
+from numerics.integrators import FIXED_STEP
 
 from ..errors import CosimError
 from ..fmi import Component, summarise

@@ -42,7 +42,7 @@ enum me_failure {
 /* the FMI functions of the failures ME_CALL names (me.py FUNCTIONS) */
 enum me_function {
     F_GET_DERIVATIVES, F_SET_STATES, F_GET_INDICATORS, F_ENTER_EVENT_MODE,
-    F_UPDATE_DISCRETE_STATES, F_ENTER_CONTINUOUS_TIME_MODE, F_GET_STATES,
+    F_UPDATE_DISCRETE_STATES, F_ENTER_CONTINUOUS_TIME_MODE, F_GET_CONTINUOUS_STATES,
     F_COMPLETED_INTEGRATOR_STEP,
 };
 
@@ -369,7 +369,7 @@ static int handle_event(me_t *M, double t, double *y) {
     if (changed) {
         st = M->get_states(M->instance, M->x, (size_t)M->nx);
         if (st > ME_WARNING)
-            return fail_call(M, F_GET_STATES, st, t);
+            return fail_call(M, F_GET_CONTINUOUS_STATES, st, t);
         for (int64_t j = 0; j < M->nx; j++)
             y[j] = M->x[j];
     }

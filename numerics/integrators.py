@@ -6,9 +6,11 @@ weights ``E``); :func:`rk_step` does the arithmetic for all of them.  The
 right-hand side has the signature ``fun(t, y, u, p, out)`` of
 :mod:`plant.dynamics`.
 
-``rk_step`` and ``integrate`` are inlined into compiled callers (so they take
-a compiled right-hand side and stay cacheable) and, as ``py_func(rk_step)``,
-step any Python callable (used for model-exchange FMUs).
+``rk_step``, ``rk_fixed`` and ``rk_adaptive`` are inlined into compiled
+callers (:func:`.compiled.inline`: they take a compiled right-hand side and
+the callers stay cacheable) and, as ``py_func(rk_step)``, step any Python
+callable (the master's model-exchange FMUs; its compiled loop runs the same
+arithmetic in C, ``cosim/master/native/me.c``).
 """
 from __future__ import annotations
 
@@ -17,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from .jit import njit
+from .compiled import inline
 
 Vec = NDArray[np.float64]
 
@@ -92,7 +94,7 @@ def tableau(name: str) -> Tableau:
         ) from None
 
 
-@njit(inline=True)
+@inline
 def rk_step(fun, t, y, h, u, p, A, B, C, K, y_new):
     """One explicit Runge-Kutta step of size ``h`` from ``(t, y)``.
 
@@ -115,7 +117,7 @@ def rk_step(fun, t, y, h, u, p, A, B, C, K, y_new):
         y_new[j] = y[j] + h * acc
 
 
-@njit(inline=True)
+@inline
 def rk_fixed(fun, t, y, h, n_sub, u, p, A, B, C, K, y_new):
     """``n_sub`` equal steps over ``[t, t + h]``, in place on ``y``."""
     hs = h / n_sub
@@ -124,7 +126,7 @@ def rk_fixed(fun, t, y, h, n_sub, u, p, A, B, C, K, y_new):
         y[:] = y_new
 
 
-@njit(inline=True)
+@inline
 def rk_adaptive(fun, t, y, t_end, h, rtol, atol, u, p, A, B, C, E, err_exp, K, y_new,
                 max_steps=2**62):
     """Integrate from ``t`` to ``t_end`` in place on ``y`` with error control
