@@ -50,7 +50,7 @@ enum me_function {
    fmi3Instance are pointers, fmi2Real and fmi3Float64 doubles). */
 typedef int set_time_t(void *c, double t);
 typedef int states_t(void *c, double x[], size_t nx);
-typedef int mode_t_(void *c);
+typedef int mode_call_t(void *c);
 /* FMI 2.0 */
 typedef struct {
     int newDiscreteStatesNeeded, terminateSimulation, nominalsOfContinuousStatesChanged,
@@ -75,8 +75,8 @@ typedef struct {
     states_t *get_derivatives;
     states_t *get_indicators;
     states_t *get_states;
-    mode_t_ *enter_event_mode;
-    mode_t_ *enter_continuous_time_mode;
+    mode_call_t *enter_event_mode;
+    mode_call_t *enter_continuous_time_mode;
     void *update_discrete_states;
     void *completed_integrator_step;
     int64_t needs_completed_step;
