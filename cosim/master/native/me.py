@@ -64,10 +64,6 @@ class Stepper(ctypes.Structure):
     ]
 
 
-def is_model_exchange(comp: Any) -> bool:
-    return isinstance(comp, FMI2ModelExchange)
-
-
 def layout_problem(lib: ctypes.CDLL) -> str | None:
     """Where :class:`Stepper` and ``me_t`` differ (None: field for field the same)."""
     names = [f[0] for f in Stepper._fields_]

@@ -104,7 +104,8 @@ def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
                 f"({', '.join(extrapolated)})")
     for s in slots:
         if fmi_version(s.comp) is None:
-            return f"component {s.name} is a {type(s.comp).__name__}, which the compiled loop does not call"
+            return (f"component {s.name} is a {type(s.comp).__name__}, which the compiled loop "
+                    f"does not call")
         if not s.comp.scalar_exchange(s.in_names + s.out_names):
             return f"component {s.name} exchanges FMI 3.0 arrays or values other than Float64"
     return build.unavailable()
@@ -134,7 +135,9 @@ class _LinkCall(NamedTuple):
 
 class _Entry(NamedTuple):
     """A slot's FMI ops: their kinds, the indices of its functions and its
-    instance in the loop's tables, and where its value references start."""
+    instance in the loop's tables (the step's own: a model-exchange
+    component's step calls its stepper, :mod:`.me`), and where its value
+    references start."""
 
     set_kind: int
     get_kind: int
