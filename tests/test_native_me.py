@@ -203,3 +203,10 @@ def test_the_model_exchange_benchmark_times_a_scenarios_me_fmu_beside_its_cosimu
     r = run_me_benchmark(ball_case, stop=0.5, repeat=1)
     assert set(r["loop_s"]) == {"compiled", "python"} and r["steps"] == 50
     assert "no co-simulation interface" in r["no_cosimulation_because"]
+
+
+def test_a_benchmark_case_without_model_exchange_is_refused_before_the_work(capsys):
+    from cosim.cli import main
+
+    assert main(["benchmark", "--me-scenario", str(SCENARIOS / "TEST3.toml")]) == 2
+    assert 'TEST3.toml: no component has interface = "model-exchange"' in capsys.readouterr().err

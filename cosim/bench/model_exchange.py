@@ -51,14 +51,21 @@ def _run(sc: Any, native: bool = True) -> CosimResult:
     return Execution(sc.components, sc.connections, sc.settings, sc.events, native=native).run()
 
 
-def run_me_benchmark(scenario: str | Path = DEFAULT_SCENARIO, stop: float = 20.0,
-                     repeat: int = 3) -> dict[str, Any]:
-    """The figures of the case (see the module's docstring)."""
-    names = [c.name for c in _case(scenario, stop).components
+def model_exchange_components(scenario: str | Path) -> list[str]:
+    """The components of ``scenario`` the master integrates; a CosimError
+    when it cannot be loaded or has none."""
+    names = [c.name for c in load_scenario(scenario).components
              if c.interface == "model-exchange"]
     if not names:
         raise CosimError(f"{scenario}: no component has interface = \"model-exchange\"; the "
                          f"model-exchange benchmark needs one")
+    return names
+
+
+def run_me_benchmark(scenario: str | Path = DEFAULT_SCENARIO, stop: float = 20.0,
+                     repeat: int = 3) -> dict[str, Any]:
+    """The figures of the case (see the module's docstring)."""
+    names = model_exchange_components(scenario)
     interfaces: dict[str, dict[str, str] | None] = {
         "compiled": None, "co-simulation": {n: "co-simulation" for n in names}}
     why_no_cs = None
@@ -105,7 +112,9 @@ def main(scenario: str | Path = DEFAULT_SCENARIO, stop: float = 20.0,
     try:
         r = run_me_benchmark(scenario, stop, repeat)
     except CosimError as exc:
-        print(f"model-exchange benchmark skipped: {exc}")
+        remedy = (" (the default case's C FMUs are built by python tests/cfmus/cbuild.py)"
+                  if Path(scenario) == DEFAULT_SCENARIO else "")
+        print(f"model-exchange benchmark skipped: {exc}{remedy}")
         return None
     print(f"{r['benchmark']}: {r['steps']} steps, stepping time (best of {r['repeat']} "
           f"alternating runs; the Python loop once)")

@@ -80,6 +80,10 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
         return 0
     from ..bench.reference import main as bench
 
+    if args.me_scenario and not args.no_cosim:  # a user's case, checked before the work
+        from ..bench.model_exchange import model_exchange_components
+
+        model_exchange_components(args.me_scenario)
     bench(t_end=t_end, repeat=args.repeat,
           json_path=json_file(args.json or "results/benchmark.json"),
           cosim=not args.no_cosim, me_scenario=args.me_scenario)
