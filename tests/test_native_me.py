@@ -108,13 +108,14 @@ def test_an_fmu_error_in_the_middle_of_a_step_has_the_python_loops_message_and_r
 
 
 @pytest.mark.parametrize("name", ACTUATORS)
-def test_non_finite_derivatives_stop_the_run_as_in_the_python_loop(fmu_dir, name):
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_non_finite_derivatives_stop_the_run_as_in_the_python_loop(fmu_dir, name, algorithm):
     """A pole at -1e300 rad/s: the stages' derivatives overflow in the first
     step from 0.02 s (the bias there makes tau[1] non-zero)."""
     bias = '[[events]]\ntime = 0.02\nadd = { "actuator.cmd[1]" = 1.0 }\n'
     sc_of = lambda: scenario(fmu_dir, actuator(fmu_dir, name, extra=bias,
                                                H=(-1e300,) + (-2.0,) * 5) + RECORD,
-                             stop=0.05, output_interval=2e-4)
+                             stop=0.05, output_interval=2e-4, algorithm=algorithm)
     (f_err, fast), (s_err, slow), _ = both(sc_of)
     assert f_err == s_err
     assert f_err.startswith("component actuator: states became non-finite at t = ")
