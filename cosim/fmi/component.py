@@ -369,11 +369,12 @@ def _mislabelled(path: Path) -> str | None:
 
 
 class FunctionTable(NamedTuple):
-    """The C functions behind a co-simulation component's raw calls, for a
-    loop that calls them itself (the master's compiled loop): the FMI
-    version (2 or 3), the instance handle every call takes first, the Real
-    (FMI 3.0: Float64) setter and getter, the step, and the output and input
-    derivative calls (None where the version has none)."""
+    """The C functions behind a component's raw calls, for a loop that
+    calls them itself (the master's compiled loop): the FMI version (2 or 3),
+    the instance handle every call takes first, the Real (FMI 3.0: Float64)
+    setter and getter, the step (None for model exchange, which the master's
+    integrator steps), and the output and input derivative calls (None where
+    the version has none)."""
 
     version: int
     instance: int

@@ -36,6 +36,7 @@ from ..derivatives import DerivativeLink
 from ..observers import Observer
 from ..slot import CALLED, Slot
 from . import build
+from .me import MEStepper
 
 #: setting ``AUV_NATIVE_LOOP=0`` runs every co-simulation in the Python loop
 ENV = "AUV_NATIVE_LOOP"
@@ -97,7 +98,8 @@ def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
                 f"({', '.join(extrapolated)})")
     for s in slots:
         if fmi_version(s.comp) is None:
-            return f"component {s.name} is stepped by the master's integrator (model exchange)"
+            return (f"component {s.name} is a {type(s.comp).__name__}, which the compiled loop "
+                    f"does not call")
         if not s.comp.scalar_exchange(s.in_names + s.out_names):
             return f"component {s.name} exchanges FMI 3.0 arrays or values other than Float64"
     return build.unavailable()
@@ -114,7 +116,9 @@ class _LinkCall(NamedTuple):
 
 class _Entry(NamedTuple):
     """A slot's FMI ops: their kinds, the indices of its functions and its
-    instance in the loop's tables, and where its value references start."""
+    instance in the loop's tables (the step's own: a model-exchange
+    component's step calls its stepper, :mod:`.me`), and where its value
+    references start."""
 
     set_kind: int
     get_kind: int
@@ -123,6 +127,7 @@ class _Entry(NamedTuple):
     f_get: int
     f_step: int
     instance: int
+    step_instance: int
     vr_in: int
     vr_out: int
     f_get_der: int
@@ -176,8 +181,17 @@ class NativeLoop:
         self._instances: list[int] = []
         vrs: list[int] = []
         self._entries: dict[str, _Entry] = {}
+        #: the C integrators of the model-exchange components, by slot
+        self.steppers: dict[str, MEStepper] = {}
         for s in self.slots:
-            self._entries[s.name] = self._entry(s.comp.function_table(), len(vrs),
+            table = s.comp.function_table()
+            # a model-exchange component steps by the master's integrator, in
+            # C (.me): me_do_step has the shape of fmi2DoStep, its stepper for
+            # the instance
+            stepper = None
+            if table.do_step is None:
+                stepper = self.steppers[s.name] = MEStepper(s.comp, lib)
+            self._entries[s.name] = self._entry(table, stepper, len(vrs),
                                                 len(vrs) + len(s.in_names))
             vrs += [s.comp.variables[v].vr for v in s.in_names + s.out_names]
         self._tables = (_array(self._functions, np.uintp), _array(self._instances, np.uintp),
@@ -201,18 +215,28 @@ class NativeLoop:
             L.calls = ctypes.addressof(self._calls)
         self.translate()
 
-    def _entry(self, table: FunctionTable, vr_in: int, vr_out: int) -> _Entry:
-        """A slot's entry: its functions and instance added to the tables."""
+    def _entry(self, table: FunctionTable, stepper: MEStepper | None, vr_in: int,
+               vr_out: int) -> _Entry:
+        """A slot's entry: its functions and instances added to the tables
+        (a model-exchange component's step: its stepper's)."""
         self._instances.append(table.instance)
-        return _Entry(*FMI_KINDS[table.version], self._function(table.set_real),
-                      self._function(table.get_real), self._function(table.do_step),
+        instance = len(self._instances) - 1
+        set_kind, get_kind, step_kind = FMI_KINDS[table.version]
+        if stepper is None:
+            f_step = self._function(table.do_step)
+        else:
+            step_kind, f_step = FMI2_DO_STEP, self._function(stepper.function)
+            self._instances.append(stepper.address)
+        return _Entry(set_kind, get_kind, step_kind, self._function(table.set_real),
+                      self._function(table.get_real), f_step, instance,
                       len(self._instances) - 1, vr_in, vr_out,
                       *(self._function(f) if f is not None else -1
                         for f in (table.get_output_derivatives, table.set_input_derivatives)))
 
     def _function(self, fn: Any) -> int:
-        """The index of ``fn`` in the table of functions (added once)."""
-        a = _address(fn)
+        """The index of ``fn`` (a ctypes function or an address) in the
+        table of functions (added once)."""
+        a = fn if isinstance(fn, int) else _address(fn)
         if a not in self._functions:
             self._functions.append(a)
         return self._functions.index(a)
@@ -281,7 +305,7 @@ class NativeLoop:
             self._add(out, op, e.get_kind, e.f_get, e.instance, e.vr_out, len(s.out_names),
                       s.out_offset)
         elif op.kind == "step":
-            self._add(out, op, e.step_kind, e.f_step, e.instance, self._constant(op.h))
+            self._add(out, op, e.step_kind, e.f_step, e.step_instance, self._constant(op.h))
         else:
             raise ValueError(f"action {op.kind!r} of {s.name} has no op in the compiled loop")
 
@@ -330,7 +354,11 @@ class NativeLoop:
         L = self._loop
         L.k, L.k_end = k, k_end
         L.rows, L.rows_room = rows.ctypes.data, len(rows)
+        for stepper in self.steppers.values():
+            stepper.load()
         end = self._run(ctypes.byref(L))
+        for stepper in self.steppers.values():
+            stepper.store()
         if self.watchers:
             by_function = self._calls_by_function()
             for ob in self.watchers:
@@ -359,6 +387,8 @@ class NativeLoop:
         t = L.t0 + k * L.h
         if isinstance(op, _LinkCall):
             raise op.link.failure(op.call, int(L.status), t, op.delta)
+        if op.kind == "step" and op.slot.name in self.steppers:
+            raise self.steppers[op.slot.name].failure()
         if end == TERMINATE:
             raise TerminationRequested(f"component {op.slot.name}: the FMU requested "
                                        f"termination at t = {t + op.h:.9g} s")
