@@ -5,6 +5,10 @@
 output derivatives (``fmi2GetRealOutputDerivatives``, up to order 3) are
 exact for the coming step once ``cmd`` is set: ``tau' = H tau + cmd``,
 ``tau^(k) = H tau^(k-1)``.
+
+Model exchange: the state ``tau``, its derivative ``der(tau[i])`` is
+:func:`plant.dynamics.actuator_rhs`, the right-hand side the co-simulation
+stepper integrates, with ``cmd`` as it stands.
 """
 from __future__ import annotations
 
@@ -17,13 +21,15 @@ provide_packages(str(Path(__file__).resolve().parent))
 from fmus.fastpath import DERIVATIVES, STEP, Table  # noqa: E402
 from fmus.slave import INPUT, MAX_ORDER, OUTPUT, PARAMETER, PortSlave  # noqa: E402
 from plant import ckernels  # noqa: E402
-from plant.dynamics import actuator_output_derivatives  # noqa: E402
+from plant.dynamics import actuator_output_derivatives, actuator_rhs  # noqa: E402
 from plant.integrators import FIXED_STEP  # noqa: E402
 from plant.parameters import ActuatorParameters, ParameterError  # noqa: E402
 from plant.stepping import ACTUATOR, Stepper  # noqa: E402
 
 FORCE_UNITS = ["N"] * 3 + ["N.m"] * 3
 DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
+#: nominal value of the state tau (N, N m; TEST 3: |tau| < 240)
+NOMINAL = 100.0
 
 
 class Actuator(PortSlave):
@@ -33,6 +39,7 @@ class Actuator(PortSlave):
 
     RESTORE = ("y",)
     OUTPUT_DERIVATIVES = MAX_ORDER
+    SYSTEM = ACTUATOR
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -45,6 +52,9 @@ class Actuator(PortSlave):
         self.string("solver", "dopri5", "fixed-step integrator per communication step: "
                     + ", ".join(FIXED_STEP))
         self.derivative_outputs = list(range(self.tau.start, self.tau.stop))
+        der = self.continuous_states(self.tau, ["N/s"] * 3 + ["N.m/s"] * 3, NOMINAL)
+        for i, vr in enumerate(range(der.start, der.stop), 1):  # H diagonal: (18) row by row
+            self.depends_on[self.vars[vr].name] = [f"tau[{i}]", f"cmd[{i}]"]
         self.ports_done()
         self.y = self.v[self.tau]
         self.u = self.v[self.cmd]
@@ -67,6 +77,12 @@ class Actuator(PortSlave):
             return self.refuse(bad or "the state became non-finite; it is left as before the "
                                "step: step again with a smaller step")
         return True
+
+    def rhs(self) -> None:
+        actuator_rhs(self.time, self.y, self.u, self.p, self.v[self.state_derivatives])
+
+    def input_blocks(self) -> tuple[slice, ...]:
+        return (self.cmd,)
 
     def output_derivatives(self) -> None:
         actuator_output_derivatives(self.y, self.u, self.p, self.OUTPUT_DERIVATIVES,

@@ -8,6 +8,10 @@ their Taylor polynomial at every stage of the integrator; the state
 ``solver`` and ``substeps`` parameters.  No direct feedthrough: the outputs
 are the state.  The initial state is the outputs' start values (settable
 before initialization, FMI 2.0 ``initial="exact"``).
+
+Model exchange: the same 13 states, their derivatives ``der(r[1])`` ...
+``der(nu[6])`` are :func:`plant.dynamics.plant_rhs`, the right-hand side the
+co-simulation solvers integrate, with ``tau`` and ``delta`` as they stand.
 """
 from __future__ import annotations
 
@@ -22,12 +26,17 @@ import numpy as np  # noqa: E402
 from fmus.fastpath import STEP, Table  # noqa: E402
 from fmus.slave import INPUT, MAX_ORDER, OUTPUT, PARAMETER, PortSlave  # noqa: E402
 from plant import ckernels  # noqa: E402
+from plant.dynamics import plant_rhs  # noqa: E402
 from plant.integrators import TABLEAUS  # noqa: E402
 from plant.parameters import PAPER_M, ParameterError, VehicleParameters  # noqa: E402
 from plant.stepping import MAX_SUBSTEPS, PLANT, WORK_LIMIT, Stepper  # noqa: E402
 
 FORCE_UNITS = ["N"] * 3 + ["N.m"] * 3
 VELOCITY_UNITS = ["m/s"] * 3 + ["rad/s"] * 3
+#: units of der(r), der(quat), der(nu)
+RATE_UNITS = ["m/s"] * 3 + ["1/s"] * 4 + ["m/s2"] * 3 + ["rad/s2"] * 3
+#: nominal values of the states r, quat, nu (TEST 3: |r| <= 4 m, |nu| < 1)
+NOMINAL = 1.0
 DOF = ["surge", "sway", "heave", "roll", "pitch", "yaw"]
 
 
@@ -43,6 +52,7 @@ class AUVPlant(PortSlave):
     STATE = ("y", "h_adaptive")
     RESTORE = ("y", "h_adaptive")
     INPUT_DERIVATIVES = MAX_ORDER
+    SYSTEM = PLANT
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -83,11 +93,25 @@ class AUVPlant(PortSlave):
                   1e-10, min=0.0)
         self.real("atol", PARAMETER, "1", "absolute tolerance of the adaptive solver (> 0)",
                   1e-12, min=0.0)
+        der = self.continuous_states(slice(self.r.start, self.nu.stop), RATE_UNITS, NOMINAL)
+        self.derivative_dependencies(der)
         self.ports_done()
         self.y = self.v[self.r.start:self.nu.stop]  # [r, q, nu]: contiguous, a view
         self.u = self.v[self.tau.start:self.delta.stop]  # [tau, delta]
         self.du = self.din[:, self.tau.start:self.delta.stop]  # their derivatives, a view
         self.h_adaptive = np.zeros(1)
+
+    def derivative_dependencies(self, der: slice) -> None:
+        """What each derivative depends on (ModelStructure/Derivatives):
+        ``r_dot = R(q) nu1``, ``q_dot = 1/2 q (x) [0; nu2]`` (5)-(9) and
+        ``nu_dot`` of (10), on ``q``, ``nu`` and both inputs through ``M^-1``."""
+        names = [self.vars[vr].name for vr in range(der.start, der.stop)]
+        quat = [f"quat[{i}]" for i in range(1, 5)]
+        nu = [f"nu[{i}]" for i in range(1, 7)]
+        forces = [f"{p}[{i}]" for p in ("tau", "delta") for i in range(1, 7)]
+        for k, name in enumerate(names):
+            self.depends_on[name] = (quat + nu[:3] if k < 3 else quat + nu[3:] if k < 7
+                                     else quat + nu + forces)
 
     def initialize(self) -> None:
         v = self.v
@@ -132,6 +156,12 @@ class AUVPlant(PortSlave):
                 "the state became non-finite; it is left as before the step: step again "
                 "with a smaller step or more substeps")
         return True
+
+    def rhs(self) -> None:
+        plant_rhs(self.time, self.y, self.u, self.p, self.v[self.state_derivatives])
+
+    def input_blocks(self) -> tuple[slice, ...]:
+        return self.tau, self.delta
 
     def fast_kernels(self):
         if ckernels.stepper_step is None:

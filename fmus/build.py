@@ -69,8 +69,10 @@ UNITS = {
     "1/s": {"s": -1},
     "m": {"m": 1},
     "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
     "rad": {"rad": 1},
     "rad/s": {"rad": 1, "s": -1},
+    "rad/s2": {"rad": 1, "s": -2},
     "kg": {"kg": 1},
     "kg.m": {"kg": 1, "m": 1},
     "kg.m2": {"kg": 1, "m": 2},
@@ -86,8 +88,9 @@ UNITS = {
 
 DEFAULT_EXPERIMENT = {"startTime": "0.0", "stopTime": "20.0", "stepSize": "0.0002"}
 #: order of the children of fmiModelDescription in the FMI 2.0 schema
-SCHEMA_ORDER = ["CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
-                "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure"]
+SCHEMA_ORDER = ["ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions",
+                "LogCategories", "DefaultExperiment", "VendorAnnotations", "ModelVariables",
+                "ModelStructure"]
 REQUIREMENTS = "numpy>=1.26\nnumba>=0.59  # optional: the kernels also run uncompiled\n"
 
 #: the member of every FMU that records its :func:`sources_digests` entry
@@ -145,21 +148,38 @@ def complete_model_description(xml: bytes, slave) -> bytes:
                     typed.set(attr, repr(limit))
         causality = sv.get("causality")
         {"input": inputs, "parameter": parameters, "output": outputs}.get(causality, []).append(sv)
+    derivatives = []
+    for sv in root.find("ModelVariables").findall("ScalarVariable"):
+        name = sv.get("name")
+        if name in slave.derivative_of:  # model exchange: der(x) and the state x
+            sv.find("Real").set("derivative", str(index[slave.derivative_of[name]]))
+            derivatives.append(sv)
+        elif name in slave.nominals:
+            sv.find("Real").set("nominal", repr(slave.nominals[name]))
     structure = ET.Element("ModelStructure")
     outs = ET.SubElement(structure, "Outputs")
-    initial = ET.Element("InitialUnknowns")
-    for sv in outputs:
+    ders = ET.SubElement(structure, "Derivatives") if derivatives else None
+    initial: list[tuple[int, list[int]]] = []
+    for sv in outputs + derivatives:
         name = sv.get("name")
         deps = sorted(index[d] for d in slave.depends_on.get(name, []))
-        ET.SubElement(outs, "Unknown", index=str(index[name]),
+        ET.SubElement(outs if sv in outputs else ders, "Unknown", index=str(index[name]),
                       dependencies=" ".join(map(str, deps)))
-        if sv.get("initial") in ("calculated", "approx"):
-            init_deps = sorted(set(deps) | {index[p.get("name")] for p in parameters})
-            ET.SubElement(initial, "Unknown", index=str(index[name]),
-                          dependencies=" ".join(map(str, init_deps)))
-    if len(initial):
-        structure.append(initial)
+        if sv.get("initial") in ("calculated", "approx") or sv in derivatives:
+            initial.append((index[name], sorted(set(deps) |
+                                                {index[p.get("name")] for p in parameters})))
+    if initial:
+        unknowns = ET.SubElement(structure, "InitialUnknowns")
+        for i, deps in sorted(initial):
+            ET.SubElement(unknowns, "Unknown", index=str(i), dependencies=" ".join(map(str, deps)))
     cs = root.find("CoSimulation")
+    if derivatives:  # one binary serves both interfaces (fmus/shim/me.c)
+        root.set("numberOfEventIndicators", "0")
+        me = ET.Element("ModelExchange", {k: cs.get(k) for k in (
+            "modelIdentifier", "needsExecutionTool", "canNotUseMemoryManagementFunctions",
+            "canGetAndSetFMUstate", "canSerializeFMUstate") if cs.get(k) is not None})
+        me.set("completedIntegratorStepNotNeeded", "true")
+        root.append(me)
     if slave.INPUT_DERIVATIVES:
         cs.set("canInterpolateInputs", "true")
     if slave.OUTPUT_DERIVATIVES:

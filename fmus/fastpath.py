@@ -32,17 +32,17 @@ from __future__ import annotations
 import ctypes
 from typing import Any, Optional
 
-from plant.ckernels import (DERIVATIVES, DSTALE, ENABLED, N_CTX, ORDER, REFRESH, STALE, STEP,
-                             TIME, Table)
+from plant.ckernels import (DERIVATIVES, DSTALE, ENABLED, N_CTX, ORDER, REFRESH, RHS, STALE,
+                             STEP, TIME, Table)
 from plant.env import flag
 from plant.jit import HAVE_NUMBA
 
-__all__ = ["DERIVATIVES", "DSTALE", "ENABLED", "N_CTX", "ORDER", "REFRESH", "STALE", "STEP",
+__all__ = ["DERIVATIVES", "DSTALE", "ENABLED", "N_CTX", "ORDER", "REFRESH", "RHS", "STALE", "STEP",
            "TIME", "FastTable", "LAYOUT", "Table", "address", "c_constants", "c_header",
            "enabled"]
 
 #: layout version of :class:`FastTable` (the shim refuses another)
-VERSION = 1
+VERSION = 2
 #: bits of the per-variable flags
 REAL, SETTABLE, DER_IN, DER_OUT = 1, 2, 4, 8
 #: :attr:`FastTable.lazy`: outputs computed on read, and also held across a step
@@ -73,6 +73,13 @@ LAYOUT = [
     ("out_order", "int64_t", ctypes.c_int64, "output derivatives served up to this order"),
     ("din", "double *", ctypes.c_void_p, "din[(k-1)*n + vr]"),
     ("dout", "double *", ctypes.c_void_p, "dout[(k-1)*n + vr]"),
+    # model exchange: the continuous states are v[x0 .. x0+nx-1], their
+    # derivatives v[dx0 .. dx0+nx-1] (computed by rhs, else by the slave on read)
+    ("nx", "int64_t", ctypes.c_int64, "continuous states (0: no model exchange)"),
+    ("x0", "int64_t", ctypes.c_int64, "value reference of the first state"),
+    ("dx0", "int64_t", ctypes.c_int64, "value reference of the first state derivative"),
+    ("nominal", "const double *", ctypes.c_void_p, "nominal[nx] of the states"),
+    ("rhs", "Kernel", ctypes.c_void_p, "the state derivatives; NULL: Python"),
 ]
 
 

@@ -28,6 +28,16 @@ place, and each slave names compiled kernels for its step and its outputs
 the shim does not serve, and every call a kernel declines, comes here and
 sees the same arrays.
 
+Model exchange.  A slave with continuous states (:meth:`PortSlave.continuous_states`)
+declares, after its other variables, the derivative ``der(x)`` of each state
+``x`` (a local Real): the states are a contiguous block of ``v`` and so are
+their derivatives.  The shim's model-exchange calls (``fmus/shim/me.c``) set
+the time and the states in ``ctx`` and ``v`` and take the derivatives from
+the compiled right-hand side the steppers integrate
+(:func:`plant.ckernels.state_derivatives`); where that kernel is off or
+declines, from ``fmi2GetReal`` of the ``der(x)`` variables, which this class
+computes on every read with the same right-hand side (:meth:`PortSlave.rhs`).
+
 Input derivatives (``fmi2SetRealInputDerivatives``, written by the shim into
 ``din[k-1, vr]``) hold for the next step only: a step that succeeds clears
 them, so an input whose derivatives are not set again is held.  Output
@@ -52,7 +62,7 @@ from plant.jit import kernel_notes
 
 Vec = NDArray[np.float64]
 
-PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
+PARAMETER, INPUT, OUTPUT, LOCAL = "parameter", "input", "output", "local"
 #: log categories the status shim acts on (it forwards them as logStatusError)
 INTERNAL, INTERRUPT = "internal", "interrupt"
 #: the keys of a state saved by ``fmi2GetFMUstate`` besides ``STATE``
@@ -61,6 +71,7 @@ _CAUSALITY = {
     PARAMETER: Fmi2Causality.parameter,
     INPUT: Fmi2Causality.input,
     OUTPUT: Fmi2Causality.output,
+    LOCAL: Fmi2Causality.local,
 }
 
 
@@ -100,6 +111,11 @@ class PortSlave(Fmi2Slave):
     #: serves (``maxOutputDerivativeOrder``)
     INPUT_DERIVATIVES = 0
     OUTPUT_DERIVATIVES = 0
+    #: model exchange: the system whose right-hand side the state
+    #: derivatives are (:data:`plant.stepping.PLANT` or ``ACTUATOR``, the
+    #: ``system`` of :func:`plant.ckernels.state_derivatives`); None for a
+    #: slave without continuous states
+    SYSTEM: Optional[int] = None
 
     def __init__(self, **kwargs: Any) -> None:
         self.ctx = np.zeros(fastpath.N_CTX)  # time and flags, shared with the shim
@@ -113,6 +129,11 @@ class PortSlave(Fmi2Slave):
         self.limits: Dict[str, tuple[Optional[float], Optional[float]]] = {}
         self.vr: Dict[str, int] = {}
         self.derivative_outputs: List[int] = []  # value references
+        #: model exchange: the states' and their derivatives' slices of ``v``
+        self.states = self.state_derivatives = slice(0, 0)
+        self.derivative_of: Dict[str, str] = {}  # "der(x)" -> "x", for the build
+        self.nominals: Dict[str, float] = {}  # of the states, by name
+        self._nominal = np.zeros(0)
         self._fast: Optional[fastpath.FastTable] = None
         self._announced = False
         self.time = 0.0
@@ -207,6 +228,25 @@ class PortSlave(Fmi2Slave):
         self.vr[name] = vr
         return vr
 
+    def continuous_states(self, states: slice, units: List[str],
+                          nominal: float | List[float]) -> slice:
+        """Declare ``v[states]`` (registered already, contiguous) the
+        continuous states of model exchange, with their ``nominal`` values,
+        and register their derivatives ``der(x)`` (local Reals of ``units``)
+        after them; returns the derivatives' slice of ``v``.  Their values
+        are :meth:`rhs` of the current time, states and inputs."""
+        n = states.stop - states.start
+        nominals = np.broadcast_to(np.asarray(nominal, dtype=float), (n,))
+        first = len(self.vars)
+        for k, vr in enumerate(range(states.start, states.stop)):
+            name = self.vars[vr].name
+            self.real(f"der({name})", LOCAL, units[k], f"time derivative of {name}")
+            self.derivative_of[f"der({name})"] = name
+            self.nominals[name] = float(nominals[k])
+        self.states, self.state_derivatives = states, slice(first, first + n)
+        self._nominal = np.array(nominals, dtype=float)
+        return self.state_derivatives
+
     def ports_done(self) -> None:
         """Allocate the value store once every variable is registered."""
         self.v = np.zeros(len(self.vars))
@@ -224,7 +264,8 @@ class PortSlave(Fmi2Slave):
         self.din = np.zeros((MAX_ORDER, n))
         self.dout = np.zeros((MAX_ORDER, n))
         self._flags = np.zeros(n, dtype=np.uint8)
-        for vr in self._reals:
+        computed = set(range(self.state_derivatives.start, self.state_derivatives.stop))
+        for vr in self._reals - computed:  # der(x) is computed on read, by the slave
             self._flags[vr] |= REAL
         for vr in self._inputs:
             self._flags[vr] |= SETTABLE | (DER_IN if self.INPUT_DERIVATIVES else 0)
@@ -236,6 +277,9 @@ class PortSlave(Fmi2Slave):
         f.din, f.dout = self.din.ctypes.data, self.dout.ctypes.data
         f.lazy = (fastpath.LAZY_HOLD if self.HOLD else fastpath.LAZY_READ) if self.LAZY else 0
         f.in_order, f.out_order = self.INPUT_DERIVATIVES, self.OUTPUT_DERIVATIVES
+        f.nx = self.states.stop - self.states.start
+        f.x0, f.dx0 = self.states.start, self.state_derivatives.start
+        f.nominal = self._nominal.ctypes.data
         self._fast = f
         self._fast_keep: Any = None
         self._announce()
@@ -265,13 +309,14 @@ class PortSlave(Fmi2Slave):
             return
         kernels = self.fast_kernels() if fastpath.enabled() else None
         if kernels is None:
-            f.step = f.refresh = f.derivatives = f.table = 0
+            f.step = f.refresh = f.derivatives = f.rhs = f.table = 0
             self._fast_keep = None
         else:
             step, refresh, derivatives, table = kernels
+            rhs = self._rhs_section(table)
             array = table.array()
             f.step, f.refresh = fastpath.address(step), fastpath.address(refresh)
-            f.derivatives = fastpath.address(derivatives)
+            f.derivatives, f.rhs = fastpath.address(derivatives), fastpath.address(rhs)
             f.table = array.ctypes.data
             self._fast_keep = table  # the arrays stay alive while the shim may use them
         self._sync_fast()
@@ -287,6 +332,58 @@ class PortSlave(Fmi2Slave):
         their argument table, built after :meth:`initialize`; None keeps
         every call in Python."""
         return None
+
+    def _rhs_section(self, table: "fastpath.Table") -> Any:
+        """The state-derivatives kernel with its section written into
+        ``table`` (:func:`plant.ckernels.state_derivatives`: ``[system, y,
+        u, p, der(y)]``, the arrays :meth:`rhs` uses), or None."""
+        from plant import ckernels
+
+        if self.SYSTEM is None or ckernels.state_derivatives is None:
+            return None
+        table.section(fastpath.RHS).int(self.SYSTEM).vec(self.y).vec(self.u).vec(self.p)
+        table.vec(self.v[self.state_derivatives])
+        return ckernels.state_derivatives
+
+    def rhs(self) -> None:
+        """``der(x)`` into ``v``: the right-hand side the slave's stepper
+        integrates, at the current time, states and inputs (model exchange)."""
+        raise NotImplementedError
+
+    def _compute_state_derivatives(self) -> None:
+        """``der(x)`` for a read of them; before initialization with the
+        parameter sets built from the current values.  A non-finite state or
+        input, or parameters that do not build, are logged as an error and
+        leave the values as they were."""
+        where = (f"fmi2GetReal of the state derivatives: {self.modelName} "
+                 f"'{self.instance_name}' at t = {self.time:.9g} s")
+        if self.error is not None:
+            self.log(f"{where}: {self.error}", Fmi2Status.error)
+            return
+        if not self.initialized:
+            try:
+                self.initialize()
+            except ValueError as exc:
+                self.log(f"{where}: invalid parameter: {exc}; nothing was computed",
+                         Fmi2Status.error)
+                return
+        why = None
+        bad = self.first_non_finite(self.states)
+        if bad is not None:
+            why = f"state {bad} is not finite"
+        for block in self.input_blocks():
+            bad = why is None and self.first_non_finite(block)
+            if bad:
+                why = f"input {bad} is not finite"
+        if why is not None:
+            self.log(f"{where}: {why}; the derivatives were not computed (set finite states "
+                     f"and inputs)", Fmi2Status.error)
+            return
+        self.rhs()
+
+    def input_blocks(self) -> tuple[slice, ...]:
+        """The slices of ``v`` of the inputs :meth:`rhs` reads."""
+        return ()
 
     def output_derivatives(self) -> None:
         """Fill ``self.dout[k-1, vr]`` for the outputs of
@@ -325,6 +422,9 @@ class PortSlave(Fmi2Slave):
             if self.ctx[DSTALE] and self.OUTPUT_DERIVATIVES and self.initialized:
                 self.output_derivatives()
                 self.ctx[DSTALE] = 0.0
+            d = self.state_derivatives
+            if d.stop > d.start and any(d.start <= vr < d.stop for vr in vrs):
+                self._compute_state_derivatives()
             v = self.v
             return [v[i] for i in vrs]
         except BaseException as exc:  # noqa: BLE001 - see above

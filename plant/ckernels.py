@@ -2,10 +2,11 @@
 
 The FMUs' status shim calls these without Python (see ``fmus/fastpath.py``
 for the table that points at them).  Each kernel is ``int32 kernel(double t,
-double h, const int64 *table)``; ``table[STEP]``, ``table[REFRESH]`` and
-``table[DERIVATIVES]`` are the offsets of the sections the step, the refresh
-(outputs computed on read) and the derivatives kernel read, each a list of
-array addresses with their shapes and integers.  0 is success; 1 declines
+double h, const int64 *table)``; ``table[STEP]``, ``table[REFRESH]``,
+``table[DERIVATIVES]`` and ``table[RHS]`` are the offsets of the sections the
+step, the refresh (outputs computed on read), the output derivatives and the
+state derivatives (model exchange) kernel read, each a list of array
+addresses with their shapes and integers.  0 is success; 1 declines
 (the kernel changed nothing: the caller does the call in Python, which
 reports why).  They call the compiled functions the Python slaves call, in
 the same order, so both give bit-identical results.  Without numba they
@@ -26,23 +27,24 @@ from .jit import HAVE_NUMBA, cfunc, njit
 TIME, STALE, ENABLED, ORDER, DSTALE = range(5)
 N_CTX = 5
 #: the sections of a table
-STEP, REFRESH, DERIVATIVES = range(3)
+STEP, REFRESH, DERIVATIVES, RHS = range(4)
 
 class Table:
     """The argument table of a slave's kernels.
 
-    ``table[0..2]`` are the offsets of the sections read by the step, the
-    refresh and the derivatives kernel; each section lists what its kernel
-    reads, in that order.  Arrays must stay alive and in place while the
-    table is in use: the table keeps a reference to each.
+    ``table[0..3]`` are the offsets of the sections read by the step, the
+    refresh, the output derivatives and the state derivatives kernel; each
+    section lists what its kernel reads, in that order.  Arrays must stay
+    alive and in place while the table is in use: the table keeps a
+    reference to each.
     """
 
     def __init__(self) -> None:
-        self.items: List[int] = [0, 0, 0]
+        self.items: List[int] = [0, 0, 0, 0]
         self.keep: List[Any] = []
 
     def section(self, kind: int) -> "Table":
-        """Start the section of ``kind`` (STEP, REFRESH or DERIVATIVES)."""
+        """Start the section of ``kind`` (STEP, REFRESH, DERIVATIVES or RHS)."""
         self.items[kind] = len(self.items)
         return self
 
@@ -75,13 +77,15 @@ class Table:
 
 
 noop = stepper_step = actuator_derivatives = disturbance_refresh = disturbance_derivative = None
+state_derivatives = None
 
 if HAVE_NUMBA:
     from numba import carray, types
     from numba.extending import intrinsic
 
-    from .dynamics import actuator_output_derivatives, disturbance, disturbance_derivatives
-    from .stepping import advance, advance_taylor, all_finite
+    from .dynamics import (actuator_output_derivatives, actuator_rhs, disturbance,
+                           disturbance_derivatives, plant_rhs)
+    from .stepping import PLANT, advance, advance_taylor, all_finite
 
     @intrinsic
     def _f64(typingctx, address):
@@ -196,4 +200,26 @@ if HAVE_NUMBA:
         dout, i = mat(table, i)
         delta0, order = table[i], table[i + 1]
         disturbance_derivatives(t, d, order, dout[:, delta0:delta0 + 6])
+        return 0
+
+
+    @cfunc(SIGNATURE)
+    def state_derivatives(t, h, table):
+        """The right-hand side the steppers integrate, at ``t``, for model
+        exchange: :func:`plant.dynamics.plant_rhs` or
+        :func:`plant.dynamics.actuator_rhs` of the state ``y`` and the inputs
+        ``u`` as they stand.  Section: ``[system, y, u, p, out]``.  Declines
+        (1, ``out`` unchanged) when a state or an input is not finite."""
+        i = table[RHS]
+        system = table[i]
+        y, i = vec(table, i + 1)
+        u, i = vec(table, i)
+        p, i = vec(table, i)
+        out, i = vec(table, i)
+        if not (all_finite(y) and all_finite(u)):
+            return 1
+        if system == PLANT:
+            plant_rhs(t, y, u, p, out)
+        else:
+            actuator_rhs(t, y, u, p, out)
         return 0

@@ -35,7 +35,7 @@ static int check_derivatives(Shim *s, const char *call, Fast *fast, const fmi2Va
 
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                        const fmi2Integer order[], const fmi2Real v[]) {
-    ENTER("fmi2SetRealInputDerivatives", MASK_SetRealInputDerivatives)
+    ENTER_ONLY("fmi2SetRealInputDerivatives", MASK_SetRealInputDerivatives, 0)
     Fast *fast = fast_table(s);
     if (!fast || fast->in_order < 1) {
         shim_log(s, fmi2Error, "fmi2SetRealInputDerivatives: this FMU does not interpolate its "
@@ -62,7 +62,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                         const fmi2Integer order[], fmi2Real v[]) {
-    ENTER("fmi2GetRealOutputDerivatives", MASK_GetRealOutputDerivatives)
+    ENTER_ONLY("fmi2GetRealOutputDerivatives", MASK_GetRealOutputDerivatives, 0)
     Fast *fast = fast_table(s);
     if (!fast || fast->out_order < 1) {
         shim_log(s, fmi2Error, "fmi2GetRealOutputDerivatives: this FMU serves no output "

@@ -5,7 +5,8 @@
  * for its step, its outputs and its output derivatives (fmus/fastpath.py): it
  * hands this shim their table (Fast, fast_layout.h) in a log message of
  * category "fastpath" (kept by shim_logger, never forwarded).  In
- * stepComplete and while the slave allows it (initialized, not in error),
+ * stepComplete (model exchange: eventMode, continuousTimeMode) and while the
+ * slave allows it (initialized, not in error),
  * logging on or off (a call the fast path serves is one that succeeds, of
  * which the slaves log nothing; hosts such as libcosim instantiate with
  * logging on), fmi2GetReal, fmi2SetReal and fmi2DoStep are then served here
@@ -37,7 +38,7 @@ Fast *fast_table(Shim *s) {
 /* The fast table if this call may be served by it. */
 Fast *serving(Shim *s) {
     Fast *f;
-    if (s->state != STEP_COMPLETE) return NULL;
+    if (!(s->state & (STEP_COMPLETE | EVENT_MODE | CONTINUOUS_TIME_MODE))) return NULL;
     f = fast_table(s);
     return f && f->ctx[CTX_ENABLED] != 0.0 ? f : NULL;
 }

@@ -209,6 +209,12 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size
                  "(its size or checksum does not match); nothing was changed");
         return fmi2Error;
     }
+    if (!(h.state & (s->me ? ME_STATES : CS_STATES))) {
+        shim_log(s, fmi2Error, "fmi2DeSerializeFMUstate: the state is of a %s instance, this "
+                 "one is for %s; nothing was changed", s->me ? "co-simulation" : "model-exchange",
+                 s->me ? "model exchange" : "co-simulation");
+        return fmi2Error;
+    }
     begin(s);
     fmi2Status st = end(s, f(s->inner, bytes + sizeof(Header) + g, h.inner_len, &inner));
     if (st > fmi2Warning) return st;

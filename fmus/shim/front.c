@@ -1,6 +1,7 @@
 /*
  * The FMI 2.0 front: every call checked against the state machine (shim.h),
- * then served by the fast path or forwarded to pythonfmu's binary.
+ * then served by the fast path or forwarded to pythonfmu's binary.  The calls
+ * of model exchange alone are in me.c.
  */
 #include "shim.h"  /* first: it defines _GNU_SOURCE */
 
@@ -47,7 +48,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     INNER(fmi2ExitInitializationMode)
     begin(s);
     fmi2Status st = end(s, f(s->inner));
-    if (s->state == INITIALIZATION_MODE) s->state = st <= fmi2Warning ? STEP_COMPLETE : ERROR;
+    if (s->state == INITIALIZATION_MODE)  /* model exchange: initialization ends in Event Mode */
+        s->state = st > fmi2Warning ? ERROR : s->me ? EVENT_MODE : STEP_COMPLETE;
     return st;
 }
 
@@ -115,27 +117,36 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                        const fmi2Real v[]) {
-    ENTER("fmi2SetReal", MASK_Set)
+    ENTER("fmi2SetReal", MASK_SetReal)
     INNER(fmi2SetReal)
     if (fast_set_real(s, vr, n, v) == 0) return fmi2OK;
     begin(s);
     return end(s, f(s->inner, vr, n, v));
 }
 
-FORWARD(fmi2CancelStep, MASK_CancelStep, (fmi2Component c), (s->inner))
-FORWARD(fmi2GetStatus, MASK_GetStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (s->inner, k, v))
-FORWARD(fmi2GetRealStatus, MASK_GetStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (s->inner, k, v))
-FORWARD(fmi2GetIntegerStatus, MASK_GetStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (s->inner, k, v))
-FORWARD(fmi2GetBooleanStatus, MASK_GetStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (s->inner, k, v))
-FORWARD(fmi2GetStringStatus, MASK_GetStatus,
-        (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (s->inner, k, v))
+/* FORWARD of a call of co-simulation only. */
+#define FORWARD_CS(FN, MASK, PARAMS, ARGS)                                      \
+    fmi2Status FN PARAMS {                                                     \
+        ENTER_ONLY(#FN, MASK, 0)                                               \
+        INNER(FN)                                                              \
+        begin(s);                                                              \
+        return end(s, f ARGS);                                                 \
+    }
+
+FORWARD_CS(fmi2CancelStep, MASK_CancelStep, (fmi2Component c), (s->inner))
+FORWARD_CS(fmi2GetStatus, MASK_GetStatus,
+           (fmi2Component c, const fmi2StatusKind k, fmi2Status *v), (s->inner, k, v))
+FORWARD_CS(fmi2GetRealStatus, MASK_GetStatus,
+           (fmi2Component c, const fmi2StatusKind k, fmi2Real *v), (s->inner, k, v))
+FORWARD_CS(fmi2GetIntegerStatus, MASK_GetStatus,
+           (fmi2Component c, const fmi2StatusKind k, fmi2Integer *v), (s->inner, k, v))
+FORWARD_CS(fmi2GetBooleanStatus, MASK_GetStatus,
+           (fmi2Component c, const fmi2StatusKind k, fmi2Boolean *v), (s->inner, k, v))
+FORWARD_CS(fmi2GetStringStatus, MASK_GetStatus,
+           (fmi2Component c, const fmi2StatusKind k, fmi2String *v), (s->inner, k, v))
 
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSetPrior) {
-    ENTER("fmi2DoStep", MASK_DoStep)
+    ENTER_ONLY("fmi2DoStep", MASK_DoStep, 0)
     INNER(fmi2DoStep)
     double tol = 1e-9 * fmax(1.0, fabs(s->time));
     if (!(h > 0.0) || !isfinite(h)) {

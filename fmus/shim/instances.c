@@ -1,5 +1,8 @@
 /*
  * Instances: fmi2Instantiate, fmi2FreeInstance and the registry of live ones.
+ * A model-exchange instance (of an FMU whose model description declares model
+ * exchange) is a co-simulation instance of pythonfmu's binary: me.c serves the
+ * calls of model exchange from the slave's arrays.
  *
  * The live instances are registered: a pointer that is not (a second
  * fmi2FreeInstance, a pointer the host made up) is refused instead of
@@ -96,7 +99,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                    "instance a name");
         return NULL;
     }
-    if (type != fmi2CoSimulation) {
+    if (type != fmi2CoSimulation && !(type == fmi2ModelExchange && model_exchange_declared())) {
         log_direct(functions, name, "fmi2Instantiate: this FMU is for co-simulation only "
                    "(fmuType %d requested); instantiate it as fmi2CoSimulation", (int)type);
         return NULL;
@@ -122,6 +125,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     free(s->guid);
     s->guid = expected ? expected : strdup(guid ? guid : "");
     s->logging = loggingOn;
+    s->me = type == fmi2ModelExchange;
     s->state = INSTANTIATED;
     s->time = 0.0;
     plat_lock(&registry);

@@ -92,16 +92,31 @@ int fmu_folder(char *path, size_t size) {
     return 0;
 }
 
-/* The GUID in this FMU's modelDescription.xml, or NULL if it cannot be read. */
-char *model_guid(void) {
-    char path[4096], buf[4096];
-    if (fmu_folder(path, sizeof(path) - 32)) return NULL;
+/* The first SIZE - 1 bytes of this FMU's modelDescription.xml into BUF (its
+ * root element and first children); 0 if read. */
+static int description_head(char *buf, size_t size) {
+    char path[4096];
+    if (fmu_folder(path, sizeof(path) - 32)) return 1;
     strcat(path, "/modelDescription.xml");
     FILE *f = fopen(path, "rb");
-    if (!f) return NULL;
-    size_t got = fread(buf, 1, sizeof(buf) - 1, f);
+    if (!f) return 1;
+    size_t got = fread(buf, 1, size - 1, f);
     fclose(f);
     buf[got] = '\0';
+    return 0;
+}
+
+/* Whether this FMU's modelDescription.xml declares model exchange (its
+ * ModelExchange element comes first, before CoSimulation). */
+int model_exchange_declared(void) {
+    char buf[4096];
+    return description_head(buf, sizeof(buf)) == 0 && strstr(buf, "<ModelExchange") != NULL;
+}
+
+/* The GUID in this FMU's modelDescription.xml, or NULL if it cannot be read. */
+char *model_guid(void) {
+    char buf[4096];
+    if (description_head(buf, sizeof(buf))) return NULL;
     char *start = strstr(buf, " guid=\"");
     if (!start) return NULL;
     start += 7;

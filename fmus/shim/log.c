@@ -17,7 +17,8 @@
 
 static const char *const STATE_NAMES[N_STATES] = {
     "instantiated", "initializationMode", "stepComplete", "stepInProgress",
-    "stepFailed", "stepCanceled", "terminated", "error", "fatal",
+    "stepFailed", "stepCanceled", "terminated", "error", "fatal", "eventMode",
+    "continuousTimeMode",
 };
 
 /* The host's logger gets the message already formatted, with every '%'
@@ -85,14 +86,21 @@ static const char *state_name(int state) {
 
 fmi2Status refuse(Shim *s, const char *call, int mask) {
     char allowed[256] = "";
+    const char *interface = s->me ? "model exchange" : "co-simulation";
+    mask &= s->me ? ME_STATES : CS_STATES;
+    if (!mask) {
+        shim_log(s, fmi2Error, "%s: not a call of FMI 2.0 %s (this instance was instantiated "
+                 "for %s); the call was ignored", call, interface, interface);
+        return fmi2Error;
+    }
     for (int i = 0; i < N_STATES; i++) {
         if (!(mask & (1 << i))) continue;
         if (allowed[0]) strcat(allowed, ", ");
         strcat(allowed, STATE_NAMES[i]);
     }
     shim_log(s, fmi2Error,
-             "%s: not allowed in state %s (FMI 2.0 co-simulation allows it in: %s); "
-             "the call was ignored", call, state_name(s->state), allowed);
+             "%s: not allowed in state %s (FMI 2.0 %s allows it in: %s); "
+             "the call was ignored", call, state_name(s->state), interface, allowed);
     return fmi2Error;
 }
 

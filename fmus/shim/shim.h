@@ -1,6 +1,7 @@
 /*
  * The status shim: the front of a pythonfmu co-simulation binary for FMI 2.0
- * hosts.
+ * hosts, co-simulation and (for the FMUs with continuous states) model
+ * exchange.
  *
  * pythonfmu's binary (<model>.pythonfmu.so, <model>.pythonfmu.dll on
  * Windows, shipped next to this one) runs the slave class in the host's
@@ -17,6 +18,7 @@
  *   instances.c    fmi2Instantiate, fmi2FreeInstance, reuse of freed instances
  *   fastpath.c     calls served from the slave's arrays without Python
  *   derivatives.c  fmi2SetRealInputDerivatives, fmi2GetRealOutputDerivatives
+ *   me.c           model exchange: time, continuous states, their derivatives
  *   fmustate.c     FMU states, their registry and their serialized form
  *   platform_posix.c, platform_win32.c
  *                  loading libraries, this binary's path, locks: one of the
@@ -38,7 +40,11 @@
  * master can correct the call (a smaller step, the right time) and go on;
  * fmi2SetFMUstate, fmi2Reset and fmi2FreeInstance work as well.  The error
  * state is entered when initialization fails or the slave reports an
- * internal error; from there the standard's ways out apply.
+ * internal error; from there the standard's ways out apply.  A model-exchange
+ * instance (me.c) moves through the states of FMI 2.0 model exchange
+ * (section 3.2.3: instantiated, initializationMode, eventMode,
+ * continuousTimeMode, terminated, error, fatal), checked the same way, over
+ * the same co-simulation instance of pythonfmu's binary.
  *
  * Interrupts.  A KeyboardInterrupt raised inside the slave (Ctrl-C in a
  * Python host) is caught there and logged with category "interrupt": the
@@ -72,21 +78,30 @@ enum {
     TERMINATED = 1 << 6,
     ERROR = 1 << 7,
     FATAL = 1 << 8,
+    EVENT_MODE = 1 << 9,            /* model exchange */
+    CONTINUOUS_TIME_MODE = 1 << 10, /* model exchange */
 };
-#define N_STATES 9
+#define N_STATES 11
+/* The states each interface's instances go through. */
+#define ME_STATES (INSTANTIATED | INITIALIZATION_MODE | EVENT_MODE | CONTINUOUS_TIME_MODE | \
+                   TERMINATED | ERROR | FATAL)
+#define CS_STATES ((1 << N_STATES) - 1 - (EVENT_MODE | CONTINUOUS_TIME_MODE))
 
-/* States in which each function may be called (FMI 2.0, section 4.2.4). */
+/* States in which each function may be called (FMI 2.0, sections 4.2.4 and
+ * 3.2.3: an instance is in the states of its interface only). */
+#define MODES (EVENT_MODE | CONTINUOUS_TIME_MODE)
 #define ALIVE (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE | STEP_FAILED | \
-               STEP_CANCELED | TERMINATED | ERROR)
+               STEP_CANCELED | TERMINATED | ERROR | MODES)
 #define MASK_SetDebugLogging (ALIVE | STEP_IN_PROGRESS)
 #define MASK_SetupExperiment INSTANTIATED
 #define MASK_EnterInitializationMode INSTANTIATED
 #define MASK_ExitInitializationMode INITIALIZATION_MODE
-#define MASK_Terminate (STEP_COMPLETE | STEP_FAILED)
+#define MASK_Terminate (STEP_COMPLETE | STEP_FAILED | MODES)
 #define MASK_Reset ALIVE
 #define MASK_Get (INITIALIZATION_MODE | STEP_COMPLETE | STEP_FAILED | STEP_CANCELED | \
-                  TERMINATED | ERROR)
-#define MASK_Set (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE)
+                  TERMINATED | ERROR | MODES)
+#define MASK_Set (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE | EVENT_MODE)
+#define MASK_SetReal (MASK_Set | CONTINUOUS_TIME_MODE)
 #define MASK_FMUstate ALIVE
 #define MASK_GetDirectionalDerivative MASK_Get
 #define MASK_SetRealInputDerivatives (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE)
@@ -95,6 +110,16 @@ enum {
 #define MASK_DoStep STEP_COMPLETE
 #define MASK_CancelStep STEP_IN_PROGRESS
 #define MASK_GetStatus (STEP_COMPLETE | STEP_IN_PROGRESS | STEP_FAILED | TERMINATED)
+#define MASK_EnterEventMode MODES
+#define MASK_NewDiscreteStates EVENT_MODE
+#define MASK_EnterContinuousTimeMode EVENT_MODE
+#define MASK_CompletedIntegratorStep CONTINUOUS_TIME_MODE
+#define MASK_SetTime MODES
+#define MASK_SetContinuousStates CONTINUOUS_TIME_MODE
+#define MASK_GetEventIndicators (INITIALIZATION_MODE | MODES | TERMINATED | ERROR)
+#define MASK_GetContinuousStates MASK_GetEventIndicators
+#define MASK_GetDerivatives (MODES | TERMINATED | ERROR)
+#define MASK_GetNominalsOfContinuousStates (INSTANTIATED | MODES | TERMINATED | ERROR)
 
 /* An FMU state handed out (fmustate.c). */
 typedef struct State {
@@ -122,6 +147,7 @@ typedef struct Shim {
     fmi2Boolean visible;
     Fast *fast;                       /* the slave's fast table, once announced */
     int asked;                        /* the slave was asked to announce it */
+    int me;                           /* instantiated for model exchange */
     struct Shim *next;
 } Shim;
 
@@ -156,6 +182,7 @@ void runtime_leave(void);
 void *load_inner(void);
 void *sym(const char *name);
 char *model_guid(void);
+int model_exchange_declared(void);
 const char *load_error(void);
 int fmu_folder(char *path, size_t size);
 
@@ -189,6 +216,14 @@ void free_states(Shim *s);
 #define ENTER(CALL, MASK)                                                      \
     Shim *s = find(c);                                                         \
     if (!s) return fmi2Error;                                                  \
+    if (!(s->state & (MASK))) return refuse(s, CALL, MASK);
+
+/* ENTER for a call of one interface: ME 1 for model exchange, 0 for
+ * co-simulation; an instance of the other interface refuses it. */
+#define ENTER_ONLY(CALL, MASK, ME)                                             \
+    Shim *s = find(c);                                                         \
+    if (!s) return fmi2Error;                                                  \
+    if (s->me != (ME)) return refuse(s, CALL, 0);                              \
     if (!(s->state & (MASK))) return refuse(s, CALL, MASK);
 
 /* The inner function FN, looked up once. */
