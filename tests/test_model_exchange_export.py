@@ -343,3 +343,13 @@ def test_test3_with_the_model_exchange_plant_and_actuator_equals_cosimulation(fm
     r = [cs.names.index(f"plant.r[{i}]") for i in range(1, 4)]
     assert len(cols) == 19 and np.abs(cs.data[-1, r]).max() > 1e-5  # the vehicle moved
     assert np.abs(me.data[:, cols] - cs.data[:, cols]).max() <= 1e-14
+
+
+def test_the_fmusim_comparison_ends_cleanly_without_fmusim(tmp_path, capsys):
+    """``python -m cosim.bench.integrators`` needs a built fmusim, which a
+    clone does not have: without one it says so and writes nothing."""
+    from cosim.bench import integrators
+
+    out = tmp_path / "integrators.json"
+    assert integrators.main(["--tools", str(tmp_path), "--json", str(out)]) == 0
+    assert "skipped" in capsys.readouterr().out and not out.exists()

@@ -14,7 +14,8 @@ from cosim.cli import main
 from cosim.studies.sweep import (Reference, Sweep, SweepError, common_times, fit_orders,
                                  grid_points, parse_grid, parse_reference, signal_error,
                                  split_values)
-from cosim.studies.systems import MonolithicSystem, ScenarioSystem, localized
+from cosim.studies.systems import (MonolithicSystem, ScenarioSystem, localized,
+                                   problem_settings)
 
 from conftest import SCENARIOS
 
@@ -232,6 +233,19 @@ def test_a_sweep_of_the_monolithic_model_takes_the_same_settings_by_their_scenar
     assert res.rows[0]["max_error[plant.r]"] > res.rows[1]["max_error[plant.r]"] > 0
     fits = res.orders()
     assert len(fits) == 1 and abs(fits[0]["order"] - 1.0) < 0.2  # Euler, first order
+
+
+def test_a_monolithic_reference_takes_the_problem_not_how_a_component_is_integrated():
+    """A grid over a model-exchange component's integrator (``auv-cosim sweep
+    examples/TEST3-ME.toml --grid components.plant.integrator=...``) is
+    compared with one monolithic run: the component settings are the
+    co-simulation's method, the parameters its problem."""
+    run = {"components.plant.integrator": "rk4", "components.actuator.substeps": 2,
+           "components.plant.interface": "model-exchange", "plant.W": 1840.0,
+           "plant.solver": "rk4", "experiment.stop": 2.0}
+    sets = problem_settings(run)
+    assert sets == {"plant.W": 1840.0, "experiment.stop": 2.0}
+    assert MonolithicSystem("TEST3").experiment(sets).vehicle.W == 1840.0
 
 
 # -- bad input ---------------------------------------------------------------------------

@@ -329,12 +329,20 @@ def problem_settings(sets: Mapping[str, Any]) -> dict[str, Any]:
     stop time, its sampling step, its recording, the model's parameters),
     without those that say how a co-simulation computes it (the coupling
     algorithm, the plant's solver and substeps, every other ``experiment``
-    setting): what a monolithic reference of a co-simulated run takes from
-    it, solving the same problem with its own method."""
+    setting, a component's interface, integrator, substeps, rate and
+    feedthrough): what a monolithic reference of a co-simulated run takes
+    from it, solving the same problem with its own method."""
+    from ..scenario.files import COMPONENT_SETTINGS
+
     keep = set(_MONOLITHIC_SETTINGS) | {"experiment.start"}
-    return {k: v for k, v in sets.items()
-            if k in keep or not (k.startswith("experiment.") or k in _MONOLITHIC_METHOD
-                                 or k == "actuator.solver")}
+
+    def how(k: str) -> bool:
+        parts = k.split(".")
+        return (k.startswith("experiment.") or k in _MONOLITHIC_METHOD or k == "actuator.solver"
+                or (len(parts) == 3 and parts[0] == "components"
+                    and parts[2] in COMPONENT_SETTINGS))
+
+    return {k: v for k, v in sets.items() if k in keep or not how(k)}
 
 
 class MonolithicSystem:
