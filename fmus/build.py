@@ -119,7 +119,7 @@ def complete_model_description(xml: bytes, slave) -> bytes:
             el.text = None
         if el.tail is not None and not el.tail.strip():
             el.tail = None
-    for tag in ("UnitDefinitions", "DefaultExperiment", "ModelStructure"):
+    for tag in ("ModelExchange", "UnitDefinitions", "DefaultExperiment", "ModelStructure"):
         for old in root.findall(tag):
             root.remove(old)
     used = sorted(set(slave.units.values()))

@@ -102,6 +102,8 @@ def index_html(model_description: bytes, binaries: Mapping[str, bytes],
     a standalone FMU carries (:func:`fmus.standalone.record`)."""
     root = ET.fromstring(model_description)
     cs = root.find("CoSimulation")
+    interfaces = ("co-simulation and model-exchange" if root.find("ModelExchange") is not None
+                  else "co-simulation")
     name = root.get("modelName", "")
     ident = cs.get("modelIdentifier", name)
     desc = root.get("description") or ""
@@ -173,7 +175,7 @@ code,pre{{background:#f4f4f4}}</style></head>
 <body>
 <h1>{esc(name)}</h1>
 <p>{esc(desc)}</p>
-<p>FMI {esc(root.get("fmiVersion", ""))} co-simulation FMU, model identifier
+<p>FMI {esc(root.get("fmiVersion", ""))} {interfaces} FMU, model identifier
 <code>{esc(ident)}</code>, version {esc(root.get("version", ""))}, GUID
 <code>{esc(root.get("guid", ""))}</code>. Made with pythonfmu by the
 <code>auv-2sm-cosim</code> project (<code>auv-cosim build-fmus</code>); the model's
