@@ -7,7 +7,10 @@ both with fmpy's ``setReal``/``getReal`` (new ctypes arrays per call) and with
 preallocated ctypes arrays passed to ``fmi2SetReal``/``fmi2GetReal``; each
 FMU once on the compiled path the status shim serves (``fmus/fastpath.py``)
 and once with every call through the Python slave (``AUV_FMU_FAST=0``), in
-the same run.
+the same run.  For the FMUs that are model exchange too (AUVPlant,
+Actuator), one evaluation of the derivatives as a host's integrator makes it
+at every stage (``fmi2SetTime``, ``fmi2SetContinuousStates``,
+``fmi2GetDerivatives``, preallocated ctypes arrays), on both paths.
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Model, FMU2Slave
 
 from .build import FMUS
 from .location import default_fmu_dir
@@ -29,13 +32,15 @@ from .location import default_fmu_dir
 TS = 2e-4
 
 
-def measure(fmu: Path, steps: int, fast: bool = True) -> dict[str, Any]:
-    """Microseconds per set + doStep + get for ``fmu``, on the compiled path
-    (``fast``) or through the Python slave."""
+def measure(fmu: Path, steps: int, fast: bool = True,
+            model_exchange: bool = False) -> dict[str, Any]:
+    """Microseconds per set + doStep + get for ``fmu`` (``model_exchange``:
+    per derivative evaluation), on the compiled path (``fast``) or through
+    the Python slave."""
     saved = os.environ.get("AUV_FMU_FAST")
     os.environ["AUV_FMU_FAST"] = "1" if fast else "0"  # read when the FMU initializes
     try:
-        return _measure(fmu, steps)
+        return _measure_me(fmu, steps) if model_exchange else _measure(fmu, steps)
     finally:
         if saved is None:
             os.environ.pop("AUV_FMU_FAST", None)
@@ -95,6 +100,41 @@ def _measure(fmu: Path, steps: int) -> dict[str, Any]:
     return result
 
 
+def _measure_me(fmu: Path, calls: int) -> dict[str, Any]:
+    md = read_model_description(str(fmu))
+    nx = md.numberOfContinuousStates
+    model = FMU2Model(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                      modelIdentifier=md.modelExchange.modelIdentifier, instanceName="bench")
+    model.instantiate()
+    model.setupExperiment(startTime=0.0)
+    model.enterInitializationMode()
+    model.exitInitializationMode()
+    model.newDiscreteStates()
+    model.enterContinuousTimeMode()
+    x, dx = (ctypes.c_double * nx)(), (ctypes.c_double * nx)()
+    model.getContinuousStates(x, nx)
+    comp = ctypes.c_void_p(model.component)
+    # the binary's functions themselves (fmpy's wrappers add a Python call each)
+    set_time, set_x, get_dx = (getattr(model.dll, f) for f in (
+        "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives"))
+    set_time.argtypes = [ctypes.c_void_p, ctypes.c_double]
+    set_x.argtypes = get_dx.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t]
+
+    def run(n: int) -> None:
+        for k in range(n):
+            set_time(comp, k * TS)
+            set_x(comp, x, nx)
+            get_dx(comp, dx, nx)
+
+    run(200)
+    t0 = time.perf_counter()
+    run(calls)
+    result = {"states": nx, "derivatives_us": (time.perf_counter() - t0) / calls * 1e6}
+    model.terminate()
+    model.freeInstance()
+    return result
+
+
 def build_parser(prog: str = "auv-cosim fmu-benchmark") -> argparse.ArgumentParser:
     """The command line of :func:`main`; ``prog`` is how the help names it."""
     parser = argparse.ArgumentParser(
@@ -130,6 +170,13 @@ def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim fmu-benchmark
                   f"set+doStep+get {r['fmpy_us']:6.1f} us (fmpy)  {r['ctypes_us']:6.1f} us "
                   f"(ctypes)   init {r['instantiate_to_initialized_s'] * 1e3:.0f} ms")
         print(f"{'':13s} python/compiled (ctypes): {slow['ctypes_us'] / fast['ctypes_us']:.1f}x")
+        if read_model_description(str(fmu)).modelExchange is not None:
+            me = {label: measure(fmu, args.steps, label == "compiled", model_exchange=True)
+                  for label in ("compiled", "python")}
+            results[name]["model_exchange"] = me
+            print(f"{'':13s} model exchange, setTime+setContinuousStates+getDerivatives "
+                  f"(ctypes): compiled {me['compiled']['derivatives_us']:.1f} us, python "
+                  f"{me['python']['derivatives_us']:.1f} us")
     out = args.json or args.fmus / "benchmark.json"
     out.write_text(json.dumps({"python": sys.version, "steps": args.steps, "fmus": results},
                               indent=2))
