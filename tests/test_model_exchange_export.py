@@ -200,6 +200,20 @@ def test_a_non_finite_input_makes_get_derivatives_an_error_naming_it(me_fmus):
     r.lib.fmi2FreeInstance(c)
 
 
+@pytest.mark.parametrize("name", ["AUVPlant", "Trajectory"])
+def test_without_a_model_description_the_slave_says_whether_it_is_model_exchange(fmu_dir, name):
+    """fmpy's ``simulate_fmu`` extracts only ``binaries/`` and ``resources/``:
+    the shim then asks the slave whether it has continuous states."""
+    r = RawME(Ports(fmu_dir / f"{name}.fmu"))
+    (r.p.unzipped / "modelDescription.xml").unlink()
+    c = r.lib.fmi2Instantiate(b"me", ME, r.p.guid.encode(), r.p.resources.encode(),
+                              ctypes.byref(r.cb), 0, 0)
+    if name == "AUVPlant":
+        assert c and r.lib.fmi2FreeInstance(ctypes.c_void_p(c)) is None
+    else:
+        assert not c and "for co-simulation only (it has no continuous states)" in r.messages[-1]
+
+
 def test_wrong_sizes_and_the_other_interfaces_calls_are_refused_with_a_message(me_fmus):
     r = me_fmus["Actuator"]
     c = r.into("continuousTimeMode")
@@ -277,6 +291,36 @@ def test_every_model_exchange_call_in_every_state_returns_what_fmi2_allows(me_fm
     want[("fmi2GetDerivatives", "error")] = ERROR  # allowed, but the instance cannot compute
     assert {k: v for k, v in got.items() if v != want[k]} == {}
     assert sum(v == OK for v in got.values()) == 35
+
+
+def fmpy_cvode_error(fmu: Path, rtol: float) -> float:
+    """fmpy's own model-exchange simulation (``simulate_fmu``, which extracts
+    no model description, and CVode) of the Actuator with ``cmd`` held:
+    its largest error against ``tau(t) = e^(H t) (tau0 + cmd/H) - cmd/H``,
+    relative to ``max(100, |tau|)`` (100 N, the states' nominal value, which
+    scales CVode's absolute tolerance)."""
+    import fmpy
+
+    H = np.array([-2.0, -0.5, -3.0, -1.0, -7.5, -0.25])
+    cmd = np.array([300.0, -100.0, 50.0, 200.0, -400.0, 12.5])
+    tau0 = np.array([0.0, 150.0, -200.0, 25.0, 1000.0, -300.0])
+    start = {**{f"H[{i}]": H[i - 1] for i in range(1, 7)},
+             **{f"cmd[{i}]": cmd[i - 1] for i in range(1, 7)},
+             **{f"tau[{i}]": tau0[i - 1] for i in range(1, 7)}}
+    names = STATE_NAMES["Actuator"]
+    result = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", solver="CVode",
+                               relative_tolerance=rtol, stop_time=2.0, output_interval=0.01,
+                               start_values=start, output=names)
+    tau = np.column_stack([result[n] for n in names])
+    exact = np.exp(np.outer(result["time"], H)) * (tau0 + cmd / H) - cmd / H
+    return float((np.abs(tau - exact) / np.maximum(NOMINALS["Actuator"][0], np.abs(exact))).max())
+
+
+def test_fmpy_integrates_the_model_exchange_actuator_to_its_tolerance(fmu_dir):
+    coarse = fmpy_cvode_error(fmu_dir / "Actuator.fmu", 1e-6)
+    fine = fmpy_cvode_error(fmu_dir / "Actuator.fmu", 1e-10)
+    assert coarse < 1e-4 and fine < 1e-7  # over 2 s the global error grows to tens of rtol
+    assert fine < coarse / 100  # follows the tolerance, which a wrong right-hand side would not
 
 
 # -- FMU state ---------------------------------------------------------------------------

@@ -99,6 +99,8 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
                    "instance a name");
         return NULL;
     }
+    /* model exchange where the model description declares it; where it cannot be
+     * read, the slave's table says below whether the model has states */
     if (type != fmi2CoSimulation && !(type == fmi2ModelExchange && model_exchange_declared())) {
         log_direct(functions, name, "fmi2Instantiate: this FMU is for co-simulation only "
                    "(fmuType %d requested); instantiate it as fmi2CoSimulation", (int)type);
@@ -133,6 +135,12 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     live = s;
     plat_unlock(&registry);
     if (loggingOn && runtime_chosen()[0]) shim_log(s, fmi2OK, "fmi2Instantiate: %s", runtime_chosen());
+    if (s->me && !(fast_table(s) && s->fast->nx > 0)) {
+        log_direct(functions, name, "fmi2Instantiate: this FMU is for co-simulation only (it has "
+                   "no continuous states); instantiate it as fmi2CoSimulation");
+        fmi2FreeInstance(s);
+        return NULL;
+    }
     return s;
 }
 

@@ -107,10 +107,13 @@ static int description_head(char *buf, size_t size) {
 }
 
 /* Whether this FMU's modelDescription.xml declares model exchange (its
- * ModelExchange element comes first, before CoSimulation). */
+ * ModelExchange element comes first, before CoSimulation): 1 or 0, -1 if it
+ * cannot be read (fmpy's simulate_fmu extracts only binaries/ and
+ * resources/). */
 int model_exchange_declared(void) {
     char buf[4096];
-    return description_head(buf, sizeof(buf)) == 0 && strstr(buf, "<ModelExchange") != NULL;
+    if (description_head(buf, sizeof(buf))) return -1;
+    return strstr(buf, "<ModelExchange") != NULL;
 }
 
 /* The GUID in this FMU's modelDescription.xml, or NULL if it cannot be read. */
