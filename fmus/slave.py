@@ -58,6 +58,7 @@ from pythonfmu.enums import Fmi2Status
 
 from fmus import fastpath
 from fmus.fastpath import DER_IN, DER_OUT, DSTALE, ENABLED, MAX_ORDER, ORDER, REAL, SETTABLE
+from plant import ckernels
 from plant.jit import kernel_notes
 
 Vec = NDArray[np.float64]
@@ -337,8 +338,6 @@ class PortSlave(Fmi2Slave):
         """The state-derivatives kernel with its section written into
         ``table`` (:func:`plant.ckernels.state_derivatives`: ``[system, y,
         u, p, der(y)]``, the arrays :meth:`rhs` uses), or None."""
-        from plant import ckernels
-
         if self.SYSTEM is None or ckernels.state_derivatives is None:
             return None
         table.section(fastpath.RHS).int(self.SYSTEM).vec(self.y).vec(self.u).vec(self.p)
@@ -367,19 +366,23 @@ class PortSlave(Fmi2Slave):
                 self.log(f"{where}: invalid parameter: {exc}; nothing was computed",
                          Fmi2Status.error)
                 return
-        why = None
-        bad = self.first_non_finite(self.states)
-        if bad is not None:
-            why = f"state {bad} is not finite"
-        for block in self.input_blocks():
-            bad = why is None and self.first_non_finite(block)
-            if bad:
-                why = f"input {bad} is not finite"
+        why = self._not_finite()
         if why is not None:
             self.log(f"{where}: {why}; the derivatives were not computed (set finite states "
                      f"and inputs)", Fmi2Status.error)
             return
         self.rhs()
+
+    def _not_finite(self) -> Optional[str]:
+        """The first non-finite state or input :meth:`rhs` reads, or None."""
+        bad = self.first_non_finite(self.states)
+        if bad is not None:
+            return f"state {bad} is not finite"
+        for block in self.input_blocks():
+            bad = self.first_non_finite(block)
+            if bad is not None:
+                return f"input {bad} is not finite"
+        return None
 
     def input_blocks(self) -> tuple[slice, ...]:
         """The slices of ``v`` of the inputs :meth:`rhs` reads."""

@@ -28,10 +28,10 @@ STATE_NAMES = {"AUVPlant": [f"r[{i}]" for i in range(1, 4)] + [f"quat[{i}]" for 
 INPUTS = {"AUVPlant": [f"{p}[{i}]" for p in ("tau", "delta") for i in range(1, 7)],
           "Actuator": [f"cmd[{i}]" for i in range(1, 7)]}
 NOMINALS = {"AUVPlant": [1.0] * 13, "Actuator": [100.0] * 6}
-#: the paper's macro step and the TEST 3 settings of the model-exchange run
+#: the paper's macro step
 TS = 2e-4
-ME_TOML = "".join(f'[components.{c}]\ninterface = "model-exchange"\nintegrator = "dopri5"\n'
-                  for c in ("actuator", "plant"))
+#: TEST 3 with the plant and the actuator as model exchange, integrated by the master's dopri5
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "TEST3-ME.toml"
 
 
 def rhs_of(name: str, y: np.ndarray, u: np.ndarray, t: float) -> np.ndarray:
@@ -98,6 +98,17 @@ class RawME(Raw):
 @pytest.fixture(scope="module")
 def me_fmus(fmu_dir) -> dict[str, RawME]:
     return {name: RawME(Ports(fmu_dir / f"{name}.fmu")) for name in STATE_NAMES}
+
+
+@pytest.fixture(scope="module")
+def bare_fmus(fmu_dir) -> dict[str, RawME]:
+    """Extracted without their model description, as fmpy's ``simulate_fmu``
+    extracts an FMU.  Module-scoped: fmpy's logger proxy calls the logger
+    registered last, which must outlive every instance that logs."""
+    bare = {name: RawME(Ports(fmu_dir / f"{name}.fmu")) for name in ("AUVPlant", "Trajectory")}
+    for r in bare.values():
+        (r.p.unzipped / "modelDescription.xml").unlink()
+    return bare
 
 
 # -- the model description ---------------------------------------------------------------
@@ -201,11 +212,11 @@ def test_a_non_finite_input_makes_get_derivatives_an_error_naming_it(me_fmus):
 
 
 @pytest.mark.parametrize("name", ["AUVPlant", "Trajectory"])
-def test_without_a_model_description_the_slave_says_whether_it_is_model_exchange(fmu_dir, name):
+def test_without_a_model_description_the_slave_says_whether_it_is_model_exchange(bare_fmus,
+                                                                                   name):
     """fmpy's ``simulate_fmu`` extracts only ``binaries/`` and ``resources/``:
     the shim then asks the slave whether it has continuous states."""
-    r = RawME(Ports(fmu_dir / f"{name}.fmu"))
-    (r.p.unzipped / "modelDescription.xml").unlink()
+    r = bare_fmus[name]
     c = r.lib.fmi2Instantiate(b"me", ME, r.p.guid.encode(), r.p.resources.encode(),
                               ctypes.byref(r.cb), 0, 0)
     if name == "AUVPlant":
@@ -378,9 +389,16 @@ def test_test3_with_the_model_exchange_plant_and_actuator_equals_cosimulation(fm
     """The master's dopri5 at the paper's step over the derivatives of the
     model-exchange FMUs, against their co-simulation solvers (dopri5, one
     step per communication step): the same trajectory to round-off."""
+    from cosim.master import Execution
+    from cosim.scenario import apply_overrides, load_scenario
+
     stop = 0.1
     cs = run(fmu_dir, stop=stop)
-    me = run(fmu_dir, ME_TOML, stop=stop)
+    sc = apply_overrides(load_scenario(EXAMPLE, fmu_dir=fmu_dir), {"experiment.stop": stop})
+    assert {c.name: (c.interface, c.integrator) for c in sc.components
+            if c.name in ("plant", "actuator")} == {"plant": ("model-exchange", "dopri5"),
+                                                   "actuator": ("model-exchange", "dopri5")}
+    me = Execution(sc.components, sc.connections, sc.settings, sc.events).run()
     assert me.stats["python_loop_reason"]
     assert me.names == cs.names
     cols = [i for i, n in enumerate(cs.names) if n.startswith(("plant.", "actuator."))]
