@@ -13,7 +13,8 @@ a Python child.  Each row gives the exit code, the wall time of the process
 final state (r, quat, nu) from fmpy's in this process, the master's
 reference.  Then, for each of the project's FMUs with no environment set (the
 user's HOME, a warm cache): its size, fmusim's exit code and fmuCheck's
-counts of warnings and errors.
+counts of warnings and errors, of co-simulation and, for AUVPlant and
+Actuator, of model exchange.
 """
 from __future__ import annotations
 
@@ -225,7 +226,10 @@ def host_table(fmus: dict[str, Path], tools: Optional[Path], steps: int,
 
 def fmu_checks(folder: Path, tools: Optional[Path], tmp: Path) -> list[dict[str, Any]]:
     """Size, fmusim's rc and fmuCheck's counts for each FMU of ``folder``,
-    no environment set but the user's HOME."""
+    no environment set but the user's HOME; for the FMUs that are model
+    exchange too, of both interfaces (``_me`` keys for model exchange)."""
+    from fmpy import read_model_description
+
     from fmus.build import FMUS
 
     env = {"HOME": os.environ.get("HOME", "/")}
@@ -233,20 +237,24 @@ def fmu_checks(folder: Path, tools: Optional[Path], tmp: Path) -> list[dict[str,
     for name in FMUS:
         fmu = folder / f"{name}.fmu"
         row: dict[str, Any] = {"fmu": name, "bytes": fmu.stat().st_size}
-        if tools and (tools / "fmusim").exists():
-            row["fmusim_rc"] = subprocess.run(
-                [str(tools / "fmusim"), "--stop-time", "0.02", str(fmu)], env=env, cwd=tmp,
-                capture_output=True, timeout=900).returncode
-        if tools and (tools / "fmuCheck").exists():
-            log = tmp / f"{name}.check.log"
-            row["fmuCheck_rc"] = subprocess.run(
-                [str(tools / "fmuCheck"), "-h", repr(TS), "-s", "0.02", "-e", str(log),
-                 "-o", str(tmp / f"{name}.check.csv"), str(fmu)], env=env, cwd=tmp,
-                capture_output=True, timeout=900).returncode
-            text = log.read_text(errors="replace")
-            counts = re.search(r"Checker reported:\s*(\d+) Warning\(s\)\s*(\d+) Error\(s\)", text)
-            row["fmuCheck_warnings"], row["fmuCheck_errors"] = \
-                (int(counts[1]), int(counts[2])) if counts else (None, None)
+        kinds = ["cs"] + (["me"] if read_model_description(str(fmu)).modelExchange else [])
+        for kind in kinds:
+            suffix = "" if kind == "cs" else "_me"
+            if tools and (tools / "fmusim").exists():
+                row[f"fmusim{suffix}_rc"] = subprocess.run(
+                    [str(tools / "fmusim"), "--interface-type", kind, "--stop-time", "0.02",
+                     str(fmu)], env=env, cwd=tmp, capture_output=True, timeout=900).returncode
+            if tools and (tools / "fmuCheck").exists():
+                log = tmp / f"{name}.{kind}.check.log"
+                row[f"fmuCheck{suffix}_rc"] = subprocess.run(
+                    [str(tools / "fmuCheck"), "-h", repr(TS), "-s", "0.02", "-k", kind, "-e",
+                     str(log), "-o", str(tmp / f"{name}.{kind}.check.csv"), str(fmu)], env=env,
+                    cwd=tmp, capture_output=True, timeout=900).returncode
+                text = log.read_text(errors="replace")
+                counts = re.search(r"Checker reported:\s*(\d+) Warning\(s\)\s*(\d+) Error\(s\)",
+                                   text)
+                row[f"fmuCheck{suffix}_warnings"], row[f"fmuCheck{suffix}_errors"] = \
+                    (int(counts[1]), int(counts[2])) if counts else (None, None)
         rows.append(row)
         print(" ".join(f"{k}={v}" for k, v in row.items()), flush=True)
     return rows
