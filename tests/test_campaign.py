@@ -7,19 +7,20 @@ import re
 import numpy as np
 import pytest
 
-from cosim.studies.campaign import Campaign, CampaignError, RunSpec, parse_seeds, run_one, summarize
+from cosim.studies.batch import run_task
+from cosim.studies.campaign import Campaign, CampaignError, parse_seeds, summarize, perturbed_run
 
 T_END = 0.2
 VOLATILE = {"pid", "wall_time", "sim_wall_time"}
 
 
 def _specs(seeds, **kw):
-    return [RunSpec(seed=s, t_end=T_END, **kw) for s in seeds]
+    return [perturbed_run(seed=s, t_end=T_END, **kw) for s in seeds]
 
 
 def test_failed_run_is_recorded_with_its_error_and_the_campaign_goes_on(tmp_path):
-    specs = [RunSpec(0, t_end=T_END), RunSpec(1, t_end=T_END, overrides={"controller.a": -1.0}),
-             RunSpec(2, t_end=T_END)]
+    specs = [perturbed_run(0, t_end=T_END), perturbed_run(1, t_end=T_END, overrides={"controller.a": -1.0}),
+             perturbed_run(2, t_end=T_END)]
     rows = Campaign(tmp_path, specs).run(workers=2)
     status = {r["seed"]: r["status"] for r in rows}
     assert status == {0: "ok", 1: "failed", 2: "ok"}
@@ -45,7 +46,7 @@ def test_interrupted_campaign_resumes_with_the_missing_runs_only(tmp_path):
 def test_resuming_with_other_settings_is_refused(tmp_path):
     Campaign(tmp_path, _specs([0])).run(workers=1)
     with pytest.raises(CampaignError, match="seed-000000"):
-        Campaign(tmp_path, [RunSpec(0, t_end=2 * T_END)]).run(workers=1)
+        Campaign(tmp_path, [perturbed_run(0, t_end=2 * T_END)]).run(workers=1)
 
 
 def test_parquet_stores_every_seed_with_its_parameters(tmp_path):
@@ -79,7 +80,7 @@ def test_seed_lists_parse():
 
 
 def test_run_one_never_raises():
-    row = run_one(RunSpec(0, t_end=T_END, Ts=3e-4))  # 0.2 s is not a whole number of 0.3 ms
+    row = run_task(perturbed_run(0, t_end=T_END, Ts=3e-4))  # 0.2 s is not a whole number of 0.3 ms
     assert row["status"] == "failed" and "t_end" in row["error"]
 
 
@@ -104,8 +105,8 @@ def test_the_test4_distributions_draw_what_vehicle_perturbed_draws_for_each_seed
             assert np.array_equal(values[f"plant.{name}"], getattr(vehicle, name)), (seed, name)
 
 
-def test_a_test4_run_gives_the_numbers_of_the_perturbed_test4_bit_for_bit():
-    """``run_one`` draws with the general machinery and runs the unperturbed
+def test_a_perturbed_run_gives_the_numbers_of_the_perturbed_test4_bit_for_bit():
+    """``run_task`` draws with the general machinery and runs the unperturbed
     TEST with the draws; the row equals the one of the TEST-4 experiment that
     perturbs its own vehicle (``simulate("TEST4", seed=N)``)."""
     import numpy as np
@@ -114,7 +115,7 @@ def test_a_test4_run_gives_the_numbers_of_the_perturbed_test4_bit_for_bit():
     from cosim.studies.metrics import run_metrics
 
     for seed in (0, 7):
-        row = run_one(RunSpec(seed, t_end=T_END))
+        row = run_task(perturbed_run(seed, t_end=T_END))
         res = simulate("TEST4", seed=seed, t_end=T_END, Ts=2e-4, output_interval=1e-3)
         summ, m = res.summary(10.0), run_metrics(res, steady=(10.0, 10.0))
         assert row["status"] == "ok"
@@ -293,7 +294,7 @@ def test_a_failed_draw_is_recorded_with_the_fmus_message_and_the_campaign_goes_o
     a failed row saying so, and the other seeds run."""
     from conftest import SCENARIOS
 
-    from cosim.studies.campaign import CampaignPlan, SeededRun, run_seeded
+    from cosim.studies.campaign import CampaignPlan
     from cosim.studies.metrics import Metric
     from cosim.studies.sampling import parse_distribution
     from cosim.studies.systems import ScenarioSystem
@@ -301,8 +302,8 @@ def test_a_failed_draw_is_recorded_with_the_fmus_message_and_the_campaign_goes_o
     system = ScenarioSystem(SCENARIOS / "TEST3.toml", {"experiment.stop": 0.004}, fmu_dir)
     plan = CampaignPlan.make(system, [parse_distribution("plant.DL", "uniform:60:absolute")],
                              [Metric("peak", "controller.e_r")], check=False)
-    rows = Campaign(tmp_path, [SeededRun(s, plan) for s in range(8)],
-                    settings=plan.describe()).run(run=run_seeded, inline=True)
+    rows = Campaign(tmp_path, [plan.task(s) for s in range(8)],
+                    settings=plan.describe()).run(inline=True)
     failed = [r for r in rows if r["status"] == "failed"]
     ok = [r for r in rows if r["status"] == "ok"]
     assert failed and ok
@@ -319,7 +320,7 @@ def test_a_failed_draw_is_recorded_with_the_fmus_message_and_the_campaign_goes_o
 def test_resuming_a_scenario_campaign_with_another_distribution_is_refused(fmu_dir, tmp_path):
     from conftest import SCENARIOS
 
-    from cosim.studies.campaign import CampaignPlan, SeededRun
+    from cosim.studies.campaign import CampaignPlan
     from cosim.studies.sampling import parse_distribution
     from cosim.studies.systems import ScenarioSystem
 
@@ -328,7 +329,7 @@ def test_resuming_a_scenario_campaign_with_another_distribution_is_refused(fmu_d
     def campaign(spread):
         plan = CampaignPlan.make(system, [parse_distribution("plant.W", f"uniform:{spread}")],
                                  check=False)
-        return Campaign(tmp_path, [SeededRun(0, plan)], settings=plan.describe())
+        return Campaign(tmp_path, [plan.task(0)], settings=plan.describe())
 
     campaign(0.1).prepare()
     campaign(0.1).prepare()  # the same: resumes
@@ -347,6 +348,11 @@ def test_resuming_a_scenario_campaign_with_another_distribution_is_refused(fmu_d
     ('[metrics]\npeak = { signal = "controller.e_r", stat = "top" }\n',
      ":2: metric peak: statistic 'top' is unknown"),
     ('scenarios = "x.toml"\n', ":1: unknown key 'scenarios'"),
+    # the line of the key in its table, not of the same name in the table above it
+    ('[set]\n"plant.W" = 1900.0\n\n[parameters]\n"plant.W" = { distribution = "gauss" }\n',
+     ":5: parameter plant.W: distribution 'gauss' is unknown"),
+    ('[set]\npeak = 1\n[metrics]\npeak = { stat = "max" }\n',
+     ":4: metrics.peak must be a table with signal"),
 ])
 def test_a_bad_campaign_file_is_refused_with_its_line_and_the_key(tmp_path, text, says):
     from cosim.studies.campaign import load_campaign_file

@@ -100,9 +100,9 @@ def test_top_help_says_where_the_scenarios_and_the_design_are(capsys):
 
 def test_campaign_with_every_run_finished_says_nothing_is_left_and_how_to_start_over(
         tmp_path, capsys):
-    from cosim.studies.campaign import Campaign, RunSpec
+    from cosim.studies.campaign import Campaign, perturbed_run
 
-    camp = Campaign(tmp_path, [RunSpec(seed=s, t_end=0.2) for s in (0, 1)])
+    camp = Campaign(tmp_path, [perturbed_run(seed=s, t_end=0.2) for s in (0, 1)])
     camp.prepare()
     for s in camp.specs:  # two finished runs, as an earlier invocation leaves them
         camp.record({"key": s.key, "seed": s.seed, "status": "ok", "steady_error_max": None,

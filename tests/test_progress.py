@@ -7,7 +7,7 @@ import re
 from cosim.master import Execution
 from cosim.master.observers import Progress
 from cosim.progress import above, progress_bar
-from cosim.studies.campaign import Campaign, RunSpec
+from cosim.studies.campaign import Campaign, perturbed_run
 
 from conftest import scenario
 
@@ -83,7 +83,7 @@ def test_a_terminal_that_goes_away_ends_the_line_not_the_run(fmu_dir):
 def test_a_campaign_at_a_terminal_counts_its_runs(tmp_path, monkeypatch, capsys):
     term = Terminal()
     monkeypatch.setattr("sys.stderr", term)
-    rows = Campaign(tmp_path, [RunSpec(seed=s, t_end=0.2) for s in range(2)]).run(
+    rows = Campaign(tmp_path, [perturbed_run(seed=s, t_end=0.2) for s in range(2)]).run(
         workers=1, progress=lambda r: print(f"  {r['key']}: {r['status']}"))
     assert [r["status"] for r in rows] == ["ok", "ok"]
     assert "2/2" in _last_line(term.getvalue())

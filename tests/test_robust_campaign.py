@@ -13,8 +13,9 @@ from pathlib import Path
 
 import pytest
 
+from cosim.studies.batch import run_task
 from cosim.studies.campaign import (STOP_GRACE, Campaign, CampaignError, CampaignInterrupted,
-                                    RunSpec, main, parse_seeds, run_one)
+                                    main, parse_seeds, perturbed_run)
 
 T_END = 0.2
 
@@ -26,14 +27,14 @@ def run_or_die(spec):
     """Seed 1's worker kills itself, as a segfault inside an FMU would."""
     if spec.seed == 1:
         os.kill(os.getpid(), signal.SIGKILL)
-    return run_one(spec)
+    return run_task(spec)
 
 
 def run_forever(spec):
     """A run far longer than the grace a stop gives it; says which worker runs it."""
     Path(os.environ["CAMPAIGN_TEST_PIDS"], str(os.getpid())).touch()
     time.sleep(600)
-    return run_one(spec)
+    return run_task(spec)
 
 
 # -- processes, from /proc
@@ -86,7 +87,7 @@ DETERMINED = ("final_attitude_error", "pos_peak_transient", "tv_tau_total", "con
 
 def assert_as_alone(row, t_end):
     """``row`` holds what its seed computes in a run of its own."""
-    alone = run_one(RunSpec(row["seed"], t_end=t_end))
+    alone = run_task(perturbed_run(row["seed"], t_end=t_end))
     assert {k: row[k] for k in DETERMINED} == {k: alone[k] for k in DETERMINED}, row["seed"]
     assert row["final_attitude_error"] > 0  # a perturbed vehicle is off its reference
 
@@ -99,7 +100,7 @@ needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="re
 
 def test_worker_killed_mid_run_is_one_failed_run_and_the_campaign_goes_on(tmp_path):
     seen = []
-    rows = Campaign(tmp_path, [RunSpec(s, t_end=T_END) for s in range(4)]).run(
+    rows = Campaign(tmp_path, [perturbed_run(s, t_end=T_END) for s in range(4)]).run(
         workers=2, run=run_or_die, progress=lambda r: seen.append(r["seed"]))
     assert {r["seed"]: r["status"] for r in rows} == {0: "ok", 1: "failed", 2: "ok", 3: "ok"}
     assert rows[1]["error"].startswith("worker process died (signal 9, SIGKILL) while this "
@@ -121,7 +122,7 @@ def test_sigterm_stops_runs_in_progress_after_the_grace_and_leaves_no_worker(
     pids = tmp_path / "pids"
     pids.mkdir()
     monkeypatch.setenv("CAMPAIGN_TEST_PIDS", str(pids))
-    camp = Campaign(tmp_path / "c", [RunSpec(s, t_end=T_END) for s in range(3)])
+    camp = Campaign(tmp_path / "c", [perturbed_run(s, t_end=T_END) for s in range(3)])
     deadline = time.monotonic() + 120
     returned = threading.Event()
     sent = []
@@ -287,7 +288,7 @@ def test_unreachable_dask_scheduler_is_an_error_within_seconds(tmp_path, capsys)
 
 def test_cut_short_run_file_is_named_ignored_and_run_again(tmp_path, capsys):
     out = tmp_path / "c"
-    Campaign(out, [RunSpec(s, t_end=T_END) for s in range(2)]).run(workers=1)
+    Campaign(out, [perturbed_run(s, t_end=T_END) for s in range(2)]).run(workers=1)
     cut = out / "runs" / "seed-000001.json"
     cut.write_text(cut.read_text()[:50])
     assert _main(["--workers", "1"], out) == 0
@@ -300,7 +301,7 @@ def test_cut_short_run_file_is_named_ignored_and_run_again(tmp_path, capsys):
 @pytest.mark.parametrize("text", ["garbage", "[1, 2]"])
 def test_damaged_campaign_json_is_named_and_refused(tmp_path, capsys, text):
     out = tmp_path / "c"
-    Campaign(out, [RunSpec(0, t_end=T_END)]).run(workers=1)
+    Campaign(out, [perturbed_run(0, t_end=T_END)]).run(workers=1)
     (out / "campaign.json").write_text(text)
     before = (out / "runs" / "seed-000000.json").read_text()
     assert _main(["--workers", "1"], out) == 2
@@ -309,4 +310,4 @@ def test_damaged_campaign_json_is_named_and_refused(tmp_path, capsys, text):
     assert "the campaign is refused" in err and "--fresh" in err
     assert (out / "runs" / "seed-000000.json").read_text() == before
     with pytest.raises(CampaignError, match="campaign.json"):
-        Campaign(out, [RunSpec(0, t_end=T_END)]).run(workers=1)
+        Campaign(out, [perturbed_run(0, t_end=T_END)]).run(workers=1)

@@ -8,8 +8,8 @@ from conftest import SCENARIOS
 
 from cosim.studies.metrics import (
     Signals, reaching_time, rotation_angle, run_metrics, total_variation, window_stats,
-    write_table,
 )
+from cosim.studies.outputs import write_table
 from cosim.studies.plots import figure_summary
 from cosim.studies.study import EXPECTED_ORDER, observed_order, orders_by, plant_order_study, \
     splitting_study

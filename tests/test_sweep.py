@@ -3,6 +3,7 @@ master and its FMUs, each run measured against its reference at the common
 times; orders along numeric axes; resumable; bad input refused plainly; and
 the study's closed-loop figures are the sweep's."""
 import contextlib
+import math
 import io
 import json
 from pathlib import Path
@@ -11,9 +12,9 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.studies.sweep import (Reference, Sweep, SweepError, common_times, fit_orders,
-                                 grid_points, parse_grid, parse_reference, signal_error,
-                                 split_values)
+from cosim.studies.metrics import common_times
+from cosim.studies.sweep import (Reference, Sweep, SweepError, error_metrics, fit_orders,
+                                 grid_points, parse_grid, parse_reference, split_values)
 from cosim.studies.systems import MonolithicSystem, ScenarioSystem, localized
 
 from conftest import SCENARIOS
@@ -64,7 +65,7 @@ def test_common_times_match_the_same_instants_computed_as_k_h_in_two_runs():
     assert len(ia) == 0
 
 
-def test_signal_error_is_the_norm_of_the_difference_at_the_common_times():
+def test_the_error_metrics_are_of_the_norm_of_the_difference_at_the_common_times():
     t = np.linspace(0.0, 1.0, 11)
     x = np.zeros((11, 3))
     ref = np.zeros((21, 3))
@@ -72,9 +73,10 @@ def test_signal_error_is_the_norm_of_the_difference_at_the_common_times():
     ref[:, 0], ref[:, 1] = 3.0, 4.0  # |x - ref| = 5 everywhere
     ref[10, 2] = 12.0  # at t = 0.5, a common time: |(3, 4, 12)| = 13
     ref[11, 2] = 1e3  # at t = 0.55, not a time of x: not compared
-    e = signal_error(t, x, t_ref, ref)
-    assert e["samples"] == 11 and e["max"] == pytest.approx(13.0, rel=1e-15)
-    assert 5.0 < e["rms"] < 13.0
+    top, rms = (m.value(t, x, (t_ref, ref)) for m in error_metrics("c.x"))
+    assert len(common_times(t, t_ref)[0]) == 11 and top == pytest.approx(13.0, rel=1e-15)
+    # |e| = 5 but for the peak of 13 at 0.5 s, which the trapezoidal rule weighs 0.1 s of 1 s
+    assert rms == pytest.approx(math.sqrt(0.9 * 25.0 + 0.1 * 169.0), rel=1e-12)
 
 
 def test_orders_are_fitted_per_series_along_a_numeric_axis_above_the_floor():
@@ -232,6 +234,41 @@ def test_a_sweep_of_the_monolithic_model_takes_the_same_settings_by_their_scenar
     assert res.rows[0]["max_error[plant.r]"] > res.rows[1]["max_error[plant.r]"] > 0
     fits = res.orders()
     assert len(fits) == 1 and abs(fits[0]["order"] - 1.0) < 0.2  # Euler, first order
+
+
+# -- metrics -----------------------------------------------------------------------------
+
+
+def test_a_statistic_of_ones_own_is_a_sweeps_metric_from_the_command_line(tmp_path, monkeypatch):
+    """docs/changing-the-code.md adds a statistic to ``STATS``; ``--metric``
+    takes it by name on a sweep, as a campaign does, beside a built-in one:
+    each a column whose value is that statistic of the run's own signal."""
+    import pyarrow.parquet as pq
+
+    from cosim.studies.metrics import STATS, Statistic
+
+    monkeypatch.setitem(STATS, "span", Statistic("largest minus smallest |x(t)|",
+                                                 lambda t, n, x: float(n.max() - n.min())))
+    out = tmp_path / "sweep"
+    rc, _, err = cli("sweep", "monolithic:TEST3", "--grid", "experiment.step=8e-4,4e-4",
+                     "--signals", "plant.r", "--metric", "travel=span:controller.e_r",
+                     "--metric", "late=max:controller.e_r:0.1:0.2", "--set", "experiment.stop=0.2",
+                     "--workers", "1", "--no-plots", "--out", str(out))
+    assert rc == 0, err
+    rows = pq.read_table(out / "sweep.parquet").to_pylist()
+    assert "| travel | late |" in (out / "sweep.md").read_text()
+    system = MonolithicSystem("TEST3", {"experiment.stop": 0.2,
+                                        "experiment.output_interval": 8e-4})
+    for r in rows:
+        run = system.simulate({"experiment.step": r["experiment.step"]})
+        n = np.linalg.norm(run.signal("controller.e_r"), axis=1)
+        late = (run.t >= 0.1 - 1e-9) & (run.t <= 0.2 + 1e-9)
+        assert r["travel"] == n.max() - n.min() > 0
+        assert r["late"] == n[late].max() > 0
+    assert rows[0]["travel"] != rows[1]["travel"]  # each run's own
+    rc, _, err = cli("sweep", "monolithic:TEST3", "--grid", "experiment.step=8e-4",
+                     "--metric", "x=top:controller.e_r", "--out", str(tmp_path / "bad"))
+    assert rc == 2 and "statistic 'top' is unknown (choose: max, absmax" in err and "span" in err
 
 
 # -- bad input ---------------------------------------------------------------------------

@@ -344,7 +344,7 @@ def test_a_truncated_ssp_is_named_cut_short_not_described_by_an_fmu_inside_it(fm
 
 def test_a_multi_line_failure_stays_one_row_of_the_markdown_table(tmp_path):
     """An FMU's log in a failed run's error used to break the sweep's table."""
-    from cosim.studies.metrics import write_table
+    from cosim.studies.outputs import write_table
 
     rows = [{"key": "a", "status": "failed", "error": "initialization failed\n  FMU log:\n"
              "    [error] W: must be > 0 | got -5"}, {"key": "b", "status": "ok", "error": None}]

@@ -567,6 +567,14 @@ def _locator(chain: Sequence[tuple[Path, str, Any]]) -> _Locator:
     return at
 
 
+def where_in(path: Path, text: str, key: Sequence[Any]) -> str:
+    """``file:line`` of ``key`` in ``text``, the TOML file ``path`` (the
+    line that writes it, else the header of its table)."""
+    at = _Locator()
+    at.add(path, text)
+    return at.where(key)
+
+
 def where_from(path: Path | None, key: Sequence[Any] | None,
                sets: Mapping[str, Any] | None = None,
                flags: Mapping[str, str] | None = None) -> str:

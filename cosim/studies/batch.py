@@ -1,13 +1,13 @@
 """Many independent runs in parallel, resumable: the machinery under sweeps
 and campaigns.
 
-A *task* is one run to make: it has a ``key`` (its file name), a
-``manifest()`` (what the run was made with, JSON) and a ``base_row(status,
-error, pid)`` (the fields its row has whatever became of it).  A run
-function (module level: it is sent to the workers by name) turns a task
-into a row; it never raises, a failed run is a row with ``status =
-"failed"`` and its error.  A row may carry arrays under ``"_arrays"`` (the
-recorded signals a sweep compares): they are stored beside the row.
+A :class:`Task` is one run to make: its ``key`` (its file name), what it
+was made with (its manifest, JSON), the fields its row has whatever
+becomes of it, and the plan that computes it.  :func:`run_task` (module
+level: it is sent to the workers by name) turns a task into a row; it
+never raises, a failed run is a row with ``status = "failed"`` and its
+error.  A row may carry arrays under ``"_arrays"`` (the recorded signals a
+sweep compares): they are stored beside the row.
 
 A :class:`Batch` keeps one JSON file per finished run under ``OUT/runs/``
 (written atomically as each run ends, after its arrays), so an interrupted
@@ -27,6 +27,7 @@ its run goes again; an unreadable manifest is refused.
 """
 from __future__ import annotations
 
+import argparse
 import json
 import multiprocessing
 import os
@@ -35,16 +36,19 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Protocol, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import CosimError
 from ..master.recorder import RecordingError, lock_folder
 from ..progress import above, progress_bar
+from .outputs import jsonable, write_arrays, write_json, write_parquet
 
 #: seconds the runs in progress get to finish after a stop is asked, before
 #: their workers are stopped (a second Ctrl-C stops them at once)
@@ -77,19 +81,48 @@ class BatchInterrupted(KeyboardInterrupt):
         super().__init__(f"{what} stopped by {self.signame}")
 
 
-class Task(Protocol):
-    """One run of a batch."""
+@dataclass(frozen=True)
+class Task:
+    """One run of a batch: ``key`` names its files, ``fields`` are what its
+    row says of it whatever becomes of it, ``made_with`` its manifest.
+    ``plan.fill(task, row, shared)`` computes it: a campaign's plan draws
+    with ``seed``, a sweep's runs at ``point``."""
 
-    @property
-    def key(self) -> str: ...
+    key: str
+    plan: Any
+    fields: dict[str, Any] = field(default_factory=dict)
+    made_with: dict[str, Any] = field(default_factory=dict)
+    seed: int | None = None
+    point: dict[str, Any] = field(default_factory=dict)
 
-    def manifest(self) -> dict[str, Any]: ...
+    def manifest(self) -> dict[str, Any]:
+        return self.made_with
 
     def base_row(self, status: str = "ok", error: str | None = None,
-                 pid: int | None = None) -> dict[str, Any]: ...
+                 pid: int | None = None) -> dict[str, Any]:
+        """The fields every row has, whatever became of the run."""
+        return {"key": self.key, **self.fields, "status": status, "error": error, "pid": pid}
 
 
 RunFunction = Callable[..., dict[str, Any]]
+
+
+def run_task(task: Task, shared: Any = None) -> dict[str, Any]:
+    """The row of one run, filled by its plan; never raises (but on
+    Ctrl-C): a run that fails is a row with its error and traceback.
+    ``shared``: what the batch sent every worker (the FMU files, for a
+    worker that does not see this machine's)."""
+    row = task.base_row(pid=os.getpid())
+    t0 = time.perf_counter()
+    try:
+        task.plan.fill(task, row, shared)
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # a failed run is a result, not the end of the batch
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                   traceback="".join(traceback.format_exception(exc))[-2000:])
+    row.setdefault("wall_time", time.perf_counter() - t0)
+    return row
 
 
 def json_problem(exc: Exception) -> str:
@@ -131,40 +164,6 @@ def release(out: Path) -> None:
         f.close()
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return float(obj)
-
-
-def write_json(path: Path, obj: Any) -> None:
-    """Write ``obj`` to ``path`` whole or not at all (a temporary, then a rename)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    try:
-        tmp.write_text(json.dumps(obj, indent=1, default=_jsonable))
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise BatchError(f"{path}: cannot be written ({exc.strerror or exc}); what was "
-                         f"recorded before is kept: free space or fix the permissions and "
-                         f"run the same command again to resume") from None
-
-
-def _write_arrays(path: Path, arrays: Mapping[str, Any]) -> None:
-    """``arrays`` as an ``.npz`` at ``path``, whole or not at all."""
-    tmp = path.with_name(path.name + ".tmp.npz")
-    try:
-        np.savez(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise BatchError(f"{path}: cannot be written ({exc.strerror or exc}); free space "
-                         f"or fix the permissions and run the same command again to "
-                         f"resume") from None
-
-
 def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
     """The fields of two JSON values that differ, as ``name: old -> new``."""
     if isinstance(old, dict) and isinstance(new, dict):
@@ -181,18 +180,24 @@ def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
     return [f"{prefix or 'value'}: {shown[0]} then, {shown[1]} now"]
 
 
+def _as_json(obj: Any) -> Any:
+    """``obj`` as it reads back from its JSON file."""
+    return json.loads(json.dumps(obj, default=jsonable))
+
+
 class Batch:
     """A set of runs with its folder: ``runs/<key>.json`` (and
     ``runs/<key>.npz`` for a row with arrays), ``<what>.json`` and
     ``<what>.parquet``.  ``settings`` is what every run shares (a JSON
-    object); ``what`` names the batch in messages and files."""
+    object); ``what`` names the batch in messages and files.  Each run
+    file is read once; the rows recorded since are kept as written."""
 
     def __init__(self, out_dir: str | Path, specs: Sequence[Task], what: str = "campaign",
                  settings: Mapping[str, Any] | None = None) -> None:
         self.out = Path(out_dir)
         self.specs = list(specs)
         self.what = what
-        self.settings = json.loads(json.dumps(dict(settings or {}), default=_jsonable))
+        self.settings = _as_json(dict(settings or {}))
         keys = [s.key for s in self.specs]
         if len(set(keys)) != len(keys):
             dup = sorted({k for k in keys if keys.count(k) > 1})
@@ -200,22 +205,19 @@ class Batch:
         self.runs_dir = self.out / "runs"
         #: run files found damaged by :meth:`done`, with why: their runs go again
         self.unreadable: dict[Path, str] = {}
+        self._finished: dict[str, dict[str, Any]] | None = None
+        self._prepared = False
 
     @property
     def manifest_path(self) -> Path:
         return self.out / f"{self.what}.json"
 
-    def _manifest(self) -> dict[str, Any]:
-        runs = {s.key: s.manifest() for s in self.specs}
-        out: dict[str, Any] = {"runs": json.loads(json.dumps(runs, default=_jsonable))}
-        if self.settings:
-            out["settings"] = self.settings
-        return out
-
     def prepare(self) -> None:
         """Create the folder and hold it (a second process is refused); refuse
         to resume runs that were made with other settings, or whose settings
         are unknown (runs without a manifest)."""
+        if self._prepared:
+            return
         try:
             self.runs_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -224,27 +226,34 @@ class Batch:
                              f"write") from None
         hold(self.out, self.what)
         path = self.manifest_path
-        mine = self._manifest()
+        mine: dict[str, Any] = {"runs": _as_json({s.key: s.manifest() for s in self.specs})}
+        if self.settings:
+            mine["settings"] = self.settings
         if not path.exists() and any(self.runs_dir.glob("*.json")):
             raise BatchError(f"{self.what} {self.out}: runs/ holds runs but there is no "
                              f"{path.name} to say what settings made them (a --fresh cut "
                              f"short, or the file removed); use --fresh to start over or "
                              f"another --out folder")
         if path.exists():
-            old = self._read_manifest(path)
-            remedy = "use another --out folder or --fresh to start over"
-            changed = _differences(old.get("settings", {}), mine.get("settings", {}))
-            if changed and old["runs"]:
-                raise BatchError(f"{self.what} {self.out}: its runs were made with other "
-                                 f"settings ({'; '.join(changed[:4])}); {remedy}")
-            for key, spec in mine["runs"].items():
-                prev = old["runs"].get(key)
-                if prev is not None and prev != spec:
-                    raise BatchError(
-                        f"{self.what} {self.out}: run {key} was made with {prev}, now asked "
-                        f"with {spec}; {remedy}")
-            mine["runs"] = {**old["runs"], **mine["runs"]}
+            mine["runs"] = {**self._same_settings(self._read_manifest(path), mine),
+                            **mine["runs"]}
         write_json(path, mine)
+        self._prepared = True
+
+    def _same_settings(self, old: dict[str, Any], mine: dict[str, Any]) -> dict[str, Any]:
+        """The runs of manifest ``old``, after refusing settings or runs
+        that differ from ``mine``."""
+        remedy = "use another --out folder or --fresh to start over"
+        changed = _differences(old.get("settings", {}), mine.get("settings", {}))
+        if changed and old["runs"]:
+            raise BatchError(f"{self.what} {self.out}: its runs were made with other "
+                             f"settings ({'; '.join(changed[:4])}); {remedy}")
+        for key, spec in mine["runs"].items():
+            prev = old["runs"].get(key)
+            if prev is not None and prev != spec:
+                raise BatchError(f"{self.what} {self.out}: run {key} was made with {prev}, "
+                                 f"now asked with {spec}; {remedy}")
+        return old["runs"]
 
     def start_over(self) -> None:
         """``--fresh``: remove what an earlier batch left in the folder, and
@@ -268,6 +277,7 @@ class Batch:
                 shutil.rmtree(child)
             else:
                 child.unlink()
+        self._finished, self._prepared = None, False
 
     def _read_manifest(self, path: Path) -> dict[str, Any]:
         try:
@@ -302,19 +312,16 @@ class Batch:
         if row.get("arrays") and not (self.runs_dir / row["arrays"]).exists():
             self.unreadable[path] = f"its signals {row['arrays']} are missing"
             return None
-        self.unreadable.pop(path, None)
         return row
 
     def done(self, retry_failed: bool = False) -> dict[str, dict[str, Any]]:
         """Rows of the finished runs of this batch, by key (a run whose
         file is damaged is not finished: see :attr:`unreadable`)."""
-        out = {}
-        for s in self.specs:
-            row = self._read_run(s.key)
-            if row is None or (retry_failed and row.get("status") != "ok"):
-                continue
-            out[s.key] = row
-        return out
+        if self._finished is None:
+            rows = {s.key: self._read_run(s.key) for s in self.specs}
+            self._finished = {k: r for k, r in rows.items() if r is not None}
+        return {k: r for k, r in self._finished.items()
+                if not (retry_failed and r.get("status") != "ok")}
 
     def pending(self, retry_failed: bool = False) -> list[Task]:
         finished = self.done(retry_failed)
@@ -326,9 +333,13 @@ class Batch:
         arrays = row.pop(ARRAYS, None)
         if arrays:
             name = f"{row['key']}.npz"
-            _write_arrays(self.runs_dir / name, arrays)
+            write_arrays(self.runs_dir / name, arrays)
             row["arrays"] = name
-        write_json(self.runs_dir / f"{row['key']}.json", row)
+        path = self.runs_dir / f"{row['key']}.json"
+        write_json(path, row)
+        self.unreadable.pop(path, None)
+        if self._finished is not None:
+            self._finished[row["key"]] = _as_json(row)
 
     def arrays(self, row: Mapping[str, Any]) -> dict[str, np.ndarray]:
         """The arrays stored with ``row`` (empty when it has none)."""
@@ -350,7 +361,7 @@ class Batch:
     def run(self, workers: int | None = None, dask: str | None = None,
             retry_failed: bool = False,
             progress: Callable[[dict[str, Any]], None] | None = None,
-            run: RunFunction | None = None, warm: Callable[[], None] | None = None,
+            run: RunFunction = run_task, warm: Callable[[], None] | None = None,
             shared: Any = None, inline: bool = False) -> list[dict[str, Any]]:
         """Execute the pending runs and return every row of the batch, in
         order: in this process (``inline``), on a Dask cluster (``dask``: a
@@ -361,8 +372,6 @@ class Batch:
 
         Raises :class:`BatchInterrupted` on Ctrl-C, SIGTERM or SIGHUP,
         after the runs that finished were recorded."""
-        if run is None:
-            raise BatchError(f"{self.what}: no run function given")
         self.prepare()
         try:
             todo = self.pending(retry_failed)
@@ -373,6 +382,7 @@ class Batch:
             return self.rows()
         finally:
             release(self.out)
+            self._prepared = False
 
     def _on_row(self, progress: Callable[[dict[str, Any]], None] | None,
                 bar: Any) -> Callable[[dict[str, Any]], None]:
@@ -391,17 +401,39 @@ class Batch:
         return write_parquet(rows, self.out / (name or f"{self.what}.parquet"))
 
 
-def write_parquet(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
-    """``rows`` as a Parquet file; columns are the union of the rows' keys."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+# -- the command line of a batch ---------------------------------------------
 
-    cols: list[str] = []
-    for r in rows:
-        cols += [k for k in r if k not in cols]
-    table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
-    pq.write_table(table, path)
-    return path
+
+def resume(batch: Batch, args: argparse.Namespace) -> tuple[dict[str, dict[str, Any]], int, str]:
+    """``--fresh``, the folder prepared and its damaged run files warned
+    of: the finished rows, how many runs are left, and a phrase saying
+    both and where the rest run."""
+    if args.fresh:
+        batch.start_over()
+    batch.prepare()
+    finished = batch.done()
+    for path, why in batch.unreadable.items():
+        print(f"warning: {path}: {why}; ignored, its run goes again", file=sys.stderr)
+    left = len(batch.pending(args.retry_failed))
+    where = (f"Dask {args.dask}" if args.dask
+             else f"{args.workers or os.cpu_count()} local process(es)")
+    return finished, left, (f"{len(finished)} finished earlier, {left} left"
+                            + (f" to run on {where}" if left else ""))
+
+
+def command(run: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """``run(args)`` as a command's exit code: a user's mistake is one
+    ``error:`` line and 2, Ctrl-C outside the runs 130."""
+    from plant.parameters import ParameterError
+
+    try:
+        return run(args)
+    except (CosimError, ParameterError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # outside the runs: nothing of theirs is lost
+        print("error: interrupted", file=sys.stderr)
+        return 130
 
 
 # -- execution -------------------------------------------------------------

@@ -1,18 +1,19 @@
 """Monte-Carlo campaigns of any scenario: seeded parameter draws, in
 parallel, resumable, stored in one Parquet file.
 
-A campaign is a system (:mod:`cosim.studies.systems`: a scenario file
-through the master and its FMUs, or the monolithic model of a TEST), the
-distributions of some of its parameters (:mod:`cosim.studies.sampling`)
-and the metrics asked of each run (:class:`cosim.studies.metrics.Metric`:
-a statistic of a recorded signal over a window).  Run ``seed`` draws its
-parameters from ``numpy.random.default_rng(seed)``, simulates and returns
-a flat row: the seed, the draws (scalars as columns, every draw and its
-factor as JSON), the metrics, wall time, FMU calls and status.  A failed
-run is a row with ``status = "failed"`` and its error.
+A campaign is a plan run for many seeds: a system
+(:mod:`cosim.studies.systems`: a scenario file through the master and its
+FMUs, or the monolithic model of a TEST), the distributions of some of its
+parameters (:mod:`cosim.studies.sampling`) and the metrics asked of each
+run (:class:`cosim.studies.metrics.Metric`: a statistic of a recorded
+signal over a window).  Run ``seed`` draws its parameters from
+``numpy.random.default_rng(seed)``, simulates and returns a flat row: the
+seed, the draws (scalars as columns, every draw and its factor as JSON),
+the metrics, wall time, FMU calls and status.  A failed run is a row with
+``status = "failed"`` and its error.
 
-The paper's TEST 4 is one such campaign: :class:`RunSpec` runs seed ``N``
-of the monolithic TEST with the distributions of
+The paper's TEST 4 is one such plan (:class:`Test4Plan`): seed ``N`` of
+the monolithic TEST with the distributions of
 :func:`~cosim.studies.sampling.test4_distributions` (the draws of
 :meth:`plant.parameters.VehicleParameters.perturbed`, the same numbers
 for the same seed) and the paper's figures (steady error, sliding
@@ -36,9 +37,8 @@ import os
 import sys
 import time
 import tomllib
-import traceback
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -46,17 +46,17 @@ import numpy as np
 
 from plant.parameters import ParameterError
 
-from ..errors import CosimError
 from ..scenario import parse_sets
-from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, RunFunction, pool_size,
-                    write_json)
-from .metrics import Metric, MetricsError, parse_metric
+from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, RunFunction, Task, command,
+                    pool_size, resume, run_task)
+from .metrics import Metric, MetricsError, parse_metric, unique_names
+from .outputs import pyplot, write_json
 from .sampling import (Distribution, DistributionError, check_distributions, draw,
                        distribution_from_table, parse_distribution, test4_distributions)
 from .systems import MonolithicSystem, ScenarioSystem, warm_monolithic
 
 __all__ = ["STOP_GRACE", "Campaign", "CampaignError", "CampaignInterrupted", "CampaignPlan",
-           "RunSpec", "SeededRun", "run_one", "run_seeded", "summarize", "parse_seeds", "main"]
+           "Test4Plan", "perturbed_run", "summarize", "parse_seeds", "main"]
 
 #: the paper's TEST-4 accuracy claim (Fig. 6 zoom): steady |e_r_i| within 5e-4 m
 TOLERANCE = 5e-4
@@ -70,104 +70,123 @@ CampaignInterrupted = BatchInterrupted
 
 class Campaign(Batch):
     """A set of seeded runs with its folder: ``runs/seed-NNNNNN.json``,
-    ``campaign.json``, ``campaign.parquet`` (see :class:`Batch`).  The runs
-    are TEST-N runs (:func:`run_one`) unless another run function is given."""
+    ``campaign.json``, ``campaign.parquet`` (see :class:`Batch`); each
+    worker is warmed by the runs' plan unless ``warm`` says otherwise."""
 
-    def __init__(self, out_dir: str | Path, specs: Sequence[Any],
+    def __init__(self, out_dir: str | Path, specs: Sequence[Task],
                  settings: Mapping[str, Any] | None = None) -> None:
         super().__init__(out_dir, specs, what="campaign", settings=settings)
 
     def run(self, workers: int | None = None, dask: str | None = None,
             retry_failed: bool = False,
             progress: Callable[[dict[str, Any]], None] | None = None,
-            run: RunFunction | None = None, warm: Callable[[], None] | None = None,
+            run: RunFunction = run_task, warm: Callable[[], None] | None = None,
             shared: Any = None, inline: bool = False) -> list[dict[str, Any]]:
-        if run is None:
-            run, warm = run_one, warm or warm_monolithic
+        if warm is None and self.specs:
+            warm = self.specs[0].plan.warm
         return super().run(workers, dask, retry_failed, progress, run, warm, shared, inline)
+
+
+def _seed_key(seed: int) -> str:
+    return f"seed-{seed:06d}"
+
+
+def _stats(v: np.ndarray) -> dict[str, float]:
+    return {"min": float(v.min()), "median": float(np.median(v)),
+            "p95": float(np.quantile(v, 0.95)), "max": float(v.max()), "mean": float(v.mean())}
+
+
+def _counts(rows: Sequence[dict[str, Any]]) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """The successful rows, and how many runs, ok and failed."""
+    ok = [r for r in rows if r.get("status") == "ok"]
+    return ok, {"runs": len(rows), "ok": len(ok), "failed": len(rows) - len(ok)}
+
+
+def _failures(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    return {r["key"]: r.get("error") for r in rows if r.get("status") != "ok"}
+
+
+def _histogram(ax: Any, v: np.ndarray, limit: float | None, log: bool, bins: int) -> None:
+    """``v`` as a histogram, on log bins when ``log``, its limit drawn."""
+    if len(v):
+        span = np.append(v, limit) if limit is not None else v
+        ax.hist(v, bins=np.logspace(np.log10(span.min()) - 0.1, np.log10(span.max()) + 0.1,
+                                    30) if log else bins)
+    if log:
+        ax.set_xscale("log")
 
 
 # -- the paper's TEST 4 ------------------------------------------------------
 
 
 @dataclass(frozen=True)
-class RunSpec:
-    """One run of the TEST-4 campaign: a TEST with a seed and overrides
-    (the monolithic model's names: ``controller.a``, ``spread``)."""
+class Test4Plan:
+    """The TEST-4 campaign: a TEST with overrides (the monolithic model's
+    names: ``controller.a``, ``spread``) whose seed ``N`` draws the
+    perturbation of ``simulate(test, seed=N)`` and runs the unperturbed
+    TEST with it; its rows are the paper's figures."""
 
-    seed: int
     test: str = "TEST4"
     t_end: float = 20.0
     Ts: float = 2e-4
     overrides: dict[str, Any] = field(default_factory=dict)
 
+    name = "TEST-4"
+
     @property
-    def key(self) -> str:
-        return f"seed-{self.seed:06d}"
+    def output_interval(self) -> float:
+        """Recording interval of a run: the multiple of Ts nearest 1 ms."""
+        return self.Ts * max(1, round(1e-3 / self.Ts))
 
-    def manifest(self) -> dict[str, Any]:
-        return asdict(self)
+    def check(self, seed: int = 0) -> None:
+        """Build the experiment in this process: a setting every run shares
+        that cannot run fails here, once, instead of in every worker."""
+        from ..reference.experiments import experiment
 
-    def base_row(self, status: str = "ok", error: str | None = None,
-                 pid: int | None = None) -> dict[str, Any]:
-        """The fields every row has, whatever became of the run."""
-        return {"key": self.key, "seed": self.seed, "test": self.test, "t_end": self.t_end,
-                "Ts": self.Ts, "overrides": json.dumps(self.overrides, sort_keys=True),
-                "status": status, "error": error, "pid": pid}
+        try:
+            experiment(self.test, self.overrides, seed=seed, t_end=self.t_end, Ts=self.Ts,
+                       output_interval=self.output_interval)
+        except ParameterError as exc:
+            raise CampaignError(f"the campaign's settings cannot run: {exc} (from --test, "
+                                f"--t-end, --Ts or --set); no run was started") from None
 
+    def task(self, seed: int) -> Task:
+        made_with = {"seed": seed, "test": self.test, "t_end": self.t_end, "Ts": self.Ts,
+                     "overrides": self.overrides}
+        fields = {**made_with, "overrides": json.dumps(self.overrides, sort_keys=True)}
+        del fields["seed"]
+        return Task(_seed_key(seed), self, {"seed": seed, **fields}, made_with, seed=seed)
 
-def _output_interval(spec: RunSpec) -> float:
-    """Recording interval of a run: the multiple of Ts nearest 1 ms."""
-    return spec.Ts * max(1, round(1e-3 / spec.Ts))
+    def describe(self) -> dict[str, Any]:
+        return {}  # every run's manifest says all
 
+    def warm(self) -> None:
+        warm_monolithic()
 
-def check_settings(spec: RunSpec) -> None:
-    """Build the experiment of ``spec`` in this process: a setting every run
-    shares (the TEST, t_end, Ts, the overrides) that cannot run fails here,
-    once, instead of in every worker."""
-    from ..reference.experiments import experiment
-
-    try:
-        experiment(spec.test, spec.overrides, seed=spec.seed, t_end=spec.t_end, Ts=spec.Ts,
-                   output_interval=_output_interval(spec))
-    except ParameterError as exc:
-        raise CampaignError(f"the campaign's settings cannot run: {exc} (from --test, --t-end, "
-                            f"--Ts or --set); no run was started") from None
-
-
-def test4_system(spec: RunSpec) -> MonolithicSystem:
-    """The monolithic TEST of ``spec``, unperturbed: the campaign's draws
-    stand for the TEST's own perturbation."""
-    return MonolithicSystem(spec.test, {**spec.overrides, "seed": None, "t_end": spec.t_end,
-                                        "Ts": spec.Ts, "output_interval": _output_interval(spec)})
-
-
-def run_one(spec: RunSpec | dict[str, Any]) -> dict[str, Any]:
-    """Simulate one seed of the TEST-4 campaign and return its row; never raises."""
-    if isinstance(spec, dict):
-        spec = RunSpec(**spec)
-    row = spec.base_row(pid=os.getpid())
-    t0 = time.perf_counter()
-    try:
+    def fill(self, task: Task, row: dict[str, Any], shared: Any = None) -> None:
+        """Draw the perturbation of ``task.seed``, run the unperturbed TEST
+        with it and add the paper's figures to ``row``."""
         from .metrics import run_metrics
 
-        system = test4_system(spec)
+        system = MonolithicSystem(self.test, {**self.overrides, "seed": None, "t_end": self.t_end,
+                                              "Ts": self.Ts,
+                                              "output_interval": self.output_interval})
         ex = system.experiment({})
         dists = test4_distributions(ex.spread, ex.buoyancy)
-        values, factors = draw(dists, {d.key: system.nominal(d.key) for d in dists}, spec.seed)
+        values, factors = draw(dists, {d.key: system.nominal(d.key) for d in dists}, task.seed)
         res = system.simulate(values).result
         summ = res.summary(STEADY_FROM)
-        m = run_metrics(res, steady=(STEADY_FROM, max(spec.t_end, STEADY_FROM)))
+        m = run_metrics(res, steady=(STEADY_FROM, max(self.t_end, STEADY_FROM)))
         perturbation = {k.split(".", 1)[1]: v for k, v in factors.items()}
         row.update({
             "steady_error_max": summ["steady_position_error_max"],
             "steady_error_norm_max": summ["steady_position_error_norm_max"],
             "steady_one_minus_eta_max": summ["steady_one_minus_abs_eta_max"],
             "final_attitude_error": summ["final_attitude_error_rad"],
-            "pos_rms_steady": m["pos_rms_steady"], "pos_peak_transient": m["pos_peak_transient"],
-            "sliding_accuracy_steady": m["sliding_accuracy_steady"],
-            "reaching_time": m["reaching_time"], "tv_tau_total": m["tv_tau_total"],
-            "control_effort": m["control_effort"], "sim_wall_time": res.wall_time,
+            **{k: m[k] for k in ("pos_rms_steady", "pos_peak_transient",
+                                 "sliding_accuracy_steady", "reaching_time", "tv_tau_total",
+                                 "control_effort")},
+            "sim_wall_time": res.wall_time,
             "perturbation": json.dumps(perturbation), "vehicle": json.dumps(res.vehicle),
             "factor_W": float(perturbation["W"]), "factor_B": float(perturbation["B"]),
         })
@@ -175,11 +194,61 @@ def run_one(spec: RunSpec | dict[str, Any]) -> dict[str, Any]:
             row["within_tolerance"] = bool(summ["steady_position_error_max"] <= TOLERANCE)
         if res.failure:
             row.update(status="failed", error=res.failure)
-    except Exception as exc:  # a failed run is a result, not the end of the campaign
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
-                   traceback="".join(traceback.format_exception(exc))[-2000:])
-    row["wall_time"] = time.perf_counter() - t0
-    return row
+
+    def progress(self, row: dict[str, Any]) -> str:
+        e = row.get("steady_error_max")
+        return f", steady error {e:.3g} m" if e else ""
+
+    def summarize(self, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+        return summarize(rows)
+
+    def plot(self, rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
+        return [plot_campaign(rows, out / "steady_error.png")]
+
+    def lines(self, summ: Mapping[str, Any]) -> list[str]:
+        if not summ["with_steady_window"]:
+            return []
+        return [f"  steady max|e_r,i|: median {summ['steady_error_median']:.3g} m, 95 % "
+                f"{summ['steady_error_p95']:.3g} m, max {summ['steady_error_max']:.3g} m; "
+                f"within 5e-4 m: {100 * summ['fraction_within_tolerance']:.1f} %"]
+
+
+def perturbed_run(seed: int, test: str = "TEST4", t_end: float = 20.0, Ts: float = 2e-4,
+              overrides: Mapping[str, Any] | None = None) -> Task:
+    """Run ``seed`` of the TEST-4 campaign of ``test``."""
+    return Test4Plan(test, t_end, Ts, dict(overrides or {})).task(seed)
+
+
+def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Distribution of the steady position error ``max_i |e_r_i|`` (m) over
+    the successful runs of a TEST-4 campaign, and the fraction within
+    :data:`TOLERANCE`."""
+    ok, out = _counts(rows)
+    e = np.array([r["steady_error_max"] for r in ok if r.get("steady_error_max") is not None])
+    out.update(with_steady_window=len(e), tolerance_m=TOLERANCE)
+    if len(e):
+        out.update({f"steady_error_{k}": v for k, v in _stats(e).items()})
+        out["fraction_within_tolerance"] = float(np.mean(e <= TOLERANCE))
+    out["failures"] = _failures(rows)
+    return out
+
+
+def plot_campaign(rows: Sequence[dict[str, Any]], path: Path) -> Path:
+    """Histogram of the steady position error (log scale) with the 5e-4 m line."""
+    plt = pyplot()
+    e = np.array([r["steady_error_max"] for r in rows
+                  if r.get("status") == "ok" and r.get("steady_error_max")])
+    fig, ax = plt.subplots(figsize=(6.5, 4.2))
+    _histogram(ax, e, TOLERANCE, True, 30)
+    ax.axvline(TOLERANCE, color="r", ls="--", label="5e-4 m (paper)")
+    ax.set_xlabel("steady-state max |e_r,i|, 10-20 s (m)")
+    ax.set_ylabel("runs")
+    ax.set_title(f"TEST 4 Monte Carlo, {len(e)} runs")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 # -- any system --------------------------------------------------------------
@@ -197,6 +266,10 @@ class CampaignPlan:
     nominals: dict[str, Any] = field(default_factory=dict)
     record: tuple[str, ...] = ()
 
+    #: the fields of a row besides the draws and the metrics
+    ROW_FIELDS = ("key", "seed", "system", "status", "error", "pid", "draws", "factors",
+                  "sim_wall_time", "wall_time", "steps", "fmu_calls", "units")
+
     @classmethod
     def make(cls, system: Any, distributions: Sequence[Distribution],
              metrics: Sequence[Metric] = (), check: bool = True) -> "CampaignPlan":
@@ -204,16 +277,10 @@ class CampaignPlan:
         the first draw is built into the system (an unknown parameter, a
         value of the wrong size or a metric's signal the system does not
         have is refused before anything runs)."""
-        names = [m.name for m in metrics]
-        twice = sorted({n for n in names if names.count(n) > 1})
-        if twice:
-            raise CampaignError(f"metric {twice[0]}: given twice; give each metric one name")
-        taken = set(SeededRun.ROW_FIELDS)
-        for name in names:
-            if name in taken or name.endswith("_within") and name[:-7] in names:
-                raise CampaignError(f"metric {name}: the name is one of a row's own fields "
-                                    f"({', '.join(sorted(taken))}); give the metric another "
-                                    f"name")
+        try:
+            unique_names(metrics, cls.ROW_FIELDS)
+        except MetricsError as exc:
+            raise CampaignError(str(exc)) from None
         nominals = {d.key: system.nominal(d.key) for d in distributions}
         check_distributions(distributions, nominals)
         record = tuple(dict.fromkeys(m.signal for m in metrics))
@@ -230,70 +297,122 @@ class CampaignPlan:
                         f"value; choose a window within the run")
         return plan
 
+    @property
+    def name(self) -> str:
+        return self.system.name
+
     def describe(self) -> dict[str, Any]:
         """The settings every run shares, for the manifest."""
         return {"system": self.system.describe(),
                 "distributions": [d.manifest() for d in self.distributions],
                 "metrics": [m.manifest() for m in self.metrics], "nominals": self.nominals}
 
+    def task(self, seed: int) -> Task:
+        return Task(_seed_key(seed), self, {"seed": seed, "system": self.system.name},
+                    {"seed": seed}, seed=seed)
 
-@dataclass(frozen=True)
-class SeededRun:
-    """Run ``seed`` of a campaign plan."""
+    def warm(self) -> None:
+        self.system.warm()
 
-    seed: int
-    plan: CampaignPlan
-
-    @property
-    def key(self) -> str:
-        return f"seed-{self.seed:06d}"
-
-    def manifest(self) -> dict[str, Any]:
-        return {"seed": self.seed}
-
-    #: the fields of a row besides the draws and the metrics
-    ROW_FIELDS = ("key", "seed", "system", "status", "error", "pid", "draws", "factors",
-                  "sim_wall_time", "wall_time", "steps", "fmu_calls", "units")
-
-    def base_row(self, status: str = "ok", error: str | None = None,
-                 pid: int | None = None) -> dict[str, Any]:
-        return {"key": self.key, "seed": self.seed, "system": self.plan.system.name,
-                "status": status, "error": error, "pid": pid}
-
-
-def run_seeded(task: SeededRun, shared: Mapping[str, bytes] | None = None) -> dict[str, Any]:
-    """Draw the parameters of one seed, simulate and return its row; never
-    raises (but on Ctrl-C).  ``shared``: the FMU files, for a worker that
-    does not see this machine's."""
-    plan = task.plan
-    row = task.base_row(pid=os.getpid())
-    t0 = time.perf_counter()
-    try:
-        values, factors = draw(plan.distributions, plan.nominals, task.seed)
+    def fill(self, task: Task, row: dict[str, Any], shared: Mapping[str, bytes] | None = None
+             ) -> None:
+        """Draw the parameters of ``task.seed``, simulate and add the draws,
+        the cost and the metrics to ``row``.  ``shared``: the FMU files, for
+        a worker that does not see this machine's."""
+        values, factors = draw(self.distributions, self.nominals, task.seed)
         row.update({k: v for k, v in values.items() if isinstance(v, float)})
         row["draws"] = json.dumps(values)
         row["factors"] = json.dumps(factors)
-        out = plan.system.simulate(values, plan.record, fmus=shared)
+        out = self.system.simulate(values, self.record, fmus=shared)
         row.update({"sim_wall_time": out.wall_time, "steps": out.steps,
                     "fmu_calls": out.fmu_calls})
         if out.failure is not None:  # no figures of a run cut short
             row.update(status="failed", error=out.failure)
-        else:
-            units = {}
-            for m in plan.metrics:
-                v = m.value(out.t, out.signal(m.signal))
-                row[m.name] = v
-                if m.limit is not None and v is not None:
-                    row[f"{m.name}_within"] = bool(v <= m.limit)
-                units[m.name] = m.unit(out.unit(m.signal))
-            row["units"] = json.dumps(units)
-    except KeyboardInterrupt:
-        raise
-    except Exception as exc:  # a failed run is a result, not the end of the campaign
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
-                   traceback="".join(traceback.format_exception(exc))[-2000:])
-    row["wall_time"] = time.perf_counter() - t0
-    return row
+            return
+        units = {}
+        for m in self.metrics:
+            v = m.value(out.t, out.signal(m.signal))
+            row[m.name] = v
+            if m.limit is not None and v is not None:
+                row[f"{m.name}_within"] = bool(v <= m.limit)
+            units[m.name] = m.unit(out.unit(m.signal))
+        row["units"] = json.dumps(units)
+
+    def progress(self, row: dict[str, Any]) -> str:
+        figures = ", ".join(f"{m.name} {row[m.name]:.3g}" for m in self.metrics
+                            if row.get(m.name) is not None)
+        return f", {figures}" if figures else ""
+
+    def summarize(self, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
+        """Per metric, its distribution over the successful runs (min, median,
+        95th percentile, max, mean) and the fraction at or below its limit."""
+        ok, out = _counts(rows)
+        out["metrics"] = {}
+        for m in self.metrics:
+            v = np.array([r[m.name] for r in ok if r.get(m.name) is not None], float)
+            stats: dict[str, Any] = {**m.manifest(), "runs": len(v)}
+            if len(v):
+                stats.update(_stats(v))
+                if m.limit is not None:
+                    stats["fraction_within"] = float(np.mean(v <= m.limit))
+            out["metrics"][m.name] = stats
+        out["failures"] = _failures(rows)
+        return out
+
+    def plot(self, rows: Sequence[dict[str, Any]], out: Path) -> list[Path]:
+        png = plot_metrics(rows, self, out / "metrics.png", f"{self.system.name} Monte Carlo")
+        return [png] if png else []
+
+    def lines(self, summ: Mapping[str, Any]) -> list[str]:
+        out = []
+        for m_name, st in summ["metrics"].items():
+            if st["runs"]:
+                within = (f"; at or below {st['limit']:g}: {100 * st['fraction_within']:.1f} %"
+                          if st.get("limit") is not None else "")
+                out.append(f"  {m_name}: median {st['median']:.3g}, 95 % {st['p95']:.3g}, max "
+                           f"{st['max']:.3g}{within}")
+        return out
+
+
+def _metric_label(m: Metric, rows: Sequence[dict[str, Any]]) -> str:
+    """``steady: absmax of controller.e_r, 10-20 s (m)``: the unit from the runs."""
+    window = f", {m.window[0]:g}-{m.window[1]:g} s" if m.window else ""
+    unit = next((json.loads(r["units"]).get(m.name) for r in rows if r.get("units")), None)
+    return f"{m.name}: {m.stat} of {m.signal}{window} ({unit or '-'})"
+
+
+def plot_metrics(rows: Sequence[dict[str, Any]], plan: CampaignPlan, path: Path,
+                 title: str) -> Path | None:
+    """One histogram per metric over the successful runs, its limit drawn;
+    a log axis when the values and the limit span more than a decade.
+    None without metrics."""
+    if not plan.metrics:
+        return None
+    from matplotlib.ticker import MaxNLocator
+
+    plt = pyplot()
+    n = len(plan.metrics)
+    fig, axes = plt.subplots(1, n, figsize=(5.0 * n, 4.2), layout="constrained", squeeze=False)
+    for ax, m in zip(axes[0], plan.metrics):
+        v = np.array([r[m.name] for r in rows
+                      if r.get("status") == "ok" and r.get(m.name) is not None], float)
+        span = np.append(v, m.limit) if m.limit is not None else v
+        wide = bool(len(v)) and span.min() > 0 and span.max() / span.min() > 10
+        _histogram(ax, v, m.limit, wide, 15)
+        if not wide:
+            ax.xaxis.set_major_locator(MaxNLocator(5))
+            ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
+        if m.limit is not None:
+            ax.axvline(m.limit, color="r", ls="--", label=f"limit {m.limit:g}")
+            ax.legend()
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_xlabel(_metric_label(m, rows))
+        ax.set_ylabel("runs")
+    ok = sum(r.get("status") == "ok" for r in rows)
+    fig.suptitle(f"{title}: {ok} of {len(rows)} runs")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 # -- campaign files ----------------------------------------------------------
@@ -302,18 +421,12 @@ _FILE_KEYS = ("description", "scenario", "test", "seeds", "set", "parameters", "
 _METRIC_KEYS = {"signal", "stat", "window", "limit"}
 
 
-def _line(text: str, key: str) -> int | None:
-    import re
-
-    k = re.escape(key)
-    m = re.search(rf"""^\s*(?:{k}|"{k}"|'{k}')\s*=|^\s*\[{k}\]""", text, flags=re.MULTILINE)
-    return text.count("\n", 0, m.start()) + 1 if m else None
-
-
 def load_campaign_file(path: str | Path) -> dict[str, Any]:
     """A campaign file (TOML, see docs/campaigns.md): ``scenario`` (relative to the
     file) or ``test``, ``seeds``, ``[set]``, ``[parameters]`` and
     ``[metrics]``; every value checked, a bad one named with its line."""
+    from ..scenario.files import where_in
+
     p = Path(path)
     if not p.is_file():
         raise CampaignError(f"campaign file {p}: " + ("does not exist" if not p.exists()
@@ -324,9 +437,8 @@ def load_campaign_file(path: str | Path) -> dict[str, Any]:
     except tomllib.TOMLDecodeError as exc:
         raise CampaignError(f"{p}: TOML syntax error: {exc}") from None
 
-    def at(key: str) -> str:
-        line = _line(text, key)
-        return f"{p}:{line}" if line else str(p)
+    def at(*key: str) -> str:
+        return where_in(p, text, key)
 
     for k in doc:
         if k not in _FILE_KEYS:
@@ -349,141 +461,25 @@ def load_campaign_file(path: str | Path) -> dict[str, Any]:
     out["set"] = dict(doc.get("set", {}))
     for key, spec in doc.get("parameters", {}).items():
         try:
-            out["parameters"].append(distribution_from_table(key, spec, at(key)))
+            out["parameters"].append(distribution_from_table(key, spec, at("parameters", key)))
         except DistributionError as exc:
             raise CampaignError(str(exc)) from None
     for name, spec in doc.get("metrics", {}).items():
+        where = at("metrics", name)
         if not isinstance(spec, dict) or "signal" not in spec:
-            raise CampaignError(f"{at(name)}: metrics.{name} must be a table with signal, "
-                                f"e.g. {{ signal = \"controller.e_r\", stat = \"absmax\", "
+            raise CampaignError(f"{where}: metrics.{name} must be a table with signal, e.g. "
+                                f"{{ signal = \"controller.e_r\", stat = \"absmax\", "
                                 f"window = [10.0, 20.0], limit = 5e-4 }}")
         extra = sorted(set(spec) - _METRIC_KEYS)
         if extra:
-            raise CampaignError(f"{at(name)}: metrics.{name}: unknown keys {extra} (keys: "
+            raise CampaignError(f"{where}: metrics.{name}: unknown keys {extra} (keys: "
                                 f"{', '.join(sorted(_METRIC_KEYS))})")
         try:
             out["metrics"].append(Metric(name, **spec))
         except MetricsError as exc:
-            raise CampaignError(f"{at(name)}: {exc}") from None
+            raise CampaignError(f"{where}: {exc}") from None
     return out
 
-
-# -- summary and plots -----------------------------------------------------
-
-
-def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Distribution of the steady position error ``max_i |e_r_i|`` (m) over
-    the successful runs of a TEST-4 campaign, and the fraction within
-    :data:`TOLERANCE`."""
-    ok = [r for r in rows if r.get("status") == "ok"]
-    e = np.array([r["steady_error_max"] for r in ok if r.get("steady_error_max") is not None])
-    out: dict[str, Any] = {"runs": len(rows), "ok": len(ok), "failed": len(rows) - len(ok),
-                           "with_steady_window": len(e), "tolerance_m": TOLERANCE}
-    if len(e):
-        out.update({
-            "steady_error_min": float(e.min()), "steady_error_median": float(np.median(e)),
-            "steady_error_p95": float(np.quantile(e, 0.95)), "steady_error_max": float(e.max()),
-            "steady_error_mean": float(e.mean()),
-            "fraction_within_tolerance": float(np.mean(e <= TOLERANCE)),
-        })
-    out["failures"] = {r["key"]: r.get("error") for r in rows if r.get("status") != "ok"}
-    return out
-
-
-def summarize_plan(rows: Sequence[dict[str, Any]], metrics: Sequence[Metric]) -> dict[str, Any]:
-    """Per metric, its distribution over the successful runs (min, median,
-    95th percentile, max, mean) and the fraction at or below its limit."""
-    ok = [r for r in rows if r.get("status") == "ok"]
-    out: dict[str, Any] = {"runs": len(rows), "ok": len(ok), "failed": len(rows) - len(ok),
-                           "metrics": {}}
-    for m in metrics:
-        v = np.array([r[m.name] for r in ok if r.get(m.name) is not None], float)
-        stats: dict[str, Any] = {**m.manifest(), "runs": len(v)}
-        if len(v):
-            stats.update(min=float(v.min()), median=float(np.median(v)),
-                         p95=float(np.quantile(v, 0.95)), max=float(v.max()),
-                         mean=float(v.mean()))
-            if m.limit is not None:
-                stats["fraction_within"] = float(np.mean(v <= m.limit))
-        out["metrics"][m.name] = stats
-    out["failures"] = {r["key"]: r.get("error") for r in rows if r.get("status") != "ok"}
-    return out
-
-
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def plot_campaign(rows: Sequence[dict[str, Any]], path: Path) -> Path:
-    """Histogram of the steady position error (log scale) with the 5e-4 m line."""
-    plt = _plt()
-    e = np.array([r["steady_error_max"] for r in rows
-                  if r.get("status") == "ok" and r.get("steady_error_max")])
-    fig, ax = plt.subplots(figsize=(6.5, 4.2))
-    if len(e):
-        bins = np.logspace(np.log10(e.min()) - 0.1, np.log10(max(e.max(), TOLERANCE)) + 0.1, 30)
-        ax.hist(e, bins=bins)
-    ax.axvline(TOLERANCE, color="r", ls="--", label="5e-4 m (paper)")
-    ax.set_xscale("log")
-    ax.set_xlabel("steady-state max |e_r,i|, 10-20 s (m)")
-    ax.set_ylabel("runs")
-    ax.set_title(f"TEST 4 Monte Carlo, {len(e)} runs")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
-
-
-def _metric_label(m: Metric, rows: Sequence[dict[str, Any]]) -> str:
-    """``steady: absmax of controller.e_r, 10-20 s (m)``: the unit from the runs."""
-    window = f", {m.window[0]:g}-{m.window[1]:g} s" if m.window else ""
-    unit = next((json.loads(r["units"]).get(m.name) for r in rows if r.get("units")), None)
-    return f"{m.name}: {m.stat} of {m.signal}{window} ({unit or '-'})"
-
-
-def plot_metrics(rows: Sequence[dict[str, Any]], plan: CampaignPlan, path: Path,
-                 title: str) -> Path | None:
-    """One histogram per metric over the successful runs, its limit drawn;
-    a log axis when the values and the limit span more than a decade.
-    None without metrics."""
-    if not plan.metrics:
-        return None
-    from matplotlib.ticker import MaxNLocator
-
-    plt = _plt()
-    n = len(plan.metrics)
-    fig, axes = plt.subplots(1, n, figsize=(5.0 * n, 4.2), layout="constrained", squeeze=False)
-    for ax, m in zip(axes[0], plan.metrics):
-        v = np.array([r[m.name] for r in rows
-                      if r.get("status") == "ok" and r.get(m.name) is not None], float)
-        span = np.append(v, m.limit) if m.limit is not None else v
-        wide = bool(len(v)) and span.min() > 0 and span.max() / span.min() > 10
-        if len(v):
-            bins: Any = (np.logspace(np.log10(span.min()) - 0.1, np.log10(span.max()) + 0.1, 30)
-                         if wide else 15)
-            ax.hist(v, bins=bins)
-        if wide:
-            ax.set_xscale("log")
-        else:
-            ax.xaxis.set_major_locator(MaxNLocator(5))
-            ax.ticklabel_format(axis="x", style="sci", scilimits=(-3, 4))
-        if m.limit is not None:
-            ax.axvline(m.limit, color="r", ls="--", label=f"limit {m.limit:g}")
-            ax.legend()
-        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-        ax.set_xlabel(_metric_label(m, rows))
-        ax.set_ylabel("runs")
-    ok = sum(r.get("status") == "ok" for r in rows)
-    fig.suptitle(f"{title}: {ok} of {len(rows)} runs")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
 
 
 # -- benchmark -------------------------------------------------------------
@@ -495,28 +491,23 @@ def _barrier(x: float) -> float:
 
 
 def benchmark(runs: int = 8, workers: Sequence[int] = (1, 2), t_end: float = 20.0,
-              plan: CampaignPlan | None = None) -> dict[str, Any]:
+              plan: Any = None) -> dict[str, Any]:
     """Wall time of ``runs`` seeds on local pools of each size: *warm*
     (pool started and every worker's kernel and FMUs loaded before the
     clock starts) and *cold* (clock from creating the pool).  The seeds are
     the TEST-4 campaign's, or those of ``plan`` (co-simulated runs of a
     scenario)."""
-    if plan is None:
-        specs: list[Any] = [RunSpec(seed=s, t_end=t_end) for s in range(runs)]
-        run, warm_up, what = run_one, warm_monolithic, "TEST-4"
-    else:
-        specs, run, warm_up = [SeededRun(s, plan) for s in range(runs)], run_seeded, \
-            plan.system.warm
-        what = plan.system.name
-    out: dict[str, Any] = {"runs": runs, "what": what, "t_end": t_end, "cores": os.cpu_count(),
-                           "pools": {}}
+    plan = plan if plan is not None else Test4Plan(t_end=t_end)
+    specs = [plan.task(s) for s in range(runs)]
+    out: dict[str, Any] = {"runs": runs, "what": plan.name, "t_end": t_end,
+                           "cores": os.cpu_count(), "pools": {}}
     for n in workers:
         t0 = time.perf_counter()
-        with ProcessPoolExecutor(max_workers=n, initializer=warm_up) as pool:
+        with ProcessPoolExecutor(max_workers=n, initializer=plan.warm) as pool:
             # one sleeping task per worker: every worker is started and warm after it
             list(pool.map(_barrier, [0.3] * n))
             t1 = time.perf_counter()
-            rows = list(pool.map(run, specs))
+            rows = list(pool.map(run_task, specs))
             t2 = time.perf_counter()
         bad = [f"{r['key']} ({r['error']})" for r in rows if r["status"] != "ok"]
         if bad:
@@ -719,44 +710,23 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-def _prepare(camp: Campaign, args: argparse.Namespace, asked: int) -> int:
-    """Make the folder, say what finished earlier and what is left; returns
-    how many runs are left."""
-    if args.fresh:
-        camp.start_over()
-    camp.prepare()
-    finished = camp.done()
-    for path, why in camp.unreadable.items():
-        print(f"warning: {path}: {why}; ignored, its run goes again", file=sys.stderr)
-    left = len(camp.pending(args.retry_failed))
-    failed = sum(r.get("status") != "ok" for r in finished.values())
-    where = (f"Dask {args.dask}" if args.dask
-             else f"{args.workers or os.cpu_count()} local process(es)")
-    print(f"campaign {args.out}: {asked} runs asked, {len(finished)} finished earlier, "
-          f"{left} left" + (f" to run on {where}" if left else ""), flush=True)
-    if failed:
-        print(f"  {failed} of the earlier runs failed: "
-              + ("they run again (--retry-failed)" if args.retry_failed
-                 else "kept as failed (--retry-failed runs them again)"), flush=True)
-    if not left:
-        print(f"  nothing left to run: the results below are those of the earlier runs in "
-              f"{camp.runs_dir}; to run them again use --fresh (discards {args.out}) or "
-              f"another --out folder", flush=True)
-    return left
 
 
-def _execute(camp: Campaign, args: argparse.Namespace, asked: int,
-             progress: Callable[[dict[str, Any]], None],
-             summarize_rows: Callable[[Sequence[dict[str, Any]]], dict[str, Any]],
-             **run: Any) -> tuple[list[dict[str, Any]] | None, int]:
+def _execute(camp: Campaign, args: argparse.Namespace, plan: Any, asked: int,
+             shared: Any) -> tuple[list[dict[str, Any]] | None, int]:
     """Run what is left; the rows, or None and the exit code when a signal
     stopped the campaign (the summary of the finished runs written)."""
+    def progress(row: dict[str, Any]) -> None:
+        print(f"  {row['key']}: {row['status']}" + plan.progress(row)
+              + (f" ({row['error']})" if row.get("error") else ""), flush=True)
+
     t0 = time.perf_counter()
     try:
-        return camp.run(args.workers, args.dask, args.retry_failed, progress, **run), 0
+        return camp.run(args.workers, args.dask, args.retry_failed, progress,
+                        shared=shared), 0
     except CampaignInterrupted as stop:
         rows = camp.rows()
-        summ = {**summarize_rows(rows), "stopped_by": stop.signame, "asked": asked}
+        summ = {**plan.summarize(rows), "stopped_by": stop.signame, "asked": asked}
         write_json(args.out / "summary.json", summ)
         kept = [str(args.out / "summary.json")]
         if rows:
@@ -769,101 +739,72 @@ def _execute(camp: Campaign, args: argparse.Namespace, asked: int,
         return None, 128 + stop.signum
 
 
-def _run_test4(args: argparse.Namespace) -> int:
-    seeds = parse_seeds(args.seeds or "0:32")
-    overrides = parse_sets(args.set)
-    specs = [RunSpec(seed=s, test=args.test or "TEST4", t_end=args.t_end or 20.0,
-                     Ts=args.Ts or 2e-4, overrides=overrides) for s in seeds]
-    check_settings(specs[0])
-    args.out = args.out or Path("results/campaign")
-    camp = Campaign(args.out, specs)
-    left = _prepare(camp, args, len(specs))
-    t0 = time.perf_counter()
-
-    def progress(row: dict[str, Any]) -> None:
-        e = row.get("steady_error_max")
-        print(f"  {row['key']}: {row['status']}" + (f", steady error {e:.3g} m" if e else "")
-              + (f" ({row['error']})" if row.get("error") else ""), flush=True)
-
-    rows, code = _execute(camp, args, len(specs), progress, summarize)
-    if rows is None:
-        return code
-    path = camp.write_parquet(rows)
-    summ = summarize(rows)
-    write_json(args.out / "summary.json", summ)
-    plot_campaign(rows, args.out / "steady_error.png")
-    print((f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: ")
-          + f"{summ['ok']} ok, {summ['failed']} failed")
-    if summ["with_steady_window"]:
-        print(f"  steady max|e_r,i|: median {summ['steady_error_median']:.3g} m, 95 % "
-              f"{summ['steady_error_p95']:.3g} m, max {summ['steady_error_max']:.3g} m; "
-              f"within 5e-4 m: {100 * summ['fraction_within_tolerance']:.1f} %")
-    print(f"  results: {path}, {args.out / 'summary.json'}, {args.out / 'steady_error.png'}")
-    return 0 if summ["failed"] == 0 else 1
-
-
-def _run_plan(args: argparse.Namespace) -> int:
+def _plan_of(args: argparse.Namespace) -> tuple[Any, list[int]]:
+    """The plan the options describe, and its seeds; ``args.out`` set."""
+    if not _is_plan(args):
+        seeds = parse_seeds(args.seeds or "0:32")
+        plan: Any = Test4Plan(args.test or "TEST4", args.t_end or 20.0, args.Ts or 2e-4,
+                              parse_sets(args.set))
+        plan.check(seeds[0])
+        args.out = args.out or Path("results/campaign")
+        return plan, seeds
     if args.shared_fmus and args.dask is None:
         raise CampaignError("--shared-fmus: only with --dask (local workers read the files "
                             "here)")
     plan, doc = plan_from_args(args, args.t_end, args.Ts)
     seeds = parse_seeds(args.seeds or doc.get("seeds") or "0:32")
-    name = plan.system.name.replace(" ", "-")
-    args.out = args.out or Path(f"results/campaign-{name}")
-    camp = Campaign(args.out, [SeededRun(s, plan) for s in seeds], settings=plan.describe())
+    args.out = args.out or Path(f"results/campaign-{plan.system.name.replace(' ', '-')}")
     print(f"{plan.system.name}: {len(plan.distributions)} parameter(s) drawn ("
           f"{', '.join(d.key for d in plan.distributions)}), metrics "
           f"{', '.join(m.name for m in plan.metrics) or 'none'}", flush=True)
-    left = _prepare(camp, args, len(seeds))
-    t0 = time.perf_counter()
+    return plan, seeds
 
-    def progress(row: dict[str, Any]) -> None:
-        figures = ", ".join(f"{m.name} {row[m.name]:.3g}" for m in plan.metrics
-                            if row.get(m.name) is not None)
-        print(f"  {row['key']}: {row['status']}" + (f", {figures}" if figures else "")
-              + (f" ({row['error']})" if row.get("error") else ""), flush=True)
 
-    def summ_of(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-        return summarize_plan(rows, plan.metrics)
-
-    shared = (plan.system.fmu_files() if args.dask is not None and not args.shared_fmus
-              and isinstance(plan.system, ScenarioSystem) else None)
-    rows, code = _execute(camp, args, len(seeds), progress, summ_of, run=run_seeded,
-                          warm=plan.system.warm, shared=shared)
-    if rows is None:
-        return code
-    path = camp.write_parquet(rows)
-    summ = summ_of(rows)
-    write_json(args.out / "summary.json", summ)
-    png = plot_metrics(rows, plan, args.out / "metrics.png", f"{plan.system.name} Monte Carlo")
-    print((f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: ")
-          + f"{summ['ok']} ok, {summ['failed']} failed")
-    for m_name, st in summ["metrics"].items():
-        if st["runs"]:
-            within = (f"; at or below {st['limit']:g}: {100 * st['fraction_within']:.1f} %"
-                      if st.get("limit") is not None else "")
-            print(f"  {m_name}: median {st['median']:.3g}, 95 % {st['p95']:.3g}, max "
-                  f"{st['max']:.3g}{within}")
-    print(f"  results: {path}, {args.out / 'summary.json'}" + (f", {png}" if png else ""))
-    return 0 if summ["failed"] == 0 else 1
+def _resume(camp: Campaign, args: argparse.Namespace, asked: int) -> int:
+    """Make the folder, say what finished earlier and what is left; returns
+    how many runs are left."""
+    finished, left, phrase = resume(camp, args)
+    print(f"campaign {args.out}: {asked} runs asked, {phrase}", flush=True)
+    failed = sum(r.get("status") != "ok" for r in finished.values())
+    if failed:
+        print(f"  {failed} of the earlier runs failed: "
+              + ("they run again (--retry-failed)" if args.retry_failed
+                 else "kept as failed (--retry-failed runs them again)"), flush=True)
+    if not left:
+        print(f"  nothing left to run: the results below are those of the earlier runs in "
+              f"{camp.runs_dir}; to run them again use --fresh (discards {args.out}) or "
+              f"another --out folder", flush=True)
+    return left
 
 
 def _run(args: argparse.Namespace) -> int:
     if args.workers is not None:
         pool_size(args.workers)
-    return _run_plan(args) if _is_plan(args) else _run_test4(args)
+    plan, seeds = _plan_of(args)
+    camp = Campaign(args.out, [plan.task(s) for s in seeds], settings=plan.describe())
+    left = _resume(camp, args, len(seeds))
+    t0 = time.perf_counter()
+    system = getattr(plan, "system", None)
+    shared = (system.fmu_files() if args.dask is not None and not args.shared_fmus
+              and isinstance(system, ScenarioSystem) else None)
+    rows, code = _execute(camp, args, plan, len(seeds), shared)
+    if rows is None:
+        return code
+    files = [camp.write_parquet(rows), args.out / "summary.json"]
+    summ = plan.summarize(rows)
+    write_json(args.out / "summary.json", summ)
+    files += plan.plot(rows, args.out)
+    print((f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: ")
+          + f"{summ['ok']} ok, {summ['failed']} failed")
+    for line in plan.lines(summ):
+        print(line)
+    print(f"  results: {', '.join(map(str, files))}")
+    return 0 if summ["failed"] == 0 else 1
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        return _bench(args) if args.command == "bench" else _run(args)
-    except (CosimError, ParameterError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:  # outside the runs: nothing of theirs is lost
-        print("error: interrupted", file=sys.stderr)
-        return 130
+    return command(_bench if args.command == "bench" else _run, args)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .metrics import run_metrics, write_table
+from .metrics import run_metrics
+from .outputs import pyplot, write_table
 from ..progress import progress_bar
 from ..reference.laws import simulate_law
 
@@ -77,11 +78,7 @@ def plot_forces(results: dict[str, Any], path: Path, window: tuple[float, float]
     """``tau_1`` of each law over a short steady window: the 2-SM force is
     continuous, the first-order one switches every sample.  Writes ``path``
     and returns the figure."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(len(results), 1, figsize=(8, 2.4 * len(results)), sharex=True)
     for a, (law, res) in zip(np.atleast_1d(ax), results.items()):
         w = (res.t >= window[0]) & (res.t <= window[1])

@@ -4,8 +4,7 @@
 :class:`cosim.master.CosimResult` into one flat row: tracking errors over a
 transient and a steady window, reaching time and sliding accuracy of the
 sliding vector (48), control effort, chattering, the error against a
-reference solution, wall time and FMU calls.  :func:`write_table` writes rows
-as CSV and as a Markdown table.
+reference solution, wall time and FMU calls.
 
 Definitions (``e_r = r - r_d``, ``theta~ = 2 acos|eta~|`` the attitude error
 angle of (28), ``[t0, t1]`` a window):
@@ -27,15 +26,14 @@ angle of (28), ``[t0, t1]`` a window):
 
 :class:`Metric` is the figure a campaign asks of any recorded signal: a
 statistic of ``|x(t)|`` (the Euclidean norm over the signal's elements, or
-the largest element) over a time window.
+the largest element) over a time window, or of its error against a
+reference run; a statistic of one's own is an entry of :data:`STATS`.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -231,13 +229,50 @@ def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = SIGMA
     return row
 
 
-#: statistics a :class:`Metric` takes of a signal over its window
-STATS = {
-    "max": "largest |x(t)|",
-    "absmax": "largest |x_i(t)| of any element",
-    "rms": "RMS of |x(t)| over the window (trapezoidal rule)",
-    "iae": "integral of |x(t)| over the window",
-    "final": "|x| at the last sample of the window",
+def common_times(ta: Arr, tb: Arr) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Indices ``(ia, ib)`` of the times ``ta`` and ``tb`` share (to 1e-9 of
+    the span: the same instant computed as ``k h`` in two runs)."""
+    if len(ta) == 0 or len(tb) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(ta))), float(np.max(np.abs(tb))))
+    j = np.clip(np.searchsorted(tb, ta), 1, max(len(tb) - 1, 1))
+    lo = np.clip(j - 1, 0, len(tb) - 1)
+    hi = np.clip(j, 0, len(tb) - 1)
+    near = np.where(np.abs(tb[lo] - ta) <= np.abs(tb[hi] - ta), lo, hi)
+    ok = np.abs(tb[near] - ta) <= tol
+    return np.flatnonzero(ok), near[ok]
+
+
+def _rms(t: Arr, n: Arr, x: Arr) -> float | None:
+    if len(n) < 2:  # the RMS of one sample is its value
+        return float(n[0])
+    return window_stats(t, n, (float(t[0]), float(t[-1])))["rms"]
+
+
+def _iae(t: Arr, n: Arr, x: Arr) -> float | None:
+    v = window_stats(t, n, (float(t[0]), float(t[-1])))["iae"]
+    return None if math.isnan(v) else v
+
+
+@dataclass(frozen=True)
+class Statistic:
+    """What a :class:`Metric` takes of a signal over its window:
+    ``of(t, n, x)`` of the samples' times ``t``, norms ``n = |x(t)|`` and
+    elements ``x`` (samples x elements), None when it has no value;
+    ``times_s``: its unit is the signal's times seconds (an integral)."""
+
+    description: str
+    of: Callable[[Arr, Arr, Arr], float | None]
+    times_s: bool = False
+
+
+#: statistics by the name ``--metric NAME=STAT:SIGNAL`` gives them
+STATS: dict[str, Statistic] = {
+    "max": Statistic("largest |x(t)|", lambda t, n, x: float(n.max())),
+    "absmax": Statistic("largest |x_i(t)| of any element", lambda t, n, x: float(np.abs(x).max())),
+    "rms": Statistic("RMS of |x(t)| over the window (trapezoidal rule)", _rms),
+    "iae": Statistic("integral of |x(t)| over the window", _iae, times_s=True),
+    "final": Statistic("|x| at the last sample of the window", lambda t, n, x: float(n[-1])),
 }
 
 
@@ -245,14 +280,18 @@ STATS = {
 class Metric:
     """A figure of one run: statistic ``stat`` (:data:`STATS`) of the recorded
     signal ``signal`` over ``window`` (s; None: the whole run), where
-    ``|x(t)|`` is the Euclidean norm over the signal's elements.  A
-    campaign's summary counts the runs at or below ``limit``."""
+    ``|x(t)|`` is the Euclidean norm over the signal's elements; with
+    ``reference``, of the error ``|x(t) - x_ref(t)|`` at the times the run
+    and its reference both recorded (a sweep's ``max_error[s]``,
+    ``rms_error[s]``).  A campaign's summary counts the runs at or below
+    ``limit``."""
 
     name: str
     signal: str
     stat: str = "max"
     window: tuple[float, float] | None = None
     limit: float | None = None
+    reference: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.stat, str) or self.stat not in STATS:
@@ -276,33 +315,38 @@ class Metric:
             raise MetricsError(f"metric {self.name}: limit {self.limit!r} must be a number")
 
     def manifest(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        if not self.reference:  # the manifests of campaigns made before it existed
+            del out["reference"]
+        return out
 
     def unit(self, signal_unit: str | None) -> str | None:
-        """The metric's unit for a signal in ``signal_unit`` (``iae``: times s)."""
-        if signal_unit is None:
-            return "s" if self.stat == "iae" else None
-        return f"{signal_unit} s" if self.stat == "iae" else signal_unit
+        """The metric's unit for a signal in ``signal_unit`` (an integral: times s)."""
+        if not STATS[self.stat].times_s:
+            return signal_unit
+        return "s" if signal_unit is None else f"{signal_unit} s"
 
-    def value(self, t: Arr, x: Arr | None) -> float | None:
-        """The metric of samples ``x`` (samples x elements) at times ``t``;
-        None when the signal was not recorded or the window holds no sample."""
+    def value(self, t: Arr, x: Arr | None, ref: tuple[Arr, Arr] | None = None) -> float | None:
+        """The metric of samples ``x`` (samples x elements) at times ``t``
+        (with ``reference``: against ``ref = (t_ref, x_ref)``); None when
+        the signal was not recorded or the window holds no sample."""
         if x is None or len(t) == 0:
             return None
         x = np.asarray(x, float).reshape(len(t), -1)
+        if self.reference:
+            t_ref, x_ref = ref if ref is not None else (np.zeros(0), None)
+            ia, ib = common_times(t, t_ref)
+            if len(ia) and x.shape[1] != x_ref.shape[1]:
+                raise MetricsError(f"the signal has {x.shape[1]} elements in the run and "
+                                   f"{x_ref.shape[1]} in its reference")
+            t, n = t[ia], np.linalg.norm(x[ia] - x_ref[ib], axis=1)
+            x = n[:, None]
+        else:
+            n = np.linalg.norm(x, axis=1)
         w = _mask(t, self.window) if self.window is not None else np.ones(len(t), bool)
         if not w.any():
             return None
-        norm = np.linalg.norm(x, axis=1)
-        if self.stat == "max":
-            return float(norm[w].max())
-        if self.stat == "absmax":
-            return float(np.abs(x[w]).max())
-        if self.stat == "final":
-            return float(norm[np.flatnonzero(w)[-1]])
-        st = window_stats(t, norm, (float(t[w][0]), float(t[w][-1])))
-        v = st["rms" if self.stat == "rms" else "iae"]
-        return None if math.isnan(v) else v
+        return STATS[self.stat].of(t[w], n[w], x[w])
 
 
 def parse_metric(text: str) -> Metric:
@@ -322,52 +366,13 @@ def parse_metric(text: str) -> Metric:
     return Metric(name.strip(), parts[1].strip(), parts[0].strip(), window)
 
 
-def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    cols: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in cols:
-                cols.append(k)
-    return cols
-
-
-def _fmt(v: Any) -> str:
-    """A Markdown table cell: a line of its own kind (a multi-line error
-    message would end the row, a ``|`` split it)."""
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else f"{v:.4g}"
-    return " ".join(str(v).split()).replace("|", "\\|")
-
-
-def write_table(rows: Iterable[Mapping[str, Any]], csv_path: str | Path,
-                md_path: str | Path | None = None, columns: Sequence[str] | None = None,
-                title: str | None = None, note: str | None = None) -> list[Path]:
-    """Write ``rows`` (dicts) as CSV (every column, full precision) and, if
-    ``md_path`` is given, as a Markdown table of ``columns`` (default all)."""
-    rows = list(rows)
-    cols = _columns(rows)
-    csv_path = Path(csv_path)
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    with csv_path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols, restval="")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    out = [csv_path]
-    if md_path is not None:
-        md_cols = list(columns) if columns is not None else cols
-        lines = []
-        if title:
-            lines += [f"## {title}", ""]
-        if note:
-            lines += [note, ""]
-        lines.append("| " + " | ".join(map(_fmt, md_cols)) + " |")
-        lines.append("|" + "---|" * len(md_cols))
-        for r in rows:
-            lines.append("| " + " | ".join(_fmt(r.get(c)) for c in md_cols) + " |")
-        md_path = Path(md_path)
-        md_path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        out.append(md_path)
-    return out
+def unique_names(metrics: Sequence[Metric], taken: Sequence[str]) -> None:
+    """Refuse two metrics of one name, or a name a row has for itself."""
+    names = [m.name for m in metrics]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise MetricsError(f"metric {twice[0]}: given twice; give each metric one name")
+    for name in names:
+        if name in taken or name.endswith("_within") and name[:-7] in names:
+            raise MetricsError(f"metric {name}: the name is one of a row's own fields "
+                               f"({', '.join(sorted(taken))}); give the metric another name")

@@ -9,9 +9,13 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence, TypeVar
 
 import numpy as np
+
+from .outputs import pyplot
+
+T = TypeVar("T")
 
 
 def observed_order(h: Sequence[float], err: Sequence[float], floor: float = 0.0) -> float:
@@ -26,13 +30,26 @@ def observed_order(h: Sequence[float], err: Sequence[float], floor: float = 0.0)
     return float(np.polyfit(np.log(h_a[ok]), np.log(e_a[ok]), 1)[0])
 
 
-def _plt() -> Any:
-    import matplotlib
+def fit_series(series: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+               floor: float = 0.0) -> dict[str, dict[str, Any]]:
+    """Per series of ``(steps, errors)``: the order fitted on the errors
+    above ``floor`` (None with fewer than two), how many points and how
+    many above the floor, and the range of the errors."""
+    out = {}
+    for label, (h, e) in series.items():
+        p = observed_order(h, e, floor)
+        out[label] = {"order": p if math.isfinite(p) else None, "points": len(e),
+                      "above_floor": sum(v > floor for v in e), "error_min": min(e),
+                      "error_max": max(e)}
+    return out
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    return plt
+def grouped(rows: Iterable[T], label: Callable[[T], str]) -> dict[str, list[T]]:
+    """``rows`` by their ``label``, in the order the labels first appear."""
+    out: dict[str, list[T]] = {}
+    for r in rows:
+        out.setdefault(label(r), []).append(r)
+    return out
 
 
 _MARKERS = "osD^vP*X<>"
@@ -71,7 +88,7 @@ def plot_orders(groups: Mapping[str, tuple[Sequence[float], Sequence[float]]], p
     returns the figure."""
     from .plots import sci_notation
 
-    plt = _plt()
+    plt = pyplot()
     styles = styles or default_styles(groups)
     few = len(groups) <= 4  # a legend of a few lines fits below the axes, a long one beside
     fig, ax = plt.subplots(figsize=(8.0, 5.2) if few else (11.0, 5.0), layout="constrained")
@@ -117,7 +134,7 @@ def plot_work_precision(series: Mapping[str, Sequence[Mapping[str, Any]]], path:
     the round-off floor; writes ``path`` and returns the figure."""
     from .plots import sci_notation
 
-    plt = _plt()
+    plt = pyplot()
     styles = styles or default_styles(series)
     fig, ax = plt.subplots(1, len(work), figsize=(6.5 * len(work), 4.8), layout="constrained",
                            squeeze=False)

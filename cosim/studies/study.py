@@ -61,10 +61,11 @@ from plant.stepping import CLOSED, Stepper
 
 from ..master import CallCounter, CosimResult, Execution
 from ..system import ComponentSpec, Settings
-from .metrics import Signals, reference_error, run_metrics, write_table
-from .orders import observed_order, step_ticks
+from .metrics import Signals, reference_error, run_metrics
+from .orders import fit_series, grouped, observed_order, step_ticks
 from .orders import plot_orders as _plot_orders
 from .orders import plot_work_precision as _plot_work_precision
+from .outputs import pyplot, write_table
 from ..errors import CosimError
 from ..progress import progress_bar
 
@@ -250,14 +251,6 @@ def sweep_cases(steps: Iterable[float], solvers: Iterable[str], substeps: Iterab
     return cases
 
 
-def _record_interval(steps: Sequence[float], t_end: float) -> float:
-    """The largest step if it is a whole multiple of every step (a common
-    recording grid), else the smallest step."""
-    big = max(steps)
-    ok = all(abs(big / h - round(big / h)) < 1e-9 * big / h for h in steps)
-    return big if ok else min(steps)
-
-
 #: the sweep's name of each of a case's settings
 CASE_SETTINGS = {"h": "experiment.step", "algorithm": "experiment.algorithm",
                  "solver": "plant.solver", "substeps": "plant.substeps"}
@@ -364,19 +357,12 @@ def closed_loop_orders(rows: Sequence[Mapping[str, Any]], floor: float = ERROR_F
     ``max_t |r - r_ref|`` in ``h`` fitted on the errors above ``floor``
     (``None`` with fewer than two), how many points that is, the range of the
     errors and whether the series repeats the reference's steps."""
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in rows:
-        if r.get("failure") is None and r.get("ref_position_error_max") is not None:
-            groups.setdefault(series_label(r), []).append(r)
-    out = {}
-    for label, rs in groups.items():
-        h = [r["h"] for r in rs]
-        e = [r["ref_position_error_max"] for r in rs]
-        p = observed_order(h, e, floor)
-        out[label] = {"order": p if math.isfinite(p) else None, "points": len(rs),
-                      "above_floor": sum(x > floor for x in e), "error_min": min(e),
-                      "error_max": max(e), "same_steps_as_reference": same_steps_as_reference(rs)}
-    return out
+    groups = grouped([r for r in rows if r.get("failure") is None
+                      and r.get("ref_position_error_max") is not None], series_label)
+    fits = fit_series({k: ([r["h"] for r in rs], [r["ref_position_error_max"] for r in rs])
+                       for k, rs in groups.items()}, floor)
+    return {k: {**f, "same_steps_as_reference": same_steps_as_reference(groups[k])}
+            for k, f in fits.items()}
 
 
 def describe_order(label: str, fit: Mapping[str, Any], floor: float) -> str:
@@ -416,21 +402,11 @@ def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 
 # -- plots -----------------------------------------------------------------
 
 
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 #: the final-state error of the open-loop studies mixes the units of the state
 STATE_ERROR_LABEL = ("max$_i\\,|x_i(T) - x_{\\mathrm{ref},i}(T)|$\n"
                      "($x = r$ (m), $q$ (1), $\\nu$ (m/s, rad/s))")
 #: line style and marker of a closed-loop series by coupling (or monolithic)
 _COUPLING_STYLE = {"jacobi": ("-", "o"), "gauss-seidel": ("--", "s"), "monolithic": (":", "^")}
-_step_ticks = step_ticks
 
 
 def closed_loop_styles(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
@@ -471,10 +447,7 @@ def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: st
     round-off floor; writes ``path`` and returns the figure."""
     ok = [r for r in rows
           if r.get("failure") is None and r.get("ref_position_error_max") is not None]
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in ok:
-        groups.setdefault(series_label(r), []).append(r)
-    groups = {k: sorted(rs, key=lambda r: r["h"]) for k, rs in groups.items()}
+    groups = {k: sorted(rs, key=lambda r: r["h"]) for k, rs in grouped(ok, series_label).items()}
     return _plot_work_precision(groups, path, title, "ref_position_error_max",
                                 "max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
                                 [("wall_time", "wall time (s)"), ("steps", "macro steps")],
@@ -485,7 +458,7 @@ def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TES
     """Steady ``sup |sigma|`` against ``Ts`` with the fitted slope and an
     ``O(Ts^2)`` guide through the finest point; writes ``path`` and returns
     the figure."""
-    plt = _plt()
+    plt = pyplot()
     ts = np.array([r["Ts"] for r in rows])
     s = np.array([r["sliding_accuracy_steady"] for r in rows])
     p = observed_order(ts, s)
@@ -493,7 +466,7 @@ def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TES
     ax.loglog(ts, s, "o-", label=f"measured: slope {p:.2f}")
     k = int(np.argmin(ts))
     ax.loglog(ts, s[k] * (ts / ts[k]) ** 2, "k:", label="$O(T_s^2)$ through the finest point")
-    _step_ticks(ax.xaxis, ts)
+    step_ticks(ax.xaxis, ts)
     ax.set_xlabel("$T_s$ (s)")
     ax.set_ylabel("sup max$_i|\\sigma_i|$, 10-20 s (m/s, rad/s)")
     ax.set_title(f"2-SM sliding accuracy vs sampling period ({test}, monolithic)")
@@ -507,26 +480,17 @@ def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TES
 # -- orders summary --------------------------------------------------------
 
 
+def _groups(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
+            y: str = "error") -> dict[str, tuple[list[float], list[float]]]:
+    """``(x, y)`` of the rows that have ``y``, per value of ``key``."""
+    return {k: ([r[x] for r in rs], [r[y] for r in rs]) for k, rs in
+            grouped([r for r in rows if r.get(y) is not None], lambda r: str(r[key])).items()}
+
+
 def orders_by(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
               y: str = "error") -> dict[str, float]:
     """Fitted order per value of ``key`` (e.g. per solver)."""
-    out: dict[str, float] = {}
-    for k in dict.fromkeys(r[key] for r in rows):
-        rs = [r for r in rows if r[key] == k and r.get(y) is not None]
-        out[str(k)] = observed_order([r[x] for r in rs], [r[y] for r in rs])
-    return out
-
-
-def _groups(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
-            y: str = "error") -> dict[str, tuple[list[float], list[float]]]:
-    g: dict[str, tuple[list[float], list[float]]] = {}
-    for r in rows:
-        if r.get(y) is None:
-            continue
-        xs, ys = g.setdefault(str(r[key]), ([], []))
-        xs.append(r[x])
-        ys.append(r[y])
-    return g
+    return {k: observed_order(*xy) for k, xy in _groups(rows, key, x, y).items()}
 
 
 # -- command line ----------------------------------------------------------
@@ -593,6 +557,99 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _plant_order_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                      summary: dict[str, Any]) -> str:
+    rows = plant_order_study(fmu_dir)
+    orders = orders_by(rows, "solver")
+    summary["plant_orders"] = orders
+    write_table(rows, out / "plant_order.csv", out / "plant_order.md",
+                title="Open-loop AUVPlant FMU: final-state error vs communication step",
+                note="Reference: the same FMU with the adaptive Dormand-Prince 5(4) solver, "
+                "rtol 1e-13.  Constant held force; nu(0) = " + str(list(NU0)) + ".")
+    plot_orders({f"{k} (expected {EXPECTED_ORDER[k]})": v
+                 for k, v in _groups(rows, "solver").items()}, out / "plant_order.png",
+                "AUVPlant FMU, open loop: error vs step")
+    print("plant-order: observed orders " + ", ".join(
+        f"{k} {v:.2f} (expected {EXPECTED_ORDER[k]})" for k, v in orders.items()))
+    return f"- plant solver orders: {orders}"
+
+
+def _splitting_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                    summary: dict[str, Any]) -> str:
+    rows = splitting_study(fmu_dir, derivative_orders=args.derivative_orders)
+    for r in rows:
+        r["coupling"] = f"{r['algorithm']}, derivative order {r['derivative_order']}"
+    orders = orders_by(rows, "coupling")
+    summary["splitting_orders"] = orders
+    write_table(rows, out / "splitting.csv", out / "splitting.md",
+                title="Co-simulation splitting error, Actuator -> AUVPlant, constant cmd",
+                note="Reference: the coupled 19-state system, adaptive Dormand-Prince 5(4), "
+                "rtol 1e-13.  Both FMUs dopri5 (plant 4 substeps).")
+    plot_orders(_groups(rows, "coupling"), out / "splitting.png",
+                "Splitting error, actuator -> plant (open loop)", xlabel="macro step h (s)")
+    print("splitting (open-loop chain): observed orders " + ", ".join(
+        f"{k} {v:.2f}" for k, v in orders.items()))
+    return f"- open-loop splitting orders: {orders}"
+
+
+def _closed_loop_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                      summary: dict[str, Any]) -> str:
+    from .sweep import recording_interval
+
+    cases = sweep_cases(args.steps, args.solvers, args.substeps, args.algorithms,
+                        monolithic=not args.no_monolithic)
+    interval = recording_interval(args.steps, None) or min(args.steps)
+    rows = closed_loop_study(args.scenario, args.test, fmu_dir, cases, args.t_end, interval,
+                             progress=lambda s: print("  " + s, flush=True),
+                             workers=args.workers)
+    floor = args.error_floor
+    write_table(rows, out / "closed_loop.csv", out / "closed_loop.md", columns=_MD_CLOSED,
+                title=f"Closed-loop sweep of {args.scenario.name}",
+                note=f"Reference of each run: monolithic {args.test} at the same Ts with the "
+                f"adaptive Dormand-Prince 5(4) solver (rtol 1e-10, atol 1e-12); recorded "
+                f"every {interval:g} s.  Errors at or below {floor:g} m are "
+                f"round-off and are not fitted; ref_rejected_steps = 0 means the reference "
+                f"took one Dormand-Prince step per sample, the steps of monolithic dopri5 x1.")
+    plot_work_precision(rows, out / "work_precision.png",
+                        f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)", floor=floor)
+    ok = [r for r in rows if r.get("failure") is None]
+    plot_orders({k: ([r["h"] for r in rs], [r["ref_position_error_max"] for r in rs])
+                 for k, rs in grouped(ok, series_label).items()},
+                out / "closed_loop_order.png", "Closed loop: error vs macro step",
+                xlabel="macro step h = Ts (s)", ylabel="max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
+                floor=floor, styles=closed_loop_styles(ok))
+    fits = closed_loop_orders(rows, floor)
+    summary["closed_loop_orders"] = {k: v["order"] for k, v in fits.items()}
+    summary["closed_loop_fit"] = {"error_floor_m": floor, "series": fits}
+    print(f"closed loop: order of max |r - r_ref| in h, fitted on the errors above "
+          f"{floor:g} m (below it they are round-off):")
+    for k, v in fits.items():
+        print("  " + describe_order(k, v, floor))
+    return (f"- closed-loop orders (errors above {floor:g} m): "
+            f"{summary['closed_loop_orders']}")
+
+
+def _sliding_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                  summary: dict[str, Any]) -> str:
+    rows = sliding_study(args.test, args.sliding_ts)
+    p = observed_order([r["Ts"] for r in rows], [r["sliding_accuracy_steady"] for r in rows])
+    summary["sliding_order"] = p
+    write_table(rows, out / "sliding.csv", out / "sliding.md",
+                columns=["Ts", "sliding_accuracy_steady", "reaching_time", "pos_peak_steady",
+                         "att_peak_steady", "wall_time"],
+                title="2-SM sliding accuracy vs Ts (monolithic, dopri5)",
+                note=f"Fitted slope of sup|sigma| (10-20 s) vs Ts: {p:.2f} (theory: 2).")
+    plot_sliding(rows, out / "sliding_accuracy.png", args.test)
+    print(f"sliding accuracy: sup|sigma| ~ Ts^{p:.2f} (2-SM theory: Ts^2)")
+    return f"- sliding accuracy slope: {p:.3f}"
+
+
+#: each part of the study: it writes its tables and plots, adds to the
+#: summary and returns its line of the report
+_PARTS = {"plant-order": _plant_order_part, "splitting": _splitting_part,
+          "closed-loop": _closed_loop_part, "sliding": _sliding_part}
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     bad = [x for x in args.parts if x not in PARTS]
@@ -609,92 +666,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     fmu_dir = ensure_project_fmus(args.fmu_dir)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    report: list[str] = ["# Study report", ""]
     summary_path = out / "summary.json"
     # parts run separately add up in one summary
     summary: dict[str, Any] = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     t0 = time.perf_counter()
-
-    if "plant-order" in args.parts:
-        rows = plant_order_study(fmu_dir)
-        orders = orders_by(rows, "solver")
-        summary["plant_orders"] = orders
-        write_table(rows, out / "plant_order.csv", out / "plant_order.md",
-                    title="Open-loop AUVPlant FMU: final-state error vs communication step",
-                    note="Reference: the same FMU with the adaptive Dormand-Prince 5(4) solver, "
-                    "rtol 1e-13.  Constant held force; nu(0) = " + str(list(NU0)) + ".")
-        plot_orders({f"{k} (expected {EXPECTED_ORDER[k]})": v
-                     for k, v in _groups(rows, "solver").items()}, out / "plant_order.png",
-                    "AUVPlant FMU, open loop: error vs step")
-        print("plant-order: observed orders " + ", ".join(
-            f"{k} {v:.2f} (expected {EXPECTED_ORDER[k]})" for k, v in orders.items()))
-        report += [f"- plant solver orders: {orders}"]
-
-    if "splitting" in args.parts:
-        rows = splitting_study(fmu_dir, derivative_orders=args.derivative_orders)
-        for r in rows:
-            r["coupling"] = f"{r['algorithm']}, derivative order {r['derivative_order']}"
-        orders = orders_by(rows, "coupling")
-        summary["splitting_orders"] = orders
-        write_table(rows, out / "splitting.csv", out / "splitting.md",
-                    title="Co-simulation splitting error, Actuator -> AUVPlant, constant cmd",
-                    note="Reference: the coupled 19-state system, adaptive Dormand-Prince 5(4), "
-                    "rtol 1e-13.  Both FMUs dopri5 (plant 4 substeps).")
-        plot_orders(_groups(rows, "coupling"), out / "splitting.png",
-                    "Splitting error, actuator -> plant (open loop)", xlabel="macro step h (s)")
-        print("splitting (open-loop chain): observed orders " + ", ".join(
-            f"{k} {v:.2f}" for k, v in orders.items()))
-        report += [f"- open-loop splitting orders: {orders}"]
-
-    if "closed-loop" in args.parts:
-        cases = sweep_cases(args.steps, args.solvers, args.substeps, args.algorithms,
-                            monolithic=not args.no_monolithic)
-        interval = _record_interval(args.steps, args.t_end)
-        rows = closed_loop_study(args.scenario, args.test, fmu_dir, cases, args.t_end, interval,
-                                 progress=lambda s: print("  " + s, flush=True),
-                                 workers=args.workers)
-        write_table(rows, out / "closed_loop.csv", out / "closed_loop.md", columns=_MD_CLOSED,
-                    title=f"Closed-loop sweep of {args.scenario.name}",
-                    note=f"Reference of each run: monolithic {args.test} at the same Ts with the "
-                    f"adaptive Dormand-Prince 5(4) solver (rtol 1e-10, atol 1e-12); recorded "
-                    f"every {interval:g} s.  Errors at or below {args.error_floor:g} m are "
-                    f"round-off and are not fitted; ref_rejected_steps = 0 means the reference "
-                    f"took one Dormand-Prince step per sample, the steps of monolithic dopri5 x1.")
-        plot_work_precision(rows, out / "work_precision.png",
-                            f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)",
-                            floor=args.error_floor)
-        ok = [r for r in rows if r.get("failure") is None]
-        g: dict[str, tuple[list[float], list[float]]] = {}
-        for r in ok:
-            xs, ys = g.setdefault(series_label(r), ([], []))
-            xs.append(r["h"])
-            ys.append(r["ref_position_error_max"])
-        plot_orders(g, out / "closed_loop_order.png", "Closed loop: error vs macro step",
-                    xlabel="macro step h = Ts (s)", ylabel="max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
-                    floor=args.error_floor, styles=closed_loop_styles(ok))
-        fits = closed_loop_orders(rows, args.error_floor)
-        summary["closed_loop_orders"] = {k: v["order"] for k, v in fits.items()}
-        summary["closed_loop_fit"] = {"error_floor_m": args.error_floor, "series": fits}
-        print(f"closed loop: order of max |r - r_ref| in h, fitted on the errors above "
-              f"{args.error_floor:g} m (below it they are round-off):")
-        for k, v in fits.items():
-            print("  " + describe_order(k, v, args.error_floor))
-        report += [f"- closed-loop orders (errors above {args.error_floor:g} m): "
-                   f"{summary['closed_loop_orders']}"]
-
-    if "sliding" in args.parts:
-        rows = sliding_study(args.test, args.sliding_ts)
-        p = observed_order([r["Ts"] for r in rows], [r["sliding_accuracy_steady"] for r in rows])
-        summary["sliding_order"] = p
-        write_table(rows, out / "sliding.csv", out / "sliding.md",
-                    columns=["Ts", "sliding_accuracy_steady", "reaching_time", "pos_peak_steady",
-                             "att_peak_steady", "wall_time"],
-                    title="2-SM sliding accuracy vs Ts (monolithic, dopri5)",
-                    note=f"Fitted slope of sup|sigma| (10-20 s) vs Ts: {p:.2f} (theory: 2).")
-        plot_sliding(rows, out / "sliding_accuracy.png", args.test)
-        print(f"sliding accuracy: sup|sigma| ~ Ts^{p:.2f} (2-SM theory: Ts^2)")
-        report += [f"- sliding accuracy slope: {p:.3f}"]
-
+    report = ["# Study report", ""] + [part(args, fmu_dir, out, summary)
+                                       for name, part in _PARTS.items() if name in args.parts]
     summary_path.write_text(json.dumps(summary, indent=2))
     tables = [f"{part}.md" for part in ("plant_order", "splitting", "closed_loop", "sliding")
               if (out / f"{part}.md").exists()]

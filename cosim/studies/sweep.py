@@ -17,7 +17,9 @@ Per run: wall time, macro steps, FMU calls, and for each chosen signal
 ``s`` the error against the reference at the times both recorded,
 ``e(t) = |s(t) - s_ref(t)|`` (Euclidean norm over the signal's elements):
 ``max_error[s] = max_t e`` and ``rms_error[s]``, the RMS of ``e`` over
-those times (trapezoidal rule).  Along each numeric axis with two values
+those times (trapezoidal rule), two :class:`~cosim.studies.metrics.Metric`
+of the error; the metrics asked (``--metric``, as campaigns take them) of
+the run's stored signals.  Along each numeric axis with two values
 or more, the observed order of ``max_error`` (the least-squares slope of
 ``log error`` against ``log value``, fitted on the errors above a floor)
 per series of runs that share the other axes.
@@ -40,11 +42,9 @@ import hashlib
 import itertools
 import json
 import math
-import os
 import sys
 import tempfile
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -52,12 +52,15 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..errors import CosimError
-from .batch import ARRAYS, Batch, BatchInterrupted, write_json, write_parquet
-from .metrics import window_stats, write_table
-from .orders import observed_order, plot_orders, plot_work_precision
-from .systems import MonolithicSystem, ScenarioSystem, load_system, problem_settings
+from .batch import ARRAYS, Batch, BatchInterrupted, Task, command, resume
+from .metrics import Metric, common_times, parse_metric, unique_names
+from .orders import fit_series, grouped, plot_orders, plot_work_precision
+from .outputs import write_json, write_parquet, write_table
+from .systems import (MonolithicSystem, ScenarioSystem, canonical, load_system,
+                      problem_settings)
 
 System = ScenarioSystem | MonolithicSystem
+
 
 
 class SweepError(CosimError):
@@ -105,7 +108,7 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
         vals = [parse_value(v) for v in split_values(values)]
         if not vals:
             raise SweepError(f"--grid {item!r}: no values; give KEY=V1,V2,...")
-        shown = [_canonical(v) for v in vals]
+        shown = [canonical(v) for v in vals]
         twice = sorted({v for v in shown if shown.count(v) > 1})
         if twice:
             raise SweepError(f"--grid {key}: value {twice[0]} given twice")
@@ -117,10 +120,6 @@ def grid_points(axes: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     """Every combination of the axes' values (the last axis varies fastest)."""
     keys = list(axes)
     return [dict(zip(keys, combo)) for combo in itertools.product(*(axes[k] for k in keys))]
-
-
-def _canonical(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, default=str)
 
 
 def _is_number(v: Any) -> bool:
@@ -238,96 +237,45 @@ def _short(v: Any) -> str:
 
 
 @dataclass(frozen=True)
-class SweepTask:
-    """One run of a sweep: a system with settings; it stores ``signals``
-    and records ``record`` (the signals and what ``hook`` needs).
-    ``hook(outcome) -> dict`` (module level) adds figures of the run to its
-    row in the worker, where the whole result is."""
+class SweepRun:
+    """What a run of a sweep computes: ``system`` at the task's point; it
+    stores ``stored`` and records ``record`` (those and what ``hook``
+    needs).  ``hook(outcome) -> dict`` (module level) adds figures of the
+    run to its row in the worker, where the whole result is."""
 
     system: Any
-    overrides: dict[str, Any]
-    signals: tuple[str, ...]
+    stored: tuple[str, ...]
     record: tuple[str, ...]
     hook: Callable[[Any], dict[str, Any]] | None = None
 
-    @property
-    def key(self) -> str:
-        ident = [self.system.kind, getattr(self.system, "path", getattr(self.system, "test", ""))]
-        digest = hashlib.sha1(_canonical([ident, self.overrides]).encode()).hexdigest()
-        return f"run-{digest[:12]}"
+    def task(self, overrides: Mapping[str, Any]) -> Task:
+        s = self.system
+        ident = [s.kind, getattr(s, "path", getattr(s, "test", ""))]
+        digest = hashlib.sha1(canonical([ident, dict(overrides)]).encode()).hexdigest()
+        return Task(f"run-{digest[:12]}", self,
+                    {"system": s.name, "kind": s.kind, "settings": canonical(dict(overrides))},
+                    {"system": s.name, "overrides": dict(overrides)}, point=dict(overrides))
 
-    def manifest(self) -> dict[str, Any]:
-        return {"system": self.system.name, "overrides": self.overrides}
-
-    def base_row(self, status: str = "ok", error: str | None = None,
-                 pid: int | None = None) -> dict[str, Any]:
-        return {"key": self.key, "system": self.system.name, "kind": self.system.kind,
-                "settings": _canonical(self.overrides), "status": status, "error": error,
-                "pid": pid}
-
-
-def run_task(task: SweepTask, shared: Mapping[str, bytes] | None = None) -> dict[str, Any]:
-    """Simulate one run of a sweep and return its row, with its signals
-    under ``_arrays``; never raises (but on Ctrl-C).  ``shared``: the FMU
-    files, for a worker that does not see this machine's."""
-    row = task.base_row(pid=os.getpid())
-    t0 = time.perf_counter()
-    try:
-        out = task.system.simulate(task.overrides, task.record, fmus=shared)
+    def fill(self, task: Task, row: dict[str, Any], shared: Mapping[str, bytes] | None = None
+             ) -> None:
+        """Simulate at the task's point: its cost, the hook's figures, and its
+        stored signals under ``_arrays``.  ``shared``: the FMU files, for a
+        worker that does not see this machine's."""
+        out = self.system.simulate(task.point, self.record, fmus=shared)
         row.update({"wall_time": out.wall_time, "steps": out.steps,
                     "fmu_calls": out.fmu_calls, "fmu_time": out.fmu_time, **out.extra})
-        if out.failure is None and task.hook is not None:
-            row.update(task.hook(out))
+        if out.failure is None and self.hook is not None:
+            row.update(self.hook(out))
         if out.failure is not None:
             row.update(status="failed", error=out.failure)
-        arrays = {"t": out.t}
-        units = {}
-        for s in task.signals:
+        arrays, units = {"t": out.t}, {}
+        for s in self.stored:
             v = out.signal(s)
             if v is not None:
                 arrays[s] = v
                 units[s] = out.unit(s)
         row["units"] = units
         row[ARRAYS] = arrays
-    except KeyboardInterrupt:
-        raise
-    except Exception as exc:  # a failed run is a result, not the end of the sweep
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
-                   traceback="".join(traceback.format_exception(exc))[-2000:])
-    row.setdefault("wall_time", time.perf_counter() - t0)
-    return row
-
-
-# -- errors against the reference -------------------------------------------
-
-
-def common_times(ta: np.ndarray, tb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Indices ``(ia, ib)`` of the times ``ta`` and ``tb`` share (to 1e-9 of
-    the span: the same instant computed as ``k h`` in two runs)."""
-    if len(ta) == 0 or len(tb) == 0:
-        return np.zeros(0, int), np.zeros(0, int)
-    tol = 1e-9 * max(1.0, float(np.max(np.abs(ta))), float(np.max(np.abs(tb))))
-    j = np.clip(np.searchsorted(tb, ta), 1, max(len(tb) - 1, 1))
-    lo = np.clip(j - 1, 0, len(tb) - 1)
-    hi = np.clip(j, 0, len(tb) - 1)
-    near = np.where(np.abs(tb[lo] - ta) <= np.abs(tb[hi] - ta), lo, hi)
-    ok = np.abs(tb[near] - ta) <= tol
-    return np.flatnonzero(ok), near[ok]
-
-
-def signal_error(t: np.ndarray, x: np.ndarray, t_ref: np.ndarray, x_ref: np.ndarray
-                 ) -> dict[str, Any]:
-    """``max`` and ``rms`` of ``e = |x - x_ref|`` at the common times, and how many."""
-    ia, ib = common_times(t, t_ref)
-    if len(ia) == 0:
-        return {"max": None, "rms": None, "samples": 0}
-    if x.shape[1] != x_ref.shape[1]:
-        raise SweepError(f"the signal has {x.shape[1]} elements in the run and "
-                         f"{x_ref.shape[1]} in its reference")
-    e = np.linalg.norm(x[ia] - x_ref[ib], axis=1)
-    tc = t[ia]
-    rms = float(e[0]) if len(e) < 2 else window_stats(tc, e, (tc[0], tc[-1]))["rms"]
-    return {"max": float(e.max()), "rms": rms, "samples": len(ia)}
 
 
 def max_error_column(signal: str) -> str:
@@ -336,6 +284,13 @@ def max_error_column(signal: str) -> str:
 
 def rms_error_column(signal: str) -> str:
     return f"rms_error[{signal}]"
+
+
+def error_metrics(signal: str) -> tuple[Metric, Metric]:
+    """``max_error[s]`` and ``rms_error[s]``: the largest and the RMS error
+    against the reference at the common times."""
+    return (Metric(max_error_column(signal), signal, "max", reference=True),
+            Metric(rms_error_column(signal), signal, "rms", reference=True))
 
 
 # -- orders ------------------------------------------------------------------
@@ -354,21 +309,12 @@ def fit_orders(rows: Sequence[Mapping[str, Any]], axes: Sequence[str], along: st
     ``max_error[signal]`` (None with fewer than two errors above ``floor``),
     its points and the range of the errors."""
     col = max_error_column(signal)
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in rows:
-        if r.get(col) is not None:
-            groups.setdefault(series_of(r, axes, along), []).append(r)
-    out = []
-    for label, rs in groups.items():
-        rs = sorted(rs, key=lambda r: r["point"][along])
-        x = [r["point"][along] for r in rs]
-        e = [r[col] for r in rs]
-        p = observed_order(x, e, floor)
-        out.append({"axis": along, "series": label, "signal": signal,
-                    "order": p if math.isfinite(p) else None, "points": len(rs),
-                    "above_floor": sum(v > floor for v in e), "error_min": min(e),
-                    "error_max": max(e)})
-    return out
+    groups = grouped([r for r in rows if r.get(col) is not None],
+                     lambda r: series_of(r, axes, along))
+    fits = fit_series({k: ([r["point"][along] for r in rs], [r[col] for r in rs])
+                       for k, rs in ((k, sorted(rs, key=lambda r: r["point"][along]))
+                                     for k, rs in groups.items())}, floor)
+    return [{"axis": along, "series": k, "signal": signal, **f} for k, f in fits.items()]
 
 
 # -- the sweep ---------------------------------------------------------------
@@ -408,35 +354,42 @@ class Sweep:
 
     ``runs`` are ``(system, settings)`` pairs (:meth:`grid` makes them
     from a cartesian grid); ``axes`` are the keys shown as columns and
-    fitted along; ``signals`` are compared (and stored); ``hook`` and
-    ``record`` as in :class:`SweepTask`."""
+    fitted along; ``signals`` are compared (and stored); ``metrics``
+    (:class:`~cosim.studies.metrics.Metric`) are taken of every run's
+    stored signals; ``hook`` and ``record`` as in :class:`SweepRun`."""
 
     def __init__(self, runs: Sequence[tuple[System, Mapping[str, Any]]],
                  axes: Sequence[str], reference: Reference | None = None,
                  signals: Sequence[str] = (), hook: Callable[[Any], dict[str, Any]] | None = None,
-                 record: Sequence[str] = ()) -> None:
+                 record: Sequence[str] = (), metrics: Sequence[Metric] = ()) -> None:
         if not runs:
             raise SweepError("the sweep has no runs: give --grid KEY=V1,V2,...")
         self.axes = list(axes)
         self.reference = reference
         self.signals = tuple(dict.fromkeys(signals))
-        rec = tuple(dict.fromkeys([*self.signals, *record]))
+        self.metrics = tuple(metrics)
+        try:
+            unique_names(self.metrics, [c for s in self.signals for c in (
+                max_error_column(s), rms_error_column(s))] + ["common_samples"])
+        except CosimError as exc:
+            raise SweepError(str(exc)) from None
+        stored = tuple(dict.fromkeys([*self.signals, *(m.signal for m in self.metrics)]))
+        rec = tuple(dict.fromkeys([*stored, *record]))
         self.hook = hook
-        self.tasks: list[SweepTask] = []
         self.run_keys: list[str] = []
         self.reference_of: dict[str, str] = {}
-        by_key: dict[str, SweepTask] = {}
+        by_key: dict[str, Task] = {}
         for system, point in runs:
-            task = SweepTask(system, dict(point), self.signals, rec, hook)
+            task = SweepRun(system, stored, rec, hook).task(point)
             by_key.setdefault(task.key, task)
             self.run_keys.append(task.key)
             if reference is not None:
                 ref_sys, ref_over = reference.of(system, point)
-                ref = SweepTask(ref_sys, ref_over, self.signals, rec, hook)
+                ref = SweepRun(ref_sys, stored, rec, hook).task(ref_over)
                 by_key.setdefault(ref.key, ref)
                 self.reference_of[task.key] = ref.key
         self.tasks = list(by_key.values())
-        self.points = {t.key: t.overrides for t in self.tasks}
+        self.points = {t.key: t.point for t in self.tasks}
 
     @classmethod
     def grid(cls, system: System, axes: Mapping[str, Sequence[Any]],
@@ -493,20 +446,21 @@ class Sweep:
         built: set[str] = set()
         for task in self.tasks:
             role = "the reference" if task.key not in self.run_keys else "the grid point"
-            _settings_error(task.system, task.overrides, role)
-            ident = task.system.name + _canonical(sorted(task.overrides))
+            system = task.plan.system
+            _settings_error(system, task.point, role)
+            ident = system.name + canonical(sorted(task.point))
             if ident not in built:
                 built.add(ident)
                 try:
-                    task.system.check(task.overrides, task.record)
+                    system.check(task.point, task.plan.record)
                 except CosimError as exc:
-                    raise SweepError(f"{role} of {task.system.name}: {exc}") from None
+                    raise SweepError(f"{role} of {system.name}: {exc}") from None
 
     def settings(self) -> dict[str, Any]:
         """What every run shares, for the manifest."""
-        systems = {t.system.name: t.system for t in self.tasks}
+        systems = {t.plan.system.name: t.plan.system for t in self.tasks}
         return {"systems": {n: s.describe() for n, s in systems.items()},
-                "signals": list(self.signals), "record": list(self.tasks[0].record),
+                "signals": list(self.signals), "record": list(self.tasks[0].plan.record),
                 "hook": None if self.hook is None else
                 f"{self.hook.__module__}.{self.hook.__qualname__}",
                 "reference": None if self.reference is None else self.reference.describe()}
@@ -515,51 +469,59 @@ class Sweep:
         """Every FMU file of the sweep's scenarios, to send to remote workers."""
         out: dict[str, bytes] = {}
         for t in self.tasks:
-            if isinstance(t.system, ScenarioSystem):
-                out.update(t.system.fmu_files())
+            if isinstance(t.plan.system, ScenarioSystem):
+                out.update(t.plan.system.fmu_files())
         return out
 
     def batch(self, out: str | Path) -> Batch:
         return Batch(out, self.tasks, what="sweep", settings=self.settings())
 
-    def run(self, out: str | Path | None = None, workers: int | None = None,
+    def run(self, out: str | Path | Batch | None = None, workers: int | None = None,
             dask: str | None = None, inline: bool = False, ship_fmus: bool = True,
             retry_failed: bool = False, progress: Callable[[dict[str, Any]], None] | None = None
             ) -> "SweepResult":
-        """Run what is not finished in ``out`` (None: a temporary folder)
-        and compare every run with its reference.  ``ship_fmus``: send the
-        FMU files to Dask workers (False: they read them at their paths)."""
+        """Run what is not finished in ``out`` (a folder, the sweep's
+        :meth:`batch` of one, or None: a temporary folder) and compare every
+        run with its reference.  ``ship_fmus``: send the FMU files to Dask
+        workers (False: they read them at their paths)."""
         if out is None:
             with tempfile.TemporaryDirectory(prefix="auv-sweep-") as tmp:
                 return self.run(tmp, workers, dask, inline, ship_fmus, retry_failed, progress)
-        batch = self.batch(out)
+        batch = out if isinstance(out, Batch) else self.batch(out)
         shared = self.shared_fmus() if dask is not None and ship_fmus else None
-        batch.run(workers, dask, retry_failed, progress, run=run_task, shared=shared,
-                  inline=inline)
+        batch.run(workers, dask, retry_failed, progress, shared=shared, inline=inline)
         return self.result(batch)
 
     def result(self, batch: Batch) -> "SweepResult":
         """The rows of the finished runs of ``batch`` with their errors
-        against their references (the signals read back from ``runs/``)."""
+        against their references and their metrics (the signals read back
+        from ``runs/``)."""
         done = batch.done()
         arrays = {k: batch.arrays(r) for k, r in done.items()}
         rows = []
         for key in dict.fromkeys(self.run_keys):
             if key not in done:
                 continue
-            row = dict(done[key])
-            row["point"] = {k: self.points[key].get(k) for k in self.axes}
-            row["role"] = "run"
+            row = {**done[key], "point": {k: self.points[key].get(k) for k in self.axes},
+                   "role": "run"}
             ref_key = self.reference_of.get(key)
             if ref_key is not None:
                 row.update(self._errors(key, ref_key, done, arrays))
-            rows.append(row)
+            rows.append(self._measured(row, arrays[key]))
         refs = []
         for key in dict.fromkeys(self.reference_of.values()):
             if key in done and key not in self.run_keys:
                 point = {k: self.points[key][k] for k in self.axes if k in self.points[key]}
-                refs.append({**done[key], "role": "reference", "point": point})
+                refs.append(self._measured({**done[key], "role": "reference", "point": point},
+                                           arrays[key]))
         return SweepResult(self, rows, refs, arrays)
+
+    def _measured(self, row: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+        """``row`` with the metrics of its stored signals (none of a failed run)."""
+        for m in self.metrics:
+            ok = row.get("status") == "ok" and m.signal in arrays
+            row[m.name] = m.value(arrays["t"], arrays[m.signal]) if ok else None
+        return row
 
     def _errors(self, key: str, ref_key: str, done: Mapping[str, Mapping[str, Any]],
                 arrays: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, Any]:
@@ -575,10 +537,9 @@ class Sweep:
             if s not in a or s not in b:
                 out["reference_note"] = f"{s} was not recorded"
                 continue
-            e = signal_error(a["t"], a[s], b["t"], b[s])
-            out[max_error_column(s)] = e["max"]
-            out[rms_error_column(s)] = e["rms"]
-            out["common_samples"] = e["samples"]
+            for m in error_metrics(s):
+                out[m.name] = m.value(a["t"], a[s], (b["t"], b[s]))
+            out["common_samples"] = len(common_times(a["t"], b["t"])[0])
         return out
 
 
@@ -630,7 +591,7 @@ def _values(result: SweepResult) -> dict[str, list[Any]]:
     for k in result.sweep.axes:
         seen: dict[str, Any] = {}
         for r in result.rows:
-            seen.setdefault(_canonical(r["point"][k]), r["point"][k])
+            seen.setdefault(canonical(r["point"][k]), r["point"][k])
         out[k] = list(seen.values())
     return out
 
@@ -659,10 +620,7 @@ def plot_sweep(result: SweepResult, out: Path, title: str, floor: float = 0.0) -
     unit = next((r.get("units", {}).get(s) for r in ok if r.get("units", {}).get(s)), None)
     ylabel = _error_label(s, unit)
     written = []
-    series: dict[str, list[Mapping[str, Any]]] = {}
-    for r in ok:
-        label = series_of(r, result.sweep.axes, along) if along else "runs"
-        series.setdefault(label, []).append(r)
+    series = grouped(ok, lambda r: series_of(r, result.sweep.axes, along) if along else "runs")
     if along is not None:
         for label in series:
             series[label].sort(key=lambda r: r["point"][along])
@@ -693,7 +651,8 @@ def write_outputs(result: SweepResult, out: Path, title: str, floor: float = 0.0
     table = result.table()
     sig = result.sweep.signals
     md_cols = ["role", "system", *result.sweep.axes, "status", "steps", "fmu_calls", "wall_time",
-               *[c for s in sig for c in (max_error_column(s), rms_error_column(s))], "error"]
+               *[c for s in sig for c in (max_error_column(s), rms_error_column(s))],
+               *[m.name for m in result.sweep.metrics], "error"]
     ref = result.sweep.reference
     note = (f"Reference of each run: {ref.label()}.  Errors at the times both recorded, "
             f"e(t) = |s(t) - s_ref(t)|: max_error is its largest value, rms_error its RMS "
@@ -753,6 +712,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signals", type=_names, default=None, metavar="S1,S2",
                    help="recorded signals compared with the reference, e.g. plant.r,plant.quat "
                    "(default: the scenario's experiment.record)")
+    p.add_argument("--metric", action="append", default=[], metavar="NAME=STAT:SIGNAL[:T0:T1]",
+                   help="a figure of each run, a column of the tables: "
+                   "peak=max:controller.e_r:10:20 (statistics max, absmax, rms, iae, final of "
+                   "the signal over the window, as campaigns take them)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a setting of every run, e.g. experiment.stop=2 or controller.a=1500")
     p.add_argument("--error-floor", type=float, default=0.0,
@@ -790,7 +753,8 @@ def _progress(sweep: Sweep) -> Callable[[dict[str, Any]], None]:
     return show
 
 
-def _run(args: argparse.Namespace) -> int:
+def _sweep_of(args: argparse.Namespace) -> tuple[Sweep, System, Reference | None]:
+    """The sweep the options describe, checked before anything runs."""
     from ..scenario import parse_sets
 
     if args.workers is not None:
@@ -812,6 +776,7 @@ def _run(args: argparse.Namespace) -> int:
         raise SweepError(f"--set {both[0]}: the grid also sweeps {both[0]} (--grid "
                          f"{both[0]}=...), which would override the --set; give it once, in "
                          f"the grid or as a --set")
+    metrics = [parse_metric(m) for m in args.metric]
     system = load_system(args.scenario, sets, args.fmu_dir)
     reference = parse_reference(args.reference, system, args.fmu_dir)
     signals = args.signals
@@ -821,39 +786,11 @@ def _run(args: argparse.Namespace) -> int:
     if not signals and reference is not None:
         raise SweepError("no signals to compare: give --signals plant.r (the scenario records "
                          "none)")
-    sweep = Sweep.grid(system, axes, reference, signals)
-    name = system.name.replace(" ", "-")
-    out = Path(args.out or f"results/sweep-{name}")
-    batch = sweep.batch(out)
-    if args.fresh:
-        batch.start_over()
-    batch.prepare()
-    finished = batch.done()
-    for path, why in batch.unreadable.items():
-        print(f"warning: {path}: {why}; ignored, its run goes again", file=sys.stderr)
-    left = len(batch.pending(args.retry_failed))
-    where = (f"Dask {args.dask}" if args.dask
-             else f"{args.workers or os.cpu_count()} local process(es)")
-    runs = len(dict.fromkeys(sweep.run_keys))
-    print(f"sweep {out}: {runs} runs and {len(sweep.tasks) - runs} reference run(s) of "
-          f"{system.name}; {len(finished)} finished earlier, {left} left"
-          + (f" to run on {where}" if left else ""), flush=True)
-    if reference is not None:
-        print(f"  reference: {reference.label()}", flush=True)
-    t0 = time.perf_counter()
-    try:
-        result = sweep.run(out, args.workers, args.dask, ship_fmus=not args.shared_fmus,
-                           retry_failed=args.retry_failed,
-                           progress=_progress(sweep))
-    except BatchInterrupted as stop:
-        print(f"error: sweep stopped by {stop.signame} after {time.perf_counter() - t0:.1f} s; "
-              f"the finished runs are kept in {batch.runs_dir}: the same command resumes",
-              file=sys.stderr)
-        return 128 + stop.signum
-    summary = write_outputs(result, out, f"Sweep of {system.name}", args.error_floor,
-                            plots=not args.no_plots)
-    print((f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: ")
-          + f"{summary['ok']} of {summary['runs']} runs ok")
+    return Sweep.grid(system, axes, reference, signals, metrics=metrics), system, reference
+
+
+def _report(summary: Mapping[str, Any], out: Path, took: str) -> int:
+    print(took + f"{summary['ok']} of {summary['runs']} runs ok")
     for o in summary["orders"]:
         if o["order"] is not None:
             print(f"  order of max_error[{o['signal']}] along {o['axis']} ({o['series']}): "
@@ -866,18 +803,33 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if not summary["failures"] else 1
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from plant.parameters import ParameterError
-
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
+    sweep, system, reference = _sweep_of(args)
+    out = Path(args.out or f"results/sweep-{system.name.replace(' ', '-')}")
+    batch = sweep.batch(out)
+    _, left, phrase = resume(batch, args)
+    runs = len(dict.fromkeys(sweep.run_keys))
+    print(f"sweep {out}: {runs} runs and {len(sweep.tasks) - runs} reference run(s) of "
+          f"{system.name}; {phrase}", flush=True)
+    if reference is not None:
+        print(f"  reference: {reference.label()}", flush=True)
+    t0 = time.perf_counter()
     try:
-        return _run(args)
-    except (CosimError, ParameterError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        result = sweep.run(batch, args.workers, args.dask, ship_fmus=not args.shared_fmus,
+                           retry_failed=args.retry_failed, progress=_progress(sweep))
+    except BatchInterrupted as stop:
+        print(f"error: sweep stopped by {stop.signame} after {time.perf_counter() - t0:.1f} s; "
+              f"the finished runs are kept in {batch.runs_dir}: the same command resumes",
+              file=sys.stderr)
+        return 128 + stop.signum
+    summary = write_outputs(result, out, f"Sweep of {system.name}", args.error_floor,
+                            plots=not args.no_plots)
+    took = f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: "
+    return _report(summary, out, took)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return command(_run, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

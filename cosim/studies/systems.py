@@ -112,7 +112,8 @@ def _digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def _canonical(obj: Any) -> str:
+def canonical(obj: Any) -> str:
+    """``obj`` as JSON text that is the same for the same value."""
     return json.dumps(obj, sort_keys=True, default=str)
 
 
@@ -147,7 +148,7 @@ class ScenarioSystem:
         every FMU file (a changed scenario or a rebuilt FMU is another system)."""
         sc = self.scenario
         comps = [{**asdict(c), "fmu": _digest(c.fmu)} for c in sc.components]
-        text = _canonical({"components": comps, "connections": sc.connections,
+        text = canonical({"components": comps, "connections": sc.connections,
                            "settings": asdict(sc.settings),
                            "events": [asdict(e) for e in sc.events]})
         return {"kind": self.kind, "scenario": self.path, "set": self.sets,
