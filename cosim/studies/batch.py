@@ -1,29 +1,16 @@
 """Many independent runs in parallel, resumable: the machinery under sweeps
 and campaigns.
 
-A :class:`Task` is one run to make: its ``key`` (its file name), what it
-was made with (its manifest, JSON), the fields its row has whatever
-becomes of it, and the plan that computes it.  :func:`run_task` (module
-level: it is sent to the workers by name) turns a task into a row; it
-never raises, a failed run is a row with ``status = "failed"`` and its
-error.  A row may carry arrays under ``"_arrays"`` (the recorded signals a
-sweep compares): they are stored beside the row.
-
-A :class:`Batch` keeps one JSON file per finished run under ``OUT/runs/``
-(written atomically as each run ends, after its arrays), so an interrupted
-batch resumes with the runs that have no file; ``OUT/<what>.json`` holds
-the settings every run shares and each run's manifest, and resuming with
-different ones is refused, naming what differs.  Runs execute in this
-process (``inline``), on a local process pool
-(``concurrent.futures.ProcessPoolExecutor``) or on a Dask cluster
-(``dask.distributed``: a scheduler address, or a local cluster).
-
-Off the happy path: Ctrl-C, SIGTERM or SIGHUP cancel the runs not started,
-give the runs in progress :data:`STOP_GRACE` seconds, stop the workers and
-raise :class:`BatchInterrupted`.  A worker that dies (killed, or a crash
-inside native code) makes its run a failed row that says so, and the other
-runs go on in a new pool.  A run file that cannot be read is ignored and
-its run goes again; an unreadable manifest is refused.
+A :class:`Task` is one run: its key (its file name), its manifest, the
+fields its row has whatever becomes of it and the plan that computes it;
+:func:`run_task` turns it into a row and never raises (a failed run is a
+row with its error).  A :class:`Batch` keeps one JSON file per finished
+run under ``OUT/runs/`` (its arrays beside it) and the shared settings in
+``OUT/<what>.json``: an interrupted batch resumes with the runs that have
+no file, other settings are refused by name.  Runs execute in this
+process, on a local process pool or on Dask; a signal stops them within
+:data:`STOP_GRACE` seconds keeping what finished, a dead worker is one
+failed run.
 """
 from __future__ import annotations
 
@@ -402,6 +389,21 @@ class Batch:
 
 
 # -- the command line of a batch ---------------------------------------------
+
+
+def add_batch_options(p: argparse.ArgumentParser, out_help: str) -> None:
+    """The options of a command that runs a batch: where it runs and its folder."""
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default all cores)")
+    p.add_argument("--dask", "--scheduler", dest="dask", default=None, metavar="ADDRESS",
+                   help="run on a Dask cluster: a scheduler address (tcp://host:8786) or "
+                   "'local' for a local cluster of --workers processes")
+    p.add_argument("--shared-fmus", action="store_true",
+                   help="with --dask: the workers read the FMU files at their paths here (a "
+                   "shared file system) instead of being sent them")
+    p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
+    p.add_argument("--fresh", action="store_true", help="discard earlier results in --out")
+    p.add_argument("--out", type=Path, default=None, help=out_help)
 
 
 def resume(batch: Batch, args: argparse.Namespace) -> tuple[dict[str, dict[str, Any]], int, str]:

@@ -1,33 +1,15 @@
 """Monte-Carlo campaigns of any scenario: seeded parameter draws, in
 parallel, resumable, stored in one Parquet file.
 
-A campaign is a plan run for many seeds: a system
-(:mod:`cosim.studies.systems`: a scenario file through the master and its
-FMUs, or the monolithic model of a TEST), the distributions of some of its
-parameters (:mod:`cosim.studies.sampling`) and the metrics asked of each
-run (:class:`cosim.studies.metrics.Metric`: a statistic of a recorded
-signal over a window).  Run ``seed`` draws its parameters from
-``numpy.random.default_rng(seed)``, simulates and returns a flat row: the
-seed, the draws (scalars as columns, every draw and its factor as JSON),
-the metrics, wall time, FMU calls and status.  A failed run is a row with
-``status = "failed"`` and its error.
-
-The paper's TEST 4 is one such plan (:class:`Test4Plan`): seed ``N`` of
-the monolithic TEST with the distributions of
-:func:`~cosim.studies.sampling.test4_distributions` (the draws of
-:meth:`plant.parameters.VehicleParameters.perturbed`, the same numbers
-for the same seed) and the paper's figures (steady error, sliding
-accuracy, effort); :func:`summarize` gives the fraction of runs within
-the paper's 5e-4 m.
-
-The runs go through :mod:`cosim.studies.batch`: one JSON file per
-finished run under ``OUT/runs/``, ``OUT/campaign.json`` with the settings
-(resuming with others is refused), the local process pool or a Dask
-cluster (the FMU files are sent to its workers, or read from a shared
-path), signals and dead workers survived.  The results are collected into
-``OUT/campaign.parquet``, summed up in ``OUT/summary.json`` and plotted.
-
-Run ``auv-cosim campaign --help``.
+A :class:`CampaignPlan` is a system (:mod:`cosim.studies.systems`), the
+distributions of some of its parameters (:mod:`cosim.studies.sampling`)
+and the metrics asked of each run (:class:`cosim.studies.metrics.Metric`);
+run ``seed`` draws from ``numpy.random.default_rng(seed)``, simulates and
+is one flat row.  The paper's TEST 4 is one such plan (:class:`Test4Plan`:
+the draws of :meth:`plant.parameters.VehicleParameters.perturbed`, the
+paper's figures, the fraction within 5e-4 m).  The runs go through
+:mod:`cosim.studies.batch`; the results are ``OUT/campaign.parquet``,
+``OUT/summary.json`` and plots.  Run ``auv-cosim campaign --help``.
 """
 from __future__ import annotations
 
@@ -47,8 +29,8 @@ import numpy as np
 from plant.parameters import ParameterError
 
 from ..scenario import parse_sets
-from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, RunFunction, Task, command,
-                    pool_size, resume, run_task)
+from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, RunFunction, Task,
+                    add_batch_options, command, pool_size, resume, run_task)
 from .metrics import Metric, MetricsError, parse_metric, unique_names
 from .outputs import pyplot, write_json
 from .sampling import (Distribution, DistributionError, check_distributions, draw,
@@ -597,17 +579,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "the scenario's step")
     r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="override for every run, e.g. controller.a=1500")
-    r.add_argument("--workers", type=int, default=None, help="processes (default all cores)")
-    r.add_argument("--dask", "--scheduler", dest="dask", default=None, metavar="ADDRESS",
-                   help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local'")
-    r.add_argument("--shared-fmus", action="store_true",
-                   help="with --dask: the workers read the FMU files at their paths here (a "
-                   "shared file system) instead of being sent them")
-    r.add_argument("--retry-failed", action="store_true", help="run failed runs again")
-    r.add_argument("--fresh", action="store_true", help="discard earlier results in OUT")
-    r.add_argument("--out", type=Path, default=None,
-                   help="campaign folder (default results/campaign, results/campaign-<scenario> "
-                   "for a scenario)")
+    add_batch_options(r, "campaign folder (default results/campaign, "
+                      "results/campaign-<scenario> for a scenario)")
     b = sub.add_parser("bench", help="speed-up of the local pool (warm and cold)",
                        description="Time the same seeds on local process pools of each size: "
                        "warm (every worker started and its kernels and FMUs loaded before the "

@@ -1,20 +1,9 @@
 """Controller comparison on TEST 3: the 2-SM law (55) against a first-order
-SMC and a boundary-layer SMC (:mod:`controller.laws`), monolithic.
-
-Each law runs with the paper's disturbance and without it, recorded at every
-``Ts``.  The table checks the paper's claims in numbers:
-
-- continuous force: the largest jump of ``tau`` between samples,
-  ``max_k |tau(t_k+1) - tau(t_k)|``, is at most ``(a + b + |H tau|) Ts`` for
-  the 2-SM law (the actuator integrates a bounded ``cmd``) and ``2 K`` for
-  the first-order law;
-- no chattering: total variation of ``tau`` over the steady window;
-- full rejection of a smooth disturbance: the response to it,
-  ``max_{10 s <= t <= 20 s} |e_r^on(t) - e_r^off(t)|`` between the runs with
-  and without the disturbance (``delta`` up to 50 N, 80 N m), also per newton
-  of disturbance force; for the boundary layer it is ``O(phi |delta| / K)``.
-
-Run ``auv-cosim compare-laws --help``.
+SMC and a boundary-layer SMC (:mod:`controller.laws`), monolithic, each
+with the paper's disturbance and without it: the largest jump of ``tau``
+between samples (continuous force), its total variation over the steady
+window (chattering), and the response to the disturbance ``max |e_r^on -
+e_r^off|`` over 10-20 s (rejection).  Run ``auv-cosim compare-laws --help``.
 """
 from __future__ import annotations
 

@@ -1,33 +1,17 @@
 """Figures of merit of one closed-loop run, for monolithic and co-simulation results.
 
-:func:`run_metrics` turns a :class:`cosim.reference.monolithic.SimulationResult` or a
-:class:`cosim.master.CosimResult` into one flat row: tracking errors over a
-transient and a steady window, reaching time and sliding accuracy of the
-sliding vector (48), control effort, chattering, the error against a
-reference solution, wall time and FMU calls.
+:func:`run_metrics` turns a monolithic ``SimulationResult`` or a
+``CosimResult`` into one flat row of the paper's figures (``e_r = r -
+r_d``, ``theta~ = 2 acos|eta~|`` of (28), windows ``[t0, t1]``): RMS, IAE
+and peak of the tracking errors (trapezoidal rule); the reaching time
+(the last exit of ``max_i |sigma_i|`` from the band ``tol``) and the
+sliding accuracy of (48) (``O(Ts^2)`` for the 2-SM law); the control
+effort ``int |tau|^2 dt``, the total variation and the largest jump of
+``tau``; the error against a reference run.
 
-Definitions (``e_r = r - r_d``, ``theta~ = 2 acos|eta~|`` the attitude error
-angle of (28), ``[t0, t1]`` a window):
-
-- ``RMS = sqrt(1/(t1-t0) int |e|^2 dt)``, ``IAE = int |e| dt``, ``peak = sup |e|``
-  (trapezoidal rule on the recorded samples);
-- reaching time ``t_r``: the first recorded time after which
-  ``max_i |sigma_i| < tol`` holds until the end (the last exit from the band;
-  ``sigma(0) = 0`` in the TESTs, so "the first time below tol" would be 0);
-- sliding accuracy: ``sup_{t >= t_r} max_i |sigma_i|`` and the same over the
-  steady window (the 2-SM estimate is ``O(Ts^2)``);
-- control effort ``int |tau|^2 dt``; chattering ``TV_i = sum_k |tau_i(t_k+1) - tau_i(t_k)|``
-  per channel (sampled at the recording interval) and the largest jump
-  ``max_k |tau(t_k+1) - tau(t_k)|``, which stays ``O(a Ts)`` for a continuous
-  force and ``O(K)`` for a switching one;
-- reference error: ``max_t |r(t) - r_ref(t)|`` and the attitude difference
-  ``max_t`` of the angle of ``conj(q_ref) (x) q`` on the run's recorded times (the
-  reference is interpolated linearly; record both on the same grid).
-
-:class:`Metric` is the figure a campaign asks of any recorded signal: a
-statistic of ``|x(t)|`` (the Euclidean norm over the signal's elements, or
-the largest element) over a time window, or of its error against a
-reference run; a statistic of one's own is an entry of :data:`STATS`.
+:class:`Metric` is the figure sweeps and campaigns ask of any recorded
+signal: a statistic (:data:`STATS`) of ``|x(t)|`` over a window, or of its
+error against a reference run.
 """
 from __future__ import annotations
 

@@ -1,25 +1,13 @@
 """Parameter distributions of a Monte-Carlo campaign, and the draws of one run.
 
-A :class:`Distribution` says how one component parameter (``plant.W``,
-``plant.M``, ``actuator.H``) is drawn around its nominal value ``x0``:
-
-- ``uniform``, ``relative``: ``x = x0 f``, ``f ~ U(1 - s, 1 + s)``;
-- ``uniform``, ``absolute``: ``x = x0 + d``, ``d ~ U(-s, s)`` (in the parameter's units);
-- ``normal``, ``relative``: ``x = x0 f``, ``f ~ N(1, s^2)``;
-- ``normal``, ``absolute``: ``x = x0 + d``, ``d ~ N(0, s^2)``.
-
-A vector or a matrix is drawn element by element (one factor each), a
-``symmetric`` matrix one factor per entry of its upper triangle, mirrored;
-a ``constraint`` (:data:`CONSTRAINTS`, e.g. ``positive-definite`` for the
-mass matrix ``M``) redraws the whole parameter until it holds.  ``same_as``
-takes the draw of another parameter instead of its own (TEST 4's weight
-and buoyancy share a factor).  The draws of a run come from
-``numpy.random.default_rng(seed)`` in the order the distributions are
-listed, so a seed gives the same parameters on any machine.
-
-TEST 4 of the paper is one such set (:func:`test4_distributions`): it
-draws exactly what :meth:`plant.parameters.VehicleParameters.perturbed`
-draws for the same seed.
+A :class:`Distribution` draws one parameter around its nominal ``x0``:
+``uniform`` or ``normal``, ``relative`` (``x = x0 f``, ``f ~ U(1 - s, 1 +
+s)`` or ``N(1, s^2)``) or ``absolute`` (``x = x0 + d``); element by element,
+a ``symmetric`` matrix per upper-triangle entry; redrawn until its
+``constraint`` holds; ``same_as`` takes another parameter's draw.  The
+draws of a run come from ``numpy.random.default_rng(seed)`` in the order
+listed; :func:`test4_distributions` draws what
+:meth:`plant.parameters.VehicleParameters.perturbed` draws.
 """
 from __future__ import annotations
 

@@ -1,39 +1,17 @@
-"""Sweeps of any scenario: a grid of settings run through the master and the
-FMUs, each run measured against a reference; observed orders, tables and
-plots.
+"""Sweeps of any scenario: a grid of settings (any ``--set`` name) run
+through the master and the FMUs or the monolithic model
+(:mod:`cosim.studies.systems`), each run measured against a
+:class:`Reference` (the run with settings changed, another scenario, or
+the monolithic model at the run's step); observed orders, tables and plots.
 
-A sweep is a list of runs, each a system (:mod:`cosim.studies.systems`: a
-scenario file, or the monolithic model of a TEST) with settings by their
-``--set`` names: a cartesian grid (:func:`grid_points`) over
-``experiment.step``, ``experiment.algorithm``, ``plant.solver``, any
-parameter.  The *reference* of a run (:class:`Reference`) is that run with
-some settings changed (``plant.solver = "adaptive"``, ``experiment.step =
-1e-5``: the same system, or another scenario file), or the monolithic
-model of the TEST at the run's step (``monolithic:TEST3``: the paper's
-Simulink setting, with the adaptive Dormand-Prince solver).  References
-are runs like the others; one that equals a grid point is that point.
-
-Per run: wall time, macro steps, FMU calls, and for each chosen signal
-``s`` the error against the reference at the times both recorded,
-``e(t) = |s(t) - s_ref(t)|`` (Euclidean norm over the signal's elements):
-``max_error[s] = max_t e`` and ``rms_error[s]``, the RMS of ``e`` over
-those times (trapezoidal rule), two :class:`~cosim.studies.metrics.Metric`
-of the error; the metrics asked (``--metric``, as campaigns take them) of
-the run's stored signals.  Along each numeric axis with two values
-or more, the observed order of ``max_error`` (the least-squares slope of
-``log error`` against ``log value``, fitted on the errors above a floor)
-per series of runs that share the other axes.
-
-The runs go through :mod:`cosim.studies.batch`: in this process, on a
-local process pool or on Dask, resumable (a finished run is not run
-again; a change of the shared settings, the scenario or its FMUs is
-refused).  Each run stores its row and its chosen signals (``runs/``);
-the comparison is made from those, so a sweep can be summed up again
-without running.  Outputs: ``sweep.csv``, ``sweep.md``,
-``sweep.parquet``, ``orders.csv``, ``orders.md``, ``summary.json``,
-``work_precision.png`` and ``error_vs_step.png``.
-
-Run ``auv-cosim sweep --help``.
+Per run: wall time, macro steps, FMU calls; for each compared signal ``s``
+the metrics ``max_error[s]`` and ``rms_error[s]`` of ``e(t) = |s(t) -
+s_ref(t)|`` at the times both recorded; the metrics asked (``--metric``)
+of its stored signals.  Along each numeric axis, the observed order of
+``max_error`` per series of runs sharing the other axes.  The runs go
+through :mod:`cosim.studies.batch` (resumable, local pool or Dask); the
+comparison is made from the stored signals.  docs/studies.md describes
+the outputs.  Run ``auv-cosim sweep --help``.
 """
 from __future__ import annotations
 
@@ -52,7 +30,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..errors import CosimError
-from .batch import ARRAYS, Batch, BatchInterrupted, Task, command, resume
+from .batch import ARRAYS, Batch, BatchInterrupted, Task, add_batch_options, command, resume
 from .metrics import Metric, common_times, parse_metric, unique_names
 from .orders import fit_series, grouped, plot_orders, plot_work_precision
 from .outputs import write_json, write_parquet, write_table
@@ -721,21 +699,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--error-floor", type=float, default=0.0,
                    help="errors at or below it are round-off and are left out of the fitted "
                    "orders (default 0)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default all cores)")
-    p.add_argument("--dask", "--scheduler", dest="dask", default=None, metavar="ADDRESS",
-                   help="run on a Dask cluster: a scheduler address (tcp://host:8786) or "
-                   "'local' for a local cluster of --workers processes")
-    p.add_argument("--shared-fmus", action="store_true",
-                   help="with --dask: the workers read the FMU files at their paths here (a "
-                   "shared file system) instead of being sent them")
     p.add_argument("--fmu-dir", type=Path, default=None,
                    help="folder of the project's FMUs (default $AUV_FMU_DIR or build/fmus)")
-    p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
-    p.add_argument("--fresh", action="store_true", help="discard earlier results in --out")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--out", type=Path, default=None,
-                   help="sweep folder (default results/sweep-<scenario>)")
+    add_batch_options(p, "sweep folder (default results/sweep-<scenario>)")
     return p
 
 

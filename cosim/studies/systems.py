@@ -1,18 +1,10 @@
 """What one run of a sweep or a campaign simulates: a scenario file through
 the master and its FMUs (:class:`ScenarioSystem`), or the monolithic model
-of one of the paper's TESTs (:class:`MonolithicSystem`).
-
-Both take the same settings, by their ``--set`` names: ``experiment.step``,
-``plant.solver``, ``controller.a``, ``plant.M``...  The monolithic model
-translates them to its own (``Ts``, ``integrator``, ``controller.a``,
-``vehicle.M``: :func:`monolithic_overrides`), so that a sweep or a
-campaign written for a scenario runs on it too, and its results carry the
-scenario's signal names (``plant.r``, ``controller.e_r``).
-
-A system is sent to the worker processes whole (it pickles small: the
-scenario's description, the FMUs by path).  A worker on another machine
-gets the FMU files themselves (:meth:`ScenarioSystem.fmu_files`, put in
-place by :func:`localized`), unless they are on a path every worker sees.
+of one of the paper's TESTs (:class:`MonolithicSystem`), both with the
+settings by their ``--set`` names (the monolithic model translates them:
+:func:`monolithic_overrides`) and results under the scenario's signal
+names.  A worker on another machine is sent the FMU files themselves
+(:func:`localized`) unless every worker sees their path.
 """
 from __future__ import annotations
 
