@@ -31,7 +31,7 @@ from plant.parameters import ParameterError
 from ..scenario import parse_sets
 from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, RunFunction, Task,
                     add_batch_options, command, pool_size, resume, run_task)
-from .metrics import Metric, MetricsError, parse_metric, unique_names
+from .metrics import Metric, MetricsError, add_metric_option, parse_metric, unique_names
 from .outputs import pyplot, write_json
 from .sampling import (Distribution, DistributionError, check_distributions, draw,
                        distribution_from_table, parse_distribution, test4_distributions)
@@ -544,9 +544,7 @@ def _add_plan_options(p: argparse.ArgumentParser) -> None:
                    help="a parameter's distribution: plant.W=normal:0.05 (relative to the "
                    "nominal), actuator.H=uniform:0.5:absolute (in its units), "
                    "plant.M=uniform:0.3:symmetric:positive-definite, plant.B=same:plant.W")
-    p.add_argument("--metric", action="append", default=[], metavar="NAME=STAT:SIGNAL[:T0:T1]",
-                   help="a figure of each run: steady=absmax:controller.e_r:10:20 (statistics "
-                   "max, absmax, rms, iae, final of the signal over the window)")
+    add_metric_option(p, "")
     p.add_argument("--limit", action="append", default=[], metavar="NAME=VALUE",
                    help="the summary counts the runs whose metric NAME is at or below VALUE")
     p.add_argument("--fmu-dir", type=Path, default=None,

@@ -350,6 +350,13 @@ def parse_metric(text: str) -> Metric:
     return Metric(name.strip(), parts[1].strip(), parts[0].strip(), window)
 
 
+def add_metric_option(p: Any, what: str) -> None:
+    """``--metric``, as sweeps and campaigns take it; ``what`` ends its first phrase."""
+    p.add_argument("--metric", action="append", default=[], metavar="NAME=STAT:SIGNAL[:T0:T1]",
+                   help=f"a figure of each run{what}: steady=absmax:controller.e_r:10:20 "
+                   f"(statistics {', '.join(STATS)} of the signal over the window)")
+
+
 def unique_names(metrics: Sequence[Metric], taken: Sequence[str]) -> None:
     """Refuse two metrics of one name, or a name a row has for itself."""
     names = [m.name for m in metrics]

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import CosimError
 from .batch import ARRAYS, Batch, BatchInterrupted, Task, add_batch_options, command, resume
-from .metrics import Metric, common_times, parse_metric, unique_names
+from .metrics import Metric, add_metric_option, common_times, parse_metric, unique_names
 from .orders import fit_series, grouped, plot_orders, plot_work_precision
 from .outputs import write_json, write_parquet, write_table
 from .systems import (MonolithicSystem, ScenarioSystem, canonical, load_system,
@@ -690,10 +690,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signals", type=_names, default=None, metavar="S1,S2",
                    help="recorded signals compared with the reference, e.g. plant.r,plant.quat "
                    "(default: the scenario's experiment.record)")
-    p.add_argument("--metric", action="append", default=[], metavar="NAME=STAT:SIGNAL[:T0:T1]",
-                   help="a figure of each run, a column of the tables: "
-                   "peak=max:controller.e_r:10:20 (statistics max, absmax, rms, iae, final of "
-                   "the signal over the window, as campaigns take them)")
+    add_metric_option(p, ", a column of the tables")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a setting of every run, e.g. experiment.stop=2 or controller.a=1500")
     p.add_argument("--error-floor", type=float, default=0.0,
