@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim.studies.batch import run_task
-from cosim.studies.campaign import Campaign, CampaignError, parse_seeds, summarize, perturbed_run
+from cosim.studies.campaign import Campaign, CampaignError, parse_seeds, perturbed_run, summarize
 
 T_END = 0.2
 VOLATILE = {"pid", "wall_time", "sim_wall_time"}
@@ -19,7 +19,8 @@ def _specs(seeds, **kw):
 
 
 def test_failed_run_is_recorded_with_its_error_and_the_campaign_goes_on(tmp_path):
-    specs = [perturbed_run(0, t_end=T_END), perturbed_run(1, t_end=T_END, overrides={"controller.a": -1.0}),
+    specs = [perturbed_run(0, t_end=T_END),
+             perturbed_run(1, t_end=T_END, overrides={"controller.a": -1.0}),
              perturbed_run(2, t_end=T_END)]
     rows = Campaign(tmp_path, specs).run(workers=2)
     status = {r["seed"]: r["status"] for r in rows}
@@ -79,7 +80,7 @@ def test_seed_lists_parse():
         parse_seeds("a:b")
 
 
-def test_run_one_never_raises():
+def test_a_run_never_raises():
     row = run_task(perturbed_run(0, t_end=T_END, Ts=3e-4))  # 0.2 s is not a whole number of 0.3 ms
     assert row["status"] == "failed" and "t_end" in row["error"]
 
@@ -105,7 +106,7 @@ def test_the_test4_distributions_draw_what_vehicle_perturbed_draws_for_each_seed
             assert np.array_equal(values[f"plant.{name}"], getattr(vehicle, name)), (seed, name)
 
 
-def test_a_perturbed_run_gives_the_numbers_of_the_perturbed_test4_bit_for_bit():
+def test_a_test4_run_gives_the_numbers_of_the_perturbed_test4_bit_for_bit():
     """``run_task`` draws with the general machinery and runs the unperturbed
     TEST with the draws; the row equals the one of the TEST-4 experiment that
     perturbs its own vehicle (``simulate("TEST4", seed=N)``)."""
