@@ -40,7 +40,6 @@ from .systems import (MonolithicSystem, ScenarioSystem, canonical, load_system,
 System = ScenarioSystem | MonolithicSystem
 
 
-
 class SweepError(CosimError):
     """A sweep that cannot run as asked."""
 
