@@ -1,17 +1,6 @@
-"""Many independent runs in parallel, resumable: the machinery under sweeps
-and campaigns.
-
-A :class:`Task` is one run: its key (its file name), its manifest, the
-fields its row has whatever becomes of it and the plan that computes it;
-:func:`run_task` turns it into a row and never raises (a failed run is a
-row with its error).  A :class:`Batch` keeps one JSON file per finished
-run under ``OUT/runs/`` (its arrays beside it) and the shared settings in
-``OUT/<what>.json``: an interrupted batch resumes with the runs that have
-no file, other settings are refused by name.  Runs execute in this
-process, on a local process pool or on Dask; a signal stops them within
-:data:`STOP_GRACE` seconds keeping what finished, a dead worker is one
-failed run.
-"""
+"""Many independent runs (:class:`Task`) in parallel and resumable, under
+sweeps and campaigns: one file per finished run, in this process, on a
+local process pool or on Dask (docs/reliability.md says what survives)."""
 from __future__ import annotations
 
 import argparse
@@ -57,10 +46,8 @@ class BatchError(CosimError):
 
 
 class BatchInterrupted(KeyboardInterrupt):
-    """A signal stopped the batch; the runs that finished are recorded.
-
-    A KeyboardInterrupt, so that a caller who knows nothing of batches
-    stops as on Ctrl-C."""
+    """A signal stopped the batch; the runs that finished are recorded (a
+    KeyboardInterrupt: a caller who knows nothing of batches stops as on Ctrl-C)."""
 
     def __init__(self, signum: int, what: str = "campaign") -> None:
         self.signum = signum
@@ -70,10 +57,9 @@ class BatchInterrupted(KeyboardInterrupt):
 
 @dataclass(frozen=True)
 class Task:
-    """One run of a batch: ``key`` names its files, ``fields`` are what its
-    row says of it whatever becomes of it, ``made_with`` its manifest.
-    ``plan.fill(task, row, shared)`` computes it: a campaign's plan draws
-    with ``seed``, a sweep's runs at ``point``."""
+    """One run of a batch: ``key`` names its files, ``fields`` start its row,
+    ``made_with`` is its manifest; ``plan.fill(task, row, shared)`` computes
+    it (a campaign's plan draws with ``seed``, a sweep's runs at ``point``)."""
 
     key: str
     plan: Any
@@ -87,7 +73,6 @@ class Task:
 
     def base_row(self, status: str = "ok", error: str | None = None,
                  pid: int | None = None) -> dict[str, Any]:
-        """The fields every row has, whatever became of the run."""
         return {"key": self.key, **self.fields, "status": status, "error": error, "pid": pid}
 
 
@@ -95,10 +80,9 @@ RunFunction = Callable[..., dict[str, Any]]
 
 
 def run_task(task: Task, shared: Any = None) -> dict[str, Any]:
-    """The row of one run, filled by its plan; never raises (but on
-    Ctrl-C): a run that fails is a row with its error and traceback.
-    ``shared``: what the batch sent every worker (the FMU files, for a
-    worker that does not see this machine's)."""
+    """The row of one run, filled by its plan; a run that fails is a row
+    with its error (only Ctrl-C raises).  ``shared``: what the batch sent
+    every worker (the FMU files)."""
     row = task.base_row(pid=os.getpid())
     t0 = time.perf_counter()
     try:
@@ -129,8 +113,7 @@ _HELD: dict[str, Any] = {}
 
 
 def hold(out: Path, what: str) -> None:
-    """Hold ``out`` for this process (``out/.lock``, as a run's output folder
-    is held): a second process on the same folder is refused by name."""
+    """Hold ``out`` for this process (``out/.lock``): a second process is refused."""
     key = str(out.resolve())
     if key in _HELD:
         return
@@ -173,11 +156,10 @@ def _as_json(obj: Any) -> Any:
 
 
 class Batch:
-    """A set of runs with its folder: ``runs/<key>.json`` (and
-    ``runs/<key>.npz`` for a row with arrays), ``<what>.json`` and
-    ``<what>.parquet``.  ``settings`` is what every run shares (a JSON
-    object); ``what`` names the batch in messages and files.  Each run
-    file is read once; the rows recorded since are kept as written."""
+    """A set of runs with its folder: ``runs/<key>.json`` (``.npz`` beside it
+    for a row with arrays), ``<what>.json`` (``settings``, what every run
+    shares, and the runs' manifests) and ``<what>.parquet``; ``what`` names
+    the batch in messages.  Each run file is read once."""
 
     def __init__(self, out_dir: str | Path, specs: Sequence[Task], what: str = "campaign",
                  settings: Mapping[str, Any] | None = None) -> None:
@@ -200,9 +182,8 @@ class Batch:
         return self.out / f"{self.what}.json"
 
     def prepare(self) -> None:
-        """Create the folder and hold it (a second process is refused); refuse
-        to resume runs that were made with other settings, or whose settings
-        are unknown (runs without a manifest)."""
+        """Create and hold the folder; refuse to resume runs made with other
+        settings, or with unknown ones (no manifest)."""
         if self._prepared:
             return
         try:
@@ -228,8 +209,7 @@ class Batch:
         self._prepared = True
 
     def _same_settings(self, old: dict[str, Any], mine: dict[str, Any]) -> dict[str, Any]:
-        """The runs of manifest ``old``, after refusing settings or runs
-        that differ from ``mine``."""
+        """The runs of manifest ``old``; settings or runs unlike ``mine`` refused."""
         remedy = "use another --out folder or --fresh to start over"
         changed = _differences(old.get("settings", {}), mine.get("settings", {}))
         if changed and old["runs"]:
@@ -243,9 +223,7 @@ class Batch:
         return old["runs"]
 
     def start_over(self) -> None:
-        """``--fresh``: remove what an earlier batch left in the folder, and
-        only from a folder that is one (its manifest or ``runs/``), while
-        holding it."""
+        """``--fresh``: empty the folder of an earlier batch (and only of one)."""
         out = self.out
         if not out.exists():
             return
@@ -282,8 +260,7 @@ class Batch:
                          f"{self.out}) or another --out folder")
 
     def _read_run(self, key: str) -> dict[str, Any] | None:
-        """The row of run ``key``; None if it has no file or none that is whole
-        (its arrays too, when it has them)."""
+        """The row of run ``key``; None without a whole file (and arrays)."""
         path = self.runs_dir / f"{key}.json"
         if not path.exists():
             return None
@@ -302,8 +279,7 @@ class Batch:
         return row
 
     def done(self, retry_failed: bool = False) -> dict[str, dict[str, Any]]:
-        """Rows of the finished runs of this batch, by key (a run whose
-        file is damaged is not finished: see :attr:`unreadable`)."""
+        """Rows of the finished runs by key (a damaged file is not finished)."""
         if self._finished is None:
             rows = {s.key: self._read_run(s.key) for s in self.specs}
             self._finished = {k: r for k, r in rows.items() if r is not None}
@@ -315,8 +291,7 @@ class Batch:
         return [s for s in self.specs if s.key not in finished]
 
     def record(self, row: dict[str, Any]) -> None:
-        """Store a finished run: its arrays first, then its row (the row
-        file is what makes the run finished)."""
+        """Store a finished run: its arrays, then the row that makes it finished."""
         arrays = row.pop(ARRAYS, None)
         if arrays:
             name = f"{row['key']}.npz"
@@ -329,7 +304,6 @@ class Batch:
             self._finished[row["key"]] = _as_json(row)
 
     def arrays(self, row: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        """The arrays stored with ``row`` (empty when it has none)."""
         if not row.get("arrays"):
             return {}
         path = self.runs_dir / row["arrays"]
@@ -341,7 +315,6 @@ class Batch:
                              f"{path.with_suffix('.json').name} to run it again") from None
 
     def rows(self) -> list[dict[str, Any]]:
-        """Every finished row of the batch, in the order of its runs."""
         done = self.done()
         return [done[s.key] for s in self.specs if s.key in done]
 
@@ -350,22 +323,27 @@ class Batch:
             progress: Callable[[dict[str, Any]], None] | None = None,
             run: RunFunction = run_task, warm: Callable[[], None] | None = None,
             shared: Any = None, inline: bool = False) -> list[dict[str, Any]]:
-        """Execute the pending runs and return every row of the batch, in
-        order: in this process (``inline``), on a Dask cluster (``dask``: a
-        scheduler address, ``"local"`` for a local Dask cluster) or on the
-        local process pool.  ``run`` computes one row; ``warm`` prepares
-        each worker before its first run; ``shared`` (Dask only) is sent
-        once to every worker and handed to ``run`` as ``shared=``.
-
-        Raises :class:`BatchInterrupted` on Ctrl-C, SIGTERM or SIGHUP,
-        after the runs that finished were recorded."""
+        """Execute the pending runs and return every row, in order: in this
+        process (``inline``), on Dask (``dask``: a scheduler address or
+        ``"local"``) or on the local pool.  ``warm`` (default: the plan's)
+        prepares each worker; ``shared`` (Dask) reaches ``run`` as
+        ``shared=``.  A signal raises :class:`BatchInterrupted`, the
+        finished runs recorded."""
         self.prepare()
+        if warm is None and self.specs:
+            warm = getattr(self.specs[0].plan, "warm", None)
         try:
             todo = self.pending(retry_failed)
             if todo:
                 with progress_bar(len(todo), self.what, "run") as bar:
-                    execute(todo, self._on_row(progress, bar), run, workers, dask, warm,
-                            shared, inline, self.what)
+                    on_row = self._on_row(progress, bar)
+                    if inline:
+                        for task in todo:
+                            on_row(run(task))
+                    elif dask is None:
+                        run_local(todo, workers, on_row, run, warm, self.what)
+                    else:
+                        run_dask(todo, dask, workers, on_row, run, warm, shared, self.what)
             return self.rows()
         finally:
             release(self.out)
@@ -373,8 +351,7 @@ class Batch:
 
     def _on_row(self, progress: Callable[[dict[str, Any]], None] | None,
                 bar: Any) -> Callable[[dict[str, Any]], None]:
-        """Record a finished row, hand it to ``progress`` (whose lines go
-        above the progress bar) and count it on the bar."""
+        """Record a row, show it with ``progress`` above the bar, count it."""
         def on_row(row: dict[str, Any]) -> None:
             self.record(row)
             if progress is not None:
@@ -384,7 +361,6 @@ class Batch:
         return on_row
 
     def write_parquet(self, rows: Sequence[dict[str, Any]], name: str | None = None) -> Path:
-        """All rows as one Parquet file (columns: the union of the rows' keys)."""
         return write_parquet(rows, self.out / (name or f"{self.what}.parquet"))
 
 
@@ -407,9 +383,8 @@ def add_batch_options(p: argparse.ArgumentParser, out_help: str) -> None:
 
 
 def resume(batch: Batch, args: argparse.Namespace) -> tuple[dict[str, dict[str, Any]], int, str]:
-    """``--fresh``, the folder prepared and its damaged run files warned
-    of: the finished rows, how many runs are left, and a phrase saying
-    both and where the rest run."""
+    """``--fresh``, the folder prepared, damaged run files warned of: the
+    finished rows, how many are left and a phrase saying both and where."""
     if args.fresh:
         batch.start_over()
     batch.prepare()
@@ -424,8 +399,7 @@ def resume(batch: Batch, args: argparse.Namespace) -> tuple[dict[str, dict[str, 
 
 
 def command(run: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
-    """``run(args)`` as a command's exit code: a user's mistake is one
-    ``error:`` line and 2, Ctrl-C outside the runs 130."""
+    """``run(args)`` as an exit code: a user's mistake one ``error:`` line and 2."""
     from plant.parameters import ParameterError
 
     try:
@@ -441,26 +415,9 @@ def command(run: Callable[[argparse.Namespace], int], args: argparse.Namespace) 
 # -- execution -------------------------------------------------------------
 
 
-def execute(tasks: Sequence[Task], on_row: Callable[[dict[str, Any]], None], run: RunFunction,
-            workers: int | None = None, dask: str | None = None,
-            warm: Callable[[], None] | None = None, shared: Any = None, inline: bool = False,
-            what: str = "campaign") -> None:
-    """Run ``tasks``, handing each row to ``on_row`` as it finishes (see
-    :meth:`Batch.run` for where they run)."""
-    if inline:
-        for task in tasks:
-            on_row(run(task))
-    elif dask is None:
-        run_local(tasks, workers, on_row, run, warm, what)
-    else:
-        run_dask(tasks, dask, workers, on_row, run, warm, shared, what)
-
-
 class _StopRequest:
-    """Ctrl-C, SIGTERM and SIGHUP while runs execute: the first asks the
-    batch to stop, a second to stop without waiting for the runs in
-    progress.  Handlers are only set in the main thread (Python allows no
-    other), and a signal ignored before (``nohup``) stays ignored."""
+    """Ctrl-C, SIGTERM and SIGHUP while runs execute: the first asks to stop,
+    a second not to wait (set in the main thread only; an ignored one stays so)."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
@@ -511,8 +468,7 @@ _SKIP: Any = None
 
 
 def _die_with(parent: int) -> None:
-    """On Linux, have the kernel kill this process when ``parent`` dies, even
-    by SIGKILL: an orphaned worker would go on computing runs nobody records."""
+    """On Linux, die with ``parent`` (even by SIGKILL): no orphan computes on."""
     if not sys.platform.startswith("linux"):
         return
     import ctypes
@@ -527,8 +483,7 @@ def _die_with(parent: int) -> None:
 
 def _init_worker(parent: int, started: Any, skip: Any,
                  warm: Callable[[], None] | None) -> None:
-    """Start a pool worker.  Ctrl-C and a hang-up reach the whole process
-    group: the parent alone decides what they do."""
+    """Start a pool worker; Ctrl-C and hang-ups are the parent's to handle."""
     global _STARTED, _SKIP
     _die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -551,9 +506,8 @@ def _in_worker(run: RunFunction, spec: Task) -> dict[str, Any] | None:
 
 
 class _PoolRound:
-    """One local process pool over some runs, until they all finished, a
-    worker died (which breaks the pool: the runs not finished are returned,
-    to go on in a new one) or a stop was asked."""
+    """One local process pool over some runs, until they finished, a worker
+    died (the rest go on in a new pool) or a stop was asked."""
 
     def __init__(self, specs: Sequence[Task], size: int, run: RunFunction,
                  on_row: Callable[[dict[str, Any]], None], stop: _StopRequest,
@@ -656,8 +610,7 @@ class _PoolRound:
         return list(unfinished.values())
 
     def _stop(self, pending: set[Future]) -> None:
-        """Cancel the runs not started, give those in progress STOP_GRACE
-        seconds, then stop the workers."""
+        """Cancel the queued runs, give the others STOP_GRACE s, stop the workers."""
         self._skip.set()
         for f in pending:
             f.cancel()
@@ -687,10 +640,8 @@ class _PoolRound:
 def run_local(specs: Sequence[Task], workers: int | None,
               on_row: Callable[[dict[str, Any]], None], run: RunFunction,
               warm: Callable[[], None] | None = None, what: str = "campaign") -> None:
-    """Run ``specs`` on a local process pool (default: all cores); ``on_row``
-    gets each row as it finishes.  A worker that dies makes its run a failed
-    row and the others go on in a new pool; Ctrl-C, SIGTERM or SIGHUP raise
-    :class:`BatchInterrupted` once the workers are stopped."""
+    """Run ``specs`` on local process pools, ``on_row`` getting each row;
+    a dead worker's run is a failed row."""
     size = pool_size(workers)
     breaks: dict[str | None, int] = {}
     todo = list(specs)
@@ -701,8 +652,7 @@ def run_local(specs: Sequence[Task], workers: int | None,
 
 
 def dask_client(address: str, workers: int | None = None) -> Any:
-    """A Dask client for ``address`` (``"local"``: a local cluster with
-    ``workers`` single-threaded worker processes)."""
+    """A Dask client for ``address`` (``"local"``: ``workers`` local processes)."""
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
@@ -726,12 +676,8 @@ def run_dask(specs: Sequence[Task], address: str, workers: int | None,
              on_row: Callable[[dict[str, Any]], None], run: RunFunction,
              warm: Callable[[], None] | None = None, shared: Any = None,
              what: str = "campaign") -> None:
-    """Run ``specs`` on a Dask cluster; ``on_row`` gets each row as it
-    finishes.  ``shared`` is sent once to every worker (``scatter`` with
-    ``broadcast``) and reaches ``run`` as ``shared=``.  A run whose task
-    fails (Dask gives up on a task whose workers died: ``KilledWorker``) is
-    a failed row; Ctrl-C, SIGTERM or SIGHUP cancel the tasks and raise
-    :class:`BatchInterrupted`."""
+    """Run ``specs`` on Dask, ``on_row`` getting each row; ``shared`` is
+    broadcast once; a task Dask gives up on (``KilledWorker``) is a failed row."""
     from dask.distributed import TimeoutError as DaskTimeout, wait as dask_wait
 
     client = dask_client(address, workers)

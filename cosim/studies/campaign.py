@@ -1,16 +1,7 @@
-"""Monte-Carlo campaigns of any scenario: seeded parameter draws, in
-parallel, resumable, stored in one Parquet file.
-
-A :class:`CampaignPlan` is a system (:mod:`cosim.studies.systems`), the
-distributions of some of its parameters (:mod:`cosim.studies.sampling`)
-and the metrics asked of each run (:class:`cosim.studies.metrics.Metric`);
-run ``seed`` draws from ``numpy.random.default_rng(seed)``, simulates and
-is one flat row.  The paper's TEST 4 is one such plan (:class:`Test4Plan`:
-the draws of :meth:`plant.parameters.VehicleParameters.perturbed`, the
-paper's figures, the fraction within 5e-4 m).  The runs go through
-:mod:`cosim.studies.batch`; the results are ``OUT/campaign.parquet``,
-``OUT/summary.json`` and plots.  Run ``auv-cosim campaign --help``.
-"""
+"""Monte-Carlo campaigns (``auv-cosim campaign``): a plan's seeded runs on
+:mod:`cosim.studies.batch`, one flat row each.  :class:`CampaignPlan`
+draws parameters of any system and takes metrics; the paper's TEST 4 is
+the plan :class:`Test4Plan`.  docs/campaigns.md describes the outputs."""
 from __future__ import annotations
 
 import argparse
@@ -22,15 +13,15 @@ import tomllib
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from plant.parameters import ParameterError
 
 from ..scenario import parse_sets
-from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, RunFunction, Task,
-                    add_batch_options, command, pool_size, resume, run_task)
+from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, Task, add_batch_options,
+                    command, pool_size, resume, run_task)
 from .metrics import Metric, MetricsError, add_metric_option, parse_metric, unique_names
 from .outputs import pyplot, write_json
 from .sampling import (Distribution, DistributionError, check_distributions, draw,
@@ -50,23 +41,8 @@ CampaignError = BatchError
 CampaignInterrupted = BatchInterrupted
 
 
-class Campaign(Batch):
-    """A set of seeded runs with its folder: ``runs/seed-NNNNNN.json``,
-    ``campaign.json``, ``campaign.parquet`` (see :class:`Batch`); each
-    worker is warmed by the runs' plan unless ``warm`` says otherwise."""
-
-    def __init__(self, out_dir: str | Path, specs: Sequence[Task],
-                 settings: Mapping[str, Any] | None = None) -> None:
-        super().__init__(out_dir, specs, what="campaign", settings=settings)
-
-    def run(self, workers: int | None = None, dask: str | None = None,
-            retry_failed: bool = False,
-            progress: Callable[[dict[str, Any]], None] | None = None,
-            run: RunFunction = run_task, warm: Callable[[], None] | None = None,
-            shared: Any = None, inline: bool = False) -> list[dict[str, Any]]:
-        if warm is None and self.specs:
-            warm = self.specs[0].plan.warm
-        return super().run(workers, dask, retry_failed, progress, run, warm, shared, inline)
+#: a batch of seeded runs (``runs/seed-NNNNNN.json``, ``campaign.json``)
+Campaign = Batch
 
 
 def _seed_key(seed: int) -> str:
@@ -103,10 +79,9 @@ def _histogram(ax: Any, v: np.ndarray, limit: float | None, log: bool, bins: int
 
 @dataclass(frozen=True)
 class Test4Plan:
-    """The TEST-4 campaign: a TEST with overrides (the monolithic model's
-    names: ``controller.a``, ``spread``) whose seed ``N`` draws the
-    perturbation of ``simulate(test, seed=N)`` and runs the unperturbed
-    TEST with it; its rows are the paper's figures."""
+    """The TEST-4 campaign: seed ``N`` draws the perturbation of
+    ``simulate(test, seed=N)`` (overrides by the monolithic model's names);
+    its rows are the paper's figures."""
 
     test: str = "TEST4"
     t_end: float = 20.0
@@ -121,8 +96,7 @@ class Test4Plan:
         return self.Ts * max(1, round(1e-3 / self.Ts))
 
     def check(self, seed: int = 0) -> None:
-        """Build the experiment in this process: a setting every run shares
-        that cannot run fails here, once, instead of in every worker."""
+        """Build the experiment here: a bad shared setting fails once, not per run."""
         from ..reference.experiments import experiment
 
         try:
@@ -146,8 +120,7 @@ class Test4Plan:
         warm_monolithic()
 
     def fill(self, task: Task, row: dict[str, Any], shared: Any = None) -> None:
-        """Draw the perturbation of ``task.seed``, run the unperturbed TEST
-        with it and add the paper's figures to ``row``."""
+        """Draw the perturbation of ``task.seed``, run it, add the paper's figures."""
         from .metrics import run_metrics
 
         system = MonolithicSystem(self.test, {**self.overrides, "seed": None, "t_end": self.t_end,
@@ -202,9 +175,8 @@ def perturbed_run(seed: int, test: str = "TEST4", t_end: float = 20.0, Ts: float
 
 
 def summarize(rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-    """Distribution of the steady position error ``max_i |e_r_i|`` (m) over
-    the successful runs of a TEST-4 campaign, and the fraction within
-    :data:`TOLERANCE`."""
+    """The steady position error ``max_i |e_r_i|`` (m) of a TEST-4 campaign's
+    runs: its distribution and the fraction within :data:`TOLERANCE`."""
     ok, out = _counts(rows)
     e = np.array([r["steady_error_max"] for r in ok if r.get("steady_error_max") is not None])
     out.update(with_steady_window=len(e), tolerance_m=TOLERANCE)
@@ -238,9 +210,8 @@ def plot_campaign(rows: Sequence[dict[str, Any]], path: Path) -> Path:
 
 @dataclass(frozen=True)
 class CampaignPlan:
-    """What every run of a campaign shares: the system, the distributions
-    (in the order they are drawn), the metrics, the nominal values the
-    distributions draw around, and the signals recorded for the metrics."""
+    """What every run of a campaign shares: the system, the distributions (in
+    drawing order), the metrics, the nominals and the signals recorded."""
 
     system: Any
     distributions: tuple[Distribution, ...]
@@ -255,10 +226,9 @@ class CampaignPlan:
     @classmethod
     def make(cls, system: Any, distributions: Sequence[Distribution],
              metrics: Sequence[Metric] = (), check: bool = True) -> "CampaignPlan":
-        """The plan with the nominals read from the system; with ``check``,
-        the first draw is built into the system (an unknown parameter, a
-        value of the wrong size or a metric's signal the system does not
-        have is refused before anything runs)."""
+        """The plan with the system's nominals; with ``check``, the first draw
+        is built into the system, so that a bad parameter, size or signal is
+        refused before anything runs."""
         try:
             unique_names(metrics, cls.ROW_FIELDS)
         except MetricsError as exc:
@@ -284,7 +254,6 @@ class CampaignPlan:
         return self.system.name
 
     def describe(self) -> dict[str, Any]:
-        """The settings every run shares, for the manifest."""
         return {"system": self.system.describe(),
                 "distributions": [d.manifest() for d in self.distributions],
                 "metrics": [m.manifest() for m in self.metrics], "nominals": self.nominals}
@@ -298,9 +267,7 @@ class CampaignPlan:
 
     def fill(self, task: Task, row: dict[str, Any], shared: Mapping[str, bytes] | None = None
              ) -> None:
-        """Draw the parameters of ``task.seed``, simulate and add the draws,
-        the cost and the metrics to ``row``.  ``shared``: the FMU files, for
-        a worker that does not see this machine's."""
+        """Draw the parameters of ``task.seed``, simulate, add draws, cost and metrics."""
         values, factors = draw(self.distributions, self.nominals, task.seed)
         row.update({k: v for k, v in values.items() if isinstance(v, float)})
         row["draws"] = json.dumps(values)
@@ -326,8 +293,7 @@ class CampaignPlan:
         return f", {figures}" if figures else ""
 
     def summarize(self, rows: Sequence[dict[str, Any]]) -> dict[str, Any]:
-        """Per metric, its distribution over the successful runs (min, median,
-        95th percentile, max, mean) and the fraction at or below its limit."""
+        """Per metric, its distribution over the runs and the fraction within its limit."""
         ok, out = _counts(rows)
         out["metrics"] = {}
         for m in self.metrics:
@@ -357,7 +323,6 @@ class CampaignPlan:
 
 
 def _metric_label(m: Metric, rows: Sequence[dict[str, Any]]) -> str:
-    """``steady: absmax of controller.e_r, 10-20 s (m)``: the unit from the runs."""
     window = f", {m.window[0]:g}-{m.window[1]:g} s" if m.window else ""
     unit = next((json.loads(r["units"]).get(m.name) for r in rows if r.get("units")), None)
     return f"{m.name}: {m.stat} of {m.signal}{window} ({unit or '-'})"
@@ -365,9 +330,8 @@ def _metric_label(m: Metric, rows: Sequence[dict[str, Any]]) -> str:
 
 def plot_metrics(rows: Sequence[dict[str, Any]], plan: CampaignPlan, path: Path,
                  title: str) -> Path | None:
-    """One histogram per metric over the successful runs, its limit drawn;
-    a log axis when the values and the limit span more than a decade.
-    None without metrics."""
+    """One histogram per metric, its limit drawn, on a log axis over more than
+    a decade; None without metrics."""
     if not plan.metrics:
         return None
     from matplotlib.ticker import MaxNLocator
@@ -404,9 +368,8 @@ _METRIC_KEYS = {"signal", "stat", "window", "limit"}
 
 
 def load_campaign_file(path: str | Path) -> dict[str, Any]:
-    """A campaign file (TOML, see docs/campaigns.md): ``scenario`` (relative to the
-    file) or ``test``, ``seeds``, ``[set]``, ``[parameters]`` and
-    ``[metrics]``; every value checked, a bad one named with its line."""
+    """A campaign file (docs/campaigns.md), every value checked, a bad one
+    named with its line."""
     from ..scenario.files import where_in
 
     p = Path(path)
@@ -463,7 +426,6 @@ def load_campaign_file(path: str | Path) -> dict[str, Any]:
     return out
 
 
-
 # -- benchmark -------------------------------------------------------------
 
 
@@ -474,11 +436,8 @@ def _barrier(x: float) -> float:
 
 def benchmark(runs: int = 8, workers: Sequence[int] = (1, 2), t_end: float = 20.0,
               plan: Any = None) -> dict[str, Any]:
-    """Wall time of ``runs`` seeds on local pools of each size: *warm*
-    (pool started and every worker's kernel and FMUs loaded before the
-    clock starts) and *cold* (clock from creating the pool).  The seeds are
-    the TEST-4 campaign's, or those of ``plan`` (co-simulated runs of a
-    scenario)."""
+    """Wall time of ``runs`` seeds of ``plan`` (default TEST 4) on local pools
+    of each size, warm and cold (see ``campaign bench --help``)."""
     plan = plan if plan is not None else Test4Plan(t_end=t_end)
     specs = [plan.task(s) for s in range(runs)]
     out: dict[str, Any] = {"runs": runs, "what": plan.name, "t_end": t_end,
@@ -508,8 +467,7 @@ def benchmark(runs: int = 8, workers: Sequence[int] = (1, 2), t_end: float = 20.
 
 
 def parse_seeds(text: str) -> list[int]:
-    """``"0:100"`` (a range), ``"1,5,9"`` or a mix ``"0:10,42"``: integers
-    >= 0 (numpy's generators take no negative seed), at most :data:`MAX_SEEDS`."""
+    """``"0:100"``, ``"1,5,9"`` or ``"0:10,42"``: integers >= 0, at most :data:`MAX_SEEDS`."""
     parts: list[range] = []
     try:
         for part in text.split(","):
@@ -533,7 +491,6 @@ def parse_seeds(text: str) -> list[int]:
 
 
 def _add_plan_options(p: argparse.ArgumentParser) -> None:
-    """The options that say what a campaign of any system runs."""
     p.add_argument("file", nargs="?", type=Path, default=None,
                    help="campaign file (TOML: scenario or test, seeds, [set], [parameters], "
                    "[metrics]; see docs/campaigns.md); the options below add to it or replace it")
@@ -615,8 +572,7 @@ def _is_plan(args: argparse.Namespace) -> bool:
 def plan_from_args(args: argparse.Namespace, t_end: float | None = None,
                    Ts: float | None = None, require_params: bool = True) -> tuple[CampaignPlan,
                                                                                  dict[str, Any]]:
-    """The campaign plan the options (and the campaign file) describe, and
-    the file's own values (its seeds)."""
+    """The plan the options and the campaign file describe, and the file's values."""
     doc = load_campaign_file(args.file) if args.file else {"set": {}, "parameters": [],
                                                             "metrics": []}
     sets = {**doc["set"], **parse_sets(args.set)}
@@ -681,12 +637,9 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
-
-
 def _execute(camp: Campaign, args: argparse.Namespace, plan: Any, asked: int,
              shared: Any) -> tuple[list[dict[str, Any]] | None, int]:
-    """Run what is left; the rows, or None and the exit code when a signal
-    stopped the campaign (the summary of the finished runs written)."""
+    """Run what is left: the rows, or None and the exit code after a signal."""
     def progress(row: dict[str, Any]) -> None:
         print(f"  {row['key']}: {row['status']}" + plan.progress(row)
               + (f" ({row['error']})" if row.get("error") else ""), flush=True)
@@ -732,8 +685,7 @@ def _plan_of(args: argparse.Namespace) -> tuple[Any, list[int]]:
 
 
 def _resume(camp: Campaign, args: argparse.Namespace, asked: int) -> int:
-    """Make the folder, say what finished earlier and what is left; returns
-    how many runs are left."""
+    """Say what finished earlier and what is left; returns how many are left."""
     finished, left, phrase = resume(camp, args)
     print(f"campaign {args.out}: {asked} runs asked, {phrase}", flush=True)
     failed = sum(r.get("status") != "ok" for r in finished.values())

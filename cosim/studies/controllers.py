@@ -1,10 +1,7 @@
-"""Controller comparison on TEST 3: the 2-SM law (55) against a first-order
-SMC and a boundary-layer SMC (:mod:`controller.laws`), monolithic, each
-with the paper's disturbance and without it: the largest jump of ``tau``
-between samples (continuous force), its total variation over the steady
-window (chattering), and the response to the disturbance ``max |e_r^on -
-e_r^off|`` over 10-20 s (rejection).  Run ``auv-cosim compare-laws --help``.
-"""
+"""Controller comparison (``auv-cosim compare-laws``): the 2-SM law (55)
+against a first-order and a boundary-layer SMC (:mod:`controller.laws`),
+monolithic, with and without the disturbance: force jumps, chattering and
+the disturbance response ``max |e_r^on - e_r^off|`` over 10-20 s."""
 from __future__ import annotations
 
 import argparse
@@ -35,8 +32,7 @@ COLUMNS = ["law", "gains", "disturbance", "pos_peak_transient", "pos_peak_steady
 def compare_laws(test: str = "TEST3", t_end: float = 20.0, Ts: float = 2e-4,
                  laws: Sequence[tuple[str, dict[str, Any]]] = DEFAULT_LAWS
                  ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
-    """Metrics of every law with and without the disturbance; returns the
-    rows and the results with the disturbance (for plots)."""
+    """The rows of every law with and without the disturbance, and its results with it."""
     rows, results = [], {}
     with progress_bar(2 * len(laws), "laws", "run") as bar:
         for law, gains in laws:
@@ -64,9 +60,7 @@ def compare_laws(test: str = "TEST3", t_end: float = 20.0, Ts: float = 2e-4,
 
 def plot_forces(results: dict[str, Any], path: Path, window: tuple[float, float] = (12.0, 12.05),
                 test: str = "TEST3") -> Any:
-    """``tau_1`` of each law over a short steady window: the 2-SM force is
-    continuous, the first-order one switches every sample.  Writes ``path``
-    and returns the figure."""
+    """``tau_1`` of each law over a short steady window; writes ``path``."""
     plt = pyplot()
     fig, ax = plt.subplots(len(results), 1, figsize=(8, 2.4 * len(results)), sharex=True)
     for a, (law, res) in zip(np.atleast_1d(ax), results.items()):

@@ -65,11 +65,8 @@ class Signals:
 
 
 def signals_of(res: Any, names: Mapping[str, str] | None = None) -> Signals:
-    """The signals of a monolithic or a co-simulation result.
-
-    A co-simulation result is read by the names of :data:`COSIM_SIGNALS`
-    (``names`` maps other ones); signals that were not recorded are ``None``.
-    """
+    """The signals of a monolithic or a co-simulation result (read by the names
+    of :data:`COSIM_SIGNALS`, ``names`` mapping others); unrecorded ones ``None``."""
     if isinstance(res, Signals):
         return res
     stats = dict(getattr(res, "stats", {}) or {})
@@ -101,9 +98,8 @@ def signals_of(res: Any, names: Mapping[str, str] | None = None) -> Signals:
 
 
 def rotation_angle(qa: Arr, qb: Arr) -> Arr:
-    """Angle (rad) of the rotation ``conj(qa) (x) qb``, eq. (22), row by row:
-    ``2 atan2(|vec|, |scalar|)``, accurate for small angles (unlike ``acos``)
-    and insensitive to the norms and signs of the quaternions."""
+    """Angle (rad) of ``conj(qa) (x) qb``, eq. (22), row by row: ``2 atan2(|vec|,
+    |scalar|)``, accurate for small angles, blind to norms and signs."""
     a, b = qa.T, qb.T
     d = py_func(qmul)(a[0], -a[1], -a[2], -a[3], b[0], b[1], b[2], b[3])
     return 2.0 * np.arctan2(np.sqrt(d[1] ** 2 + d[2] ** 2 + d[3] ** 2), np.abs(d[0]))
@@ -146,8 +142,8 @@ def total_variation(x: Arr) -> Arr:
 
 
 def reference_error(sig: Signals, ref: Signals) -> dict[str, float]:
-    """``max_t |r - r_ref|`` (m), the same at the final time, and
-    the largest angle of ``conj(q_ref) (x) q`` (rad) on the run's recorded times."""
+    """``max_t |r - r_ref|`` (m), the same at the end, and the largest angle of
+    ``conj(q_ref) (x) q`` (rad), at the run's times."""
     if sig.r is None or ref.r is None:
         raise MetricsError("reference error needs the position r of both runs (record plant.r)")
     t = sig.t
@@ -166,12 +162,8 @@ def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = SIGMA
                 transient: tuple[float, float] = TRANSIENT,
                 steady: tuple[float, float] = STEADY,
                 names: Mapping[str, str] | None = None) -> dict[str, Any]:
-    """All metrics of one run as a flat dict (see the module docstring).
-
-    ``reference`` (any result) adds the reference error; ``sigma_tol`` is the
-    band of the reaching time.  A metric whose signal was not recorded is
-    ``None``.
-    """
+    """All metrics of one run as a flat dict (the module docstring); a
+    ``reference`` adds its error, a signal not recorded gives ``None``."""
     if not sigma_tol > 0:
         raise MetricsError(f"sigma_tol: must be > 0, got {sigma_tol}")
     s = signals_of(res, names)
@@ -214,8 +206,7 @@ def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = SIGMA
 
 
 def common_times(ta: Arr, tb: Arr) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
-    """Indices ``(ia, ib)`` of the times ``ta`` and ``tb`` share (to 1e-9 of
-    the span: the same instant computed as ``k h`` in two runs)."""
+    """Indices ``(ia, ib)`` of the times ``ta`` and ``tb`` share (to 1e-9 of the span)."""
     if len(ta) == 0 or len(tb) == 0:
         return np.zeros(0, int), np.zeros(0, int)
     tol = 1e-9 * max(1.0, float(np.max(np.abs(ta))), float(np.max(np.abs(tb))))
@@ -240,10 +231,8 @@ def _iae(t: Arr, n: Arr, x: Arr) -> float | None:
 
 @dataclass(frozen=True)
 class Statistic:
-    """What a :class:`Metric` takes of a signal over its window:
-    ``of(t, n, x)`` of the samples' times ``t``, norms ``n = |x(t)|`` and
-    elements ``x`` (samples x elements), None when it has no value;
-    ``times_s``: its unit is the signal's times seconds (an integral)."""
+    """What a :class:`Metric` takes of a signal: ``of(t, n, x)`` of the times,
+    norms ``|x(t)|`` and elements (None: no value); ``times_s``: an integral."""
 
     description: str
     of: Callable[[Arr, Arr, Arr], float | None]
@@ -262,13 +251,10 @@ STATS: dict[str, Statistic] = {
 
 @dataclass(frozen=True)
 class Metric:
-    """A figure of one run: statistic ``stat`` (:data:`STATS`) of the recorded
-    signal ``signal`` over ``window`` (s; None: the whole run), where
-    ``|x(t)|`` is the Euclidean norm over the signal's elements; with
-    ``reference``, of the error ``|x(t) - x_ref(t)|`` at the times the run
-    and its reference both recorded (a sweep's ``max_error[s]``,
-    ``rms_error[s]``).  A campaign's summary counts the runs at or below
-    ``limit``."""
+    """A figure of one run: statistic ``stat`` (:data:`STATS`) of ``|x(t)|``
+    of ``signal`` over ``window`` (s; None: the whole run); with
+    ``reference``, of ``|x(t) - x_ref(t)|`` at the common times.  A
+    campaign counts the runs at or below ``limit``."""
 
     name: str
     signal: str
@@ -305,15 +291,13 @@ class Metric:
         return out
 
     def unit(self, signal_unit: str | None) -> str | None:
-        """The metric's unit for a signal in ``signal_unit`` (an integral: times s)."""
         if not STATS[self.stat].times_s:
             return signal_unit
         return "s" if signal_unit is None else f"{signal_unit} s"
 
     def value(self, t: Arr, x: Arr | None, ref: tuple[Arr, Arr] | None = None) -> float | None:
-        """The metric of samples ``x`` (samples x elements) at times ``t``
-        (with ``reference``: against ``ref = (t_ref, x_ref)``); None when
-        the signal was not recorded or the window holds no sample."""
+        """The metric of samples ``x`` at times ``t`` (against ``ref = (t_ref,
+        x_ref)``); None without a signal or a sample in the window."""
         if x is None or len(t) == 0:
             return None
         x = np.asarray(x, float).reshape(len(t), -1)

@@ -1,10 +1,5 @@
 """Observed orders of convergence and the plots of error against step and
-against work, for sweeps and the study.
-
-The order of a series of runs is the least-squares slope ``p`` of
-``log error = p log h + c``, fitted only on the errors above a floor (an
-error at the floor measures round-off, not the method).
-"""
+against work, for sweeps and the study."""
 from __future__ import annotations
 
 import math
@@ -32,9 +27,8 @@ def observed_order(h: Sequence[float], err: Sequence[float], floor: float = 0.0)
 
 def fit_series(series: Mapping[str, tuple[Sequence[float], Sequence[float]]],
                floor: float = 0.0) -> dict[str, dict[str, Any]]:
-    """Per series of ``(steps, errors)``: the order fitted on the errors
-    above ``floor`` (None with fewer than two), how many points and how
-    many above the floor, and the range of the errors."""
+    """Per series of ``(steps, errors)``: the order (None without two errors
+    above ``floor``), the points, those above the floor, the errors' range."""
     out = {}
     for label, (h, e) in series.items():
         p = observed_order(h, e, floor)
@@ -56,8 +50,7 @@ _MARKERS = "osD^vP*X<>"
 
 
 def step_ticks(axis: Any, values: Iterable[float]) -> None:
-    """Label a log axis at the steps used (a few, far enough apart) and then
-    never at minor ticks, whose labels (3e-3, 4e-3, ...) run into them."""
+    """Label a log axis at the steps used (a few, far enough apart), not at minor ticks."""
     from matplotlib.ticker import NullFormatter
 
     from .plots import sci_notation
@@ -70,9 +63,8 @@ def step_ticks(axis: Any, values: Iterable[float]) -> None:
 
 
 def default_styles(labels: Iterable[str]) -> dict[str, dict[str, Any]]:
-    """A colour, a marker and a line style of its own for each label, the
-    markers shrinking from one label to the next (lines that coincide stay
-    visible)."""
+    """A colour, marker and line style per label, the markers shrinking so
+    that lines that coincide stay visible."""
     return {k: {"color": f"C{i % 10}", "marker": _MARKERS[i % len(_MARKERS)],
                 "ls": ("-", "--", "-.", ":")[i % 4], "ms": max(3.0, 8.5 - 1.5 * i)}
             for i, k in enumerate(labels)}
@@ -82,10 +74,8 @@ def plot_orders(groups: Mapping[str, tuple[Sequence[float], Sequence[float]]], p
                 title: str, xlabel: str = "step h (s)", ylabel: str = "error",
                 floor: float = 0.0, styles: Mapping[str, Mapping[str, Any]] | None = None
                 ) -> Any:
-    """Error vs step on log-log axes, one line per group, the order fitted on
-    the errors above ``floor`` in the legend (outside the axes); points at or
-    below the floor are hollow and the floor is drawn.  Writes ``path`` and
-    returns the figure."""
+    """Error vs step on log-log axes, one line per group with its order in
+    the legend, points at or below ``floor`` hollow; writes ``path``."""
     from .plots import sci_notation
 
     plt = pyplot()
@@ -128,10 +118,8 @@ def plot_work_precision(series: Mapping[str, Sequence[Mapping[str, Any]]], path:
                         floor: float = 0.0,
                         styles: Mapping[str, Mapping[str, Any]] | None = None,
                         unit: str | None = None) -> Any:
-    """Error (row field ``error``, in ``unit``) against each measure of
-    work in ``work`` (``(row field, axis label)``: wall time, FMU calls,
-    macro steps), one panel each, one line per series (rows in order), and
-    the round-off floor; writes ``path`` and returns the figure."""
+    """Row field ``error`` against each ``(field, label)`` of ``work``, one
+    panel each, one line per series; writes ``path``."""
     from .plots import sci_notation
 
     plt = pyplot()

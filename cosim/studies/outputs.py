@@ -28,8 +28,7 @@ def jsonable(obj: Any) -> Any:
 
 
 def _atomic(path: Path, tmp: Path, write: Callable[[Path], None], kept: str) -> None:
-    """``write(tmp)``, then rename it to ``path``; a failed write names the
-    file and leaves ``path`` as it was."""
+    """``write(tmp)``, renamed to ``path``; a failure names it, ``path`` untouched."""
     try:
         write(tmp)
         os.replace(tmp, path)
@@ -69,8 +68,7 @@ def write_parquet(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
 
 
 def _fmt(v: Any) -> str:
-    """A Markdown table cell: a line of its own kind (a multi-line error
-    message would end the row, a ``|`` split it)."""
+    """A Markdown table cell, on one line and without a bare ``|``."""
     if v is None:
         return ""
     if isinstance(v, float):
@@ -81,8 +79,7 @@ def _fmt(v: Any) -> str:
 def write_table(rows: Iterable[Mapping[str, Any]], csv_path: str | Path,
                 md_path: str | Path | None = None, columns: Sequence[str] | None = None,
                 title: str | None = None, note: str | None = None) -> list[Path]:
-    """Write ``rows`` (dicts) as CSV (every column, full precision) and, if
-    ``md_path`` is given, as a Markdown table of ``columns`` (default all)."""
+    """``rows`` as CSV (every column) and a Markdown table of ``columns``."""
     rows = list(rows)
     cols = column_union(rows)
     csv_path = Path(csv_path)

@@ -1,14 +1,6 @@
-"""Parameter distributions of a Monte-Carlo campaign, and the draws of one run.
-
-A :class:`Distribution` draws one parameter around its nominal ``x0``:
-``uniform`` or ``normal``, ``relative`` (``x = x0 f``, ``f ~ U(1 - s, 1 +
-s)`` or ``N(1, s^2)``) or ``absolute`` (``x = x0 + d``); element by element,
-a ``symmetric`` matrix per upper-triangle entry; redrawn until its
-``constraint`` holds; ``same_as`` takes another parameter's draw.  The
-draws of a run come from ``numpy.random.default_rng(seed)`` in the order
-listed; :func:`test4_distributions` draws what
-:meth:`plant.parameters.VehicleParameters.perturbed` draws.
-"""
+"""Parameter distributions of a Monte-Carlo campaign and the draws of one run
+(``numpy.random.default_rng(seed)``, in the order listed); docs/campaigns.md
+describes them."""
 from __future__ import annotations
 
 import math
@@ -48,7 +40,9 @@ CONSTRAINTS: dict[str, Callable[[np.ndarray], bool]] = {
 
 @dataclass(frozen=True)
 class Distribution:
-    """How one parameter is drawn (see the module docstring)."""
+    """How one parameter is drawn around its nominal ``x0``: ``relative``
+    ``x = x0 f`` (``f ~ U(1 - s, 1 + s)`` or ``N(1, s^2)``) or ``absolute``
+    ``x = x0 + d``, element by element."""
 
     key: str  # "plant.W": component.parameter
     kind: str = "uniform"  # "uniform" or "normal"
@@ -113,9 +107,8 @@ class Distribution:
 
 def check_distributions(dists: Sequence[Distribution],
                         nominals: Mapping[str, Any]) -> None:
-    """Refuse a set of distributions that cannot be drawn: a parameter
-    twice, a ``same_as`` that names none listed before it or one of another
-    size, a nominal that is not a number or a list of numbers."""
+    """Refuse distributions that cannot be drawn: a parameter twice, a bad
+    ``same_as``, a nominal that is not numbers."""
     seen: dict[str, Distribution] = {}
     for d in dists:
         if d.key in seen:
@@ -147,9 +140,8 @@ def check_distributions(dists: Sequence[Distribution],
 def draw(dists: Sequence[Distribution], nominals: Mapping[str, Any], seed: int,
          constraints: Mapping[str, Callable[[np.ndarray], bool]] | None = None
          ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The parameters of run ``seed``: ``(values, factors)``, each by key,
-    as numbers or nested lists (``factors`` holds the factor of a relative
-    draw and the offset of an absolute one)."""
+    """The parameters of run ``seed``: ``(values, factors)`` by key (a factor,
+    or the offset of an absolute draw)."""
     rules = {**CONSTRAINTS, **(constraints or {})}
     rng = np.random.default_rng(int(seed))
     values: dict[str, Any] = {}
@@ -182,11 +174,8 @@ TEST4_PARAMETERS = ("M", "DL", "DQ", "rG", "rB", "W", "B")
 
 def test4_distributions(spread: float = 0.3, buoyancy: str = "joint",
                         component: str = "plant") -> list[Distribution]:
-    """TEST 4 (docs/design.md section 3): every plant parameter times a
-    factor uniform in ``[1 - spread, 1 + spread]``, one per independent
-    entry of the symmetric ``M`` (redrawn until positive definite); ``W``
-    and ``B`` share one factor (``buoyancy = "joint"``) or draw one each
-    (``"independent"``)."""
+    """The draws of :meth:`plant.parameters.VehicleParameters.perturbed`
+    (docs/design.md section 3); ``W`` and ``B`` share one factor or not."""
     if buoyancy not in ("joint", "independent"):
         raise DistributionError(f"buoyancy: {buoyancy!r} is unknown (choose 'joint' or "
                                 f"'independent')")
@@ -200,9 +189,7 @@ def test4_distributions(spread: float = 0.3, buoyancy: str = "joint",
 
 
 def parse_distribution(key: str, text: str) -> Distribution:
-    """``--param KEY=TEXT``: ``uniform:0.3`` (relative by default),
-    ``normal:20:absolute``, ``uniform:0.3:relative:symmetric:positive-definite``,
-    ``same:plant.W``."""
+    """``--param KEY=TEXT``: ``uniform:0.3``, ``normal:20:absolute``, ``same:plant.W``."""
     parts = [p.strip() for p in text.split(":")]
     form = ("KIND:SPREAD[:relative|absolute][:symmetric][:CONSTRAINT] (uniform:0.3, "
             "normal:20:absolute) or same:OTHER.KEY")
@@ -237,8 +224,7 @@ _TABLE_KEYS = {"distribution", "spread", "mode", "symmetric", "constraint", "sam
 
 
 def distribution_from_table(key: str, table: Mapping[str, Any], where: str) -> Distribution:
-    """A ``[parameters]`` entry of a campaign file: ``"plant.W" = { distribution =
-    "normal", spread = 0.05 }`` (``where`` starts the message of a bad one)."""
+    """A ``[parameters]`` entry of a campaign file (``where`` starts a bad one's message)."""
     if isinstance(table, str):
         try:
             return parse_distribution(key, table)

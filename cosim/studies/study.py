@@ -1,46 +1,8 @@
-"""Comparison studies: step sizes x integrators x coupling, with orders and plots.
-
-Four studies, each a table (CSV + Markdown) and PNG plots in one folder:
-
-- ``plant-order``: the AUVPlant FMU alone, open loop, constant (smooth)
-  inputs, stepped at communication step ``h`` with each fixed-step solver;
-  error of the final state against the same FMU with the adaptive
-  Dormand-Prince 5(4) solver at ``rtol = 1e-13``.  The initial velocity and
-  the held force are chosen so that no component of ``nu`` crosses zero,
-  where the quadratic damping ``DQ_i |nu_i| nu_i`` of (14)-(16) is not smooth.
-  Expected orders 1, 2, 4, 5 (euler, heun, rk4, dopri5).
-- ``splitting``: the open-loop chain Actuator -> AUVPlant with a constant
-  ``cmd`` (no switching law), Jacobi and Gauss-Seidel, against the coupled
-  19-state system (18) + (10) integrated monolithically with the adaptive
-  solver: the coupling error of holding ``tau`` over a macro step.
-- ``closed-loop``: a scenario (default TEST 3) swept over macro steps, plant
-  solver and substeps, algorithm, and co-simulation vs monolithic.  The
-  reference of a run with macro step ``h`` is the monolithic model with the
-  same controller sampling ``Ts = h`` and the adaptive Dormand-Prince 5(4)
-  solver (``rtol = 1e-10``, ``atol = 1e-12``): the study measures the
-  numerical error of the sampled-data loop, not the effect of ``Ts`` itself.
-- ``sliding``: sliding accuracy ``sup |sigma|`` in the steady window against
-  ``Ts`` (monolithic, TEST 3); the 2-SM estimate is ``O(Ts^2)``.
-
-The orders are least-squares slopes of ``log error`` against ``log h``.  In
-the closed loop they are fitted on the errors above :data:`ERROR_FLOOR` only:
-below it the difference from the reference is round-off (the monolithic
-dopri5 run takes the same Dormand-Prince steps as its adaptive reference, so
-its difference is round-off at every ``h`` and grows as ``h`` shrinks).  A
-solver whose error changes the switching law's sign decisions (Euler, Heun
-and every co-simulation at these steps) runs a chattering trajectory of its
-own: its difference from the reference includes that of two sliding motions,
-of the size of the tracking accuracy, and its observed order is not the
-solver's alone.
-
-The closed-loop sweep runs on the sweep machinery (:mod:`cosim.studies.sweep`):
-its co-simulated and monolithic runs and their references are the runs of
-one :class:`~cosim.studies.sweep.Sweep`, in this process or in parallel,
-and a run's figures are taken where it ran (:func:`paper_metrics`).
-
-The controller comparison is :mod:`cosim.studies.controllers`.  Run
-``auv-cosim study --help``.
-"""
+"""The step-size, integrator and coupling study (``auv-cosim study``): the
+parts ``plant-order``, ``splitting``, ``closed-loop`` (a sweep of
+:mod:`cosim.studies.sweep`) and ``sliding``, each a table and plots;
+docs/studies.md says what each measures and why orders are fitted above
+:data:`ERROR_FLOOR` only."""
 from __future__ import annotations
 
 import argparse
@@ -102,8 +64,7 @@ def holding_force(vehicle: VehicleParameters, nu: Sequence[float]) -> Arr:
 
 
 def run_counted(ex: Execution) -> CosimResult:
-    """``ex.run()`` with ``stats["fmu_calls"]``: every batched FMI call the
-    master makes (set, step, get), initialization included."""
+    """``ex.run()`` with ``stats["fmu_calls"]``, the master's batched FMI calls."""
     counter = ex.add_observer(CallCounter())
     res = ex.run()
     res.stats["fmu_calls"] = counter.count
@@ -125,43 +86,53 @@ def _fmu(fmu_dir: Path, name: str) -> str:
 # -- plant order (open loop, one FMU) --------------------------------------
 
 
-def _plant_run(fmu_dir: Path, solver: str, h: float, t_end: float, tau: Arr,
-               extra: Mapping[str, Any] | None = None) -> CosimResult:
-    params = {"solver": solver, "substeps": 1, **(extra or {})}
-    spec = ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"), parameters=params,
-                         start={"nu": list(NU0), "tau": tau.tolist()})
-    st = Settings(start=0.0, stop=t_end, step=h, output_interval=t_end, record=PLANT_RECORD)
-    return run_counted(Execution([spec], [], st))
+def _plant(fmu_dir: Path, solver: str, substeps: int = 1, **start: Any) -> ComponentSpec:
+    """The AUVPlant FMU starting at :data:`NU0`."""
+    return ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"),
+                         parameters={"solver": solver, "substeps": substeps},
+                         start={"nu": list(NU0), **start})
+
+
+def _final_state_rows(study: str, runs: Sequence[tuple[dict[str, Any], Callable[[], Execution]]],
+                      y_ref: Arr) -> list[dict[str, Any]]:
+    """One row per ``(fields, execution)``: its final-state error against ``y_ref``
+    and its cost (each execution is built when it runs)."""
+    rows = []
+    with progress_bar(len(runs), study.replace("-", " "), "run") as bar:
+        for fields, make in runs:
+            res = run_counted(make())
+            rows.append({"study": study, **fields, "steps": res.stats["steps"],
+                         "error": float(np.max(np.abs(_plant_state(res) - y_ref))),
+                         "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
+            bar.update()
+    return rows
+
+
+def _settings(h: float, t_end: float, **kw: Any) -> Settings:
+    return Settings(start=0.0, stop=t_end, step=h, output_interval=t_end, record=PLANT_RECORD,
+                    **kw)
 
 
 def plant_order_study(fmu_dir: Path, t_end: float = 2.0,
                       steps: Mapping[str, Sequence[float]] | None = None) -> list[dict[str, Any]]:
     """Open-loop AUVPlant FMU: final-state error vs communication step per
-    solver (see the module docstring); one row per run."""
-    steps = dict(steps or PLANT_STEPS)
-    tau = holding_force(VehicleParameters(), NU0)
-    ref = _plant_run(fmu_dir, "adaptive", 0.1, t_end, tau, {"rtol": 1e-13, "atol": 1e-15})
-    y_ref = _plant_state(ref)
-    rows = []
-    with progress_bar(sum(map(len, steps.values())), "plant order", "run") as bar:
-        for solver, hs in steps.items():
-            for h in hs:
-                res = _plant_run(fmu_dir, solver, h, t_end, tau)
-                err = float(np.max(np.abs(_plant_state(res) - y_ref)))
-                rows.append({"study": "plant-order", "solver": solver, "h": h,
-                             "steps": res.stats["steps"], "error": err,
-                             "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
-                bar.update()
-    return rows
+    solver, against the adaptive solver at ``rtol = 1e-13``; one row per run."""
+    tau = holding_force(VehicleParameters(), NU0).tolist()
+    ref = _plant(fmu_dir, "adaptive", tau=tau)
+    ref.parameters.update(rtol=1e-13, atol=1e-15)
+    y_ref = _plant_state(run_counted(Execution([ref], [], _settings(0.1, t_end))))
+    runs = [({"solver": s, "h": h},
+             lambda s=s, h=h: Execution([_plant(fmu_dir, s, tau=tau)], [], _settings(h, t_end)))
+            for s, hs in dict(steps or PLANT_STEPS).items() for h in hs]
+    return _final_state_rows("plant-order", runs, y_ref)
 
 
 # -- splitting (open-loop chain actuator -> plant) -------------------------
 
 
 def chain_reference(t_end: float, tau0: Arr, cmd: Arr) -> Arr:
-    """The coupled actuator (18) + vehicle (10) as one 19-state ODE with the
-    constant ``cmd`` and no disturbance, adaptive Dormand-Prince 5(4) at
-    ``rtol = 1e-13``; returns the final ``[r, q, nu]``."""
+    """The final ``[r, q, nu]`` of actuator (18) + vehicle (10) as one 19-state
+    ODE, constant ``cmd``, adaptive Dormand-Prince 5(4) at ``rtol = 1e-13``."""
     p = np.concatenate([VehicleParameters().packed(), ActuatorParameters().packed(),
                         DisturbanceParameters.none().packed()])
     y = np.zeros(N_CLOSED)
@@ -182,39 +153,24 @@ def splitting_study(fmu_dir: Path, t_end: float = 2.0,
                     solver: str = "dopri5", substeps: int = 4,
                     derivative_orders: Sequence[int] = (0,)) -> list[dict[str, Any]]:
     """Coupling error of Actuator -> AUVPlant with a constant ``cmd`` that
-    raises ``tau`` from the holding force to 1.3 times it (so ``nu`` stays
-    away from zero), per macro step, algorithm and derivative order (the
-    input derivatives of ``tau`` the actuator serves and the plant
-    interpolates; 0 holds ``tau``).  Gauss-Seidel steps the actuator first,
-    so the plant sees ``tau(t_k+1)``.  Both components use ``solver`` (the
-    actuator is linear and is integrated exactly enough)."""
+    raises ``tau`` from the holding force to 1.3 times it, per macro step,
+    algorithm and input-derivative order (0 holds ``tau``); both FMUs use
+    ``solver``."""
     tau0 = holding_force(VehicleParameters(), NU0)
     cmd = -ActuatorParameters().H * 1.3 * tau0  # tau -> cmd / (-H) = 1.3 tau0
     y_ref = chain_reference(t_end, tau0, cmd)
-    rows = []
-    with progress_bar(len(algorithms) * len(derivative_orders) * len(steps), "splitting",
-                      "run") as bar:
-        for alg in algorithms:
-            for order in derivative_orders:
-                for h in steps:
-                    comps = [
-                        ComponentSpec(name="actuator", fmu=_fmu(fmu_dir, "Actuator"),
-                                      parameters={"solver": solver},
-                                      start={"cmd": cmd.tolist(), "tau": tau0.tolist()}),
-                        ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"),
-                                      parameters={"solver": solver, "substeps": substeps},
-                                      start={"nu": list(NU0)}),
-                    ]
-                    st = Settings(start=0.0, stop=t_end, step=h, algorithm=alg,
-                                  output_interval=t_end, record=PLANT_RECORD,
-                                  derivative_order=order)
-                    res = run_counted(Execution(comps, ["actuator.tau -> plant.tau"], st))
-                    err = float(np.max(np.abs(_plant_state(res) - y_ref)))
-                    rows.append({"study": "splitting", "algorithm": alg, "derivative_order": order,
-                                 "h": h, "steps": res.stats["steps"], "error": err,
-                                 "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
-                    bar.update()
-    return rows
+
+    def chain(alg: str, order: int, h: float) -> Execution:
+        actuator = ComponentSpec(name="actuator", fmu=_fmu(fmu_dir, "Actuator"),
+                                 parameters={"solver": solver},
+                                 start={"cmd": cmd.tolist(), "tau": tau0.tolist()})
+        return Execution([actuator, _plant(fmu_dir, solver, substeps)],
+                         ["actuator.tau -> plant.tau"],
+                         _settings(h, t_end, algorithm=alg, derivative_order=order))
+
+    runs = [({"algorithm": a, "derivative_order": o, "h": h}, lambda a=a, o=o, h=h: chain(a, o, h))
+            for a in algorithms for o in derivative_orders for h in steps]
+    return _final_state_rows("splitting", runs, y_ref)
 
 
 # -- closed loop -----------------------------------------------------------
@@ -237,7 +193,7 @@ class Case:
 def sweep_cases(steps: Iterable[float], solvers: Iterable[str], substeps: Iterable[int],
                 algorithms: Iterable[str], monolithic: bool = True,
                 cosim: bool = True) -> list[Case]:
-    """The cartesian product of the sweep, co-simulation and monolithic."""
+    """The cartesian product, co-simulation and monolithic."""
     cases = []
     for h in steps:
         for s in solvers:
@@ -257,8 +213,7 @@ CASE_SETTINGS = {"h": "experiment.step", "algorithm": "experiment.algorithm",
 
 
 def case_settings(c: Case) -> dict[str, Any]:
-    """The settings of a case by their ``--set`` names (a monolithic run has
-    no coupling algorithm)."""
+    """The settings of a case by their ``--set`` names (none of coupling if monolithic)."""
     out = {CASE_SETTINGS[k]: getattr(c, k) for k in ("h", "algorithm", "solver", "substeps")}
     if c.mode == "monolithic":
         del out["experiment.algorithm"]
@@ -266,17 +221,13 @@ def case_settings(c: Case) -> dict[str, Any]:
 
 
 def paper_metrics(outcome: Any) -> dict[str, Any]:
-    """The metrics of :func:`cosim.studies.metrics.run_metrics` of a run, in
-    their order, taken in the worker that ran it (the reference errors are
-    added from the stored signals)."""
+    """:func:`~cosim.studies.metrics.run_metrics` of a run, taken in its worker."""
     return {"paper_metrics": run_metrics(outcome.result)}
 
 
 def closed_loop_sweep(scenario: Path, test: str, fmu_dir: Path | None, cases: Sequence[Case],
                       t_end: float, output_interval: float) -> Any:
-    """The sweep of the cases: the scenario co-simulated and the
-    monolithic model of ``test``, each run against the monolithic adaptive
-    reference at its ``Ts``."""
+    """The sweep of the cases, each against the monolithic adaptive reference at its ``Ts``."""
     from .sweep import Reference, Sweep
     from .systems import MonolithicSystem, ScenarioSystem
 
@@ -291,9 +242,8 @@ def closed_loop_sweep(scenario: Path, test: str, fmu_dir: Path | None, cases: Se
 
 def _case_row(c: Case, run: Mapping[str, Any] | None, ref: Mapping[str, Any] | None,
               arrays: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """The study's row of case ``c``: the case, its failure, its metrics and
-    its errors against the reference (:func:`reference_error` on the
-    recorded ``r`` and ``q`` of both)."""
+    """The row of case ``c``: the case, its failure, its metrics and its
+    :func:`reference_error` from the stored ``r`` and ``q``."""
     failure = None if run is None or run.get("status") == "ok" else run.get("error")
     row = {"mode": c.mode, "h": c.h, "solver": c.solver, "substeps": c.substeps,
            "algorithm": c.algorithm, "failure": failure if run is not None else "not run",
@@ -316,10 +266,8 @@ def closed_loop_study(scenario: Path, test: str, fmu_dir: Path | None, cases: Se
                       progress: Callable[[str], None] | None = None,
                       workers: int | None = None, out: Path | None = None
                       ) -> list[dict[str, Any]]:
-    """Run every case and compare it with the monolithic adaptive reference
-    at the same ``Ts``; one metrics row per case.  The runs go in this
-    process, or on ``workers`` local processes; ``out`` keeps them (a
-    study run again there runs only what is missing)."""
+    """One row per case against its reference, run here or on ``workers``
+    processes; ``out`` keeps the runs (the same study there resumes)."""
     sweep = closed_loop_sweep(scenario, test, fmu_dir, cases, t_end, output_interval)
     labels = {sweep.run_keys[i]: c for i, c in enumerate(cases)}
 
@@ -344,19 +292,16 @@ ERROR_FLOOR = 1e-11
 
 
 def same_steps_as_reference(rs: Sequence[Mapping[str, Any]]) -> bool:
-    """Whether a monolithic series repeats its reference's steps: dopri5 with
-    one substep, and a reference that took exactly one Dormand-Prince step per
-    sample (rejected none), so that only round-off separates the two."""
+    """Whether a monolithic series repeats its reference's steps (dopri5 x1,
+    the reference rejecting none): only round-off separates them."""
     return all(r["mode"] == "monolithic" and r["solver"] == "dopri5" and r["substeps"] == 1
                and r.get("ref_rejected_steps") == 0 for r in rs)
 
 
 def closed_loop_orders(rows: Sequence[Mapping[str, Any]], floor: float = ERROR_FLOOR
                        ) -> dict[str, dict[str, Any]]:
-    """Per closed-loop series (:func:`series_label`): the order of
-    ``max_t |r - r_ref|`` in ``h`` fitted on the errors above ``floor``
-    (``None`` with fewer than two), how many points that is, the range of the
-    errors and whether the series repeats the reference's steps."""
+    """Per closed-loop series, the :func:`fit_series` of ``max_t |r - r_ref|``
+    in ``h`` and whether it repeats the reference's steps."""
     groups = grouped([r for r in rows if r.get("failure") is None
                       and r.get("ref_position_error_max") is not None], series_label)
     fits = fit_series({k: ([r["h"] for r in rs], [r["ref_position_error_max"] for r in rs])
@@ -385,8 +330,7 @@ def describe_order(label: str, fit: Mapping[str, Any], floor: float) -> str:
 
 def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5),
                   t_end: float = 20.0) -> list[dict[str, Any]]:
-    """Steady sliding accuracy ``sup_{10 s <= t <= 20 s} max_i |sigma_i|``
-    against ``Ts`` (monolithic, dopri5)."""
+    """Steady ``sup_{10-20 s} max_i |sigma_i|`` against ``Ts`` (monolithic, dopri5)."""
     from ..reference.monolithic import simulate
 
     rows = []
@@ -410,10 +354,8 @@ _COUPLING_STYLE = {"jacobi": ("-", "o"), "gauss-seidel": ("--", "s"), "monolithi
 
 
 def closed_loop_styles(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Styles of the closed-loop series (:func:`series_label`): the colour
-    says the plant solver and substeps, the line style and marker the
-    coupling (Jacobi, Gauss-Seidel, monolithic).  Markers shrink from one
-    solver to the next, so that series that coincide stay visible as rings."""
+    """Styles of the closed-loop series: colour by solver and substeps, line
+    and marker by coupling, markers shrinking so that coinciding ones show."""
     solvers = list(dict.fromkeys((r["solver"], r["substeps"]) for r in rows))
     styles = {}
     for r in rows:
@@ -428,8 +370,7 @@ def plot_orders(groups: Mapping[str, tuple[Sequence[float], Sequence[float]]], p
                 title: str, xlabel: str = "step h (s)", ylabel: str = STATE_ERROR_LABEL,
                 floor: float = 0.0, styles: Mapping[str, Mapping[str, Any]] | None = None
                 ) -> Any:
-    """:func:`cosim.studies.orders.plot_orders` with the open-loop studies'
-    final-state error as the default label."""
+    """:func:`cosim.studies.orders.plot_orders` labelled with the final-state error."""
     return _plot_orders(groups, path, title, xlabel, ylabel, floor, styles)
 
 
@@ -442,9 +383,7 @@ def series_label(r: Mapping[str, Any]) -> str:
 
 def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: str,
                         floor: float = 0.0) -> Any:
-    """Reference error against wall time and against the number of macro
-    steps, one line per (mode or algorithm, solver, substeps), and the
-    round-off floor; writes ``path`` and returns the figure."""
+    """Reference error against wall time and macro steps, one line per series."""
     ok = [r for r in rows
           if r.get("failure") is None and r.get("ref_position_error_max") is not None]
     groups = {k: sorted(rs, key=lambda r: r["h"]) for k, rs in grouped(ok, series_label).items()}
@@ -455,9 +394,7 @@ def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: st
 
 
 def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TEST3") -> Any:
-    """Steady ``sup |sigma|`` against ``Ts`` with the fitted slope and an
-    ``O(Ts^2)`` guide through the finest point; writes ``path`` and returns
-    the figure."""
+    """Steady ``sup |sigma|`` against ``Ts``, its slope and an ``O(Ts^2)`` guide."""
     plt = pyplot()
     ts = np.array([r["Ts"] for r in rows])
     s = np.array([r["sliding_accuracy_steady"] for r in rows])
@@ -482,7 +419,6 @@ def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TES
 
 def _groups(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
             y: str = "error") -> dict[str, tuple[list[float], list[float]]]:
-    """``(x, y)`` of the rows that have ``y``, per value of ``key``."""
     return {k: ([r[x] for r in rs], [r[y] for r in rs]) for k, rs in
             grouped([r for r in rows if r.get(y) is not None], lambda r: str(r[key])).items()}
 
@@ -673,8 +609,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     report = ["# Study report", ""] + [part(args, fmu_dir, out, summary)
                                        for name, part in _PARTS.items() if name in args.parts]
     summary_path.write_text(json.dumps(summary, indent=2))
-    tables = [f"{part}.md" for part in ("plant_order", "splitting", "closed_loop", "sliding")
-              if (out / f"{part}.md").exists()]
+    tables = [f"{name.replace('-', '_')}.md" for name in PARTS
+              if (out / f"{name.replace('-', '_')}.md").exists()]
     report += ["", "Tables: " + ", ".join(tables)]
     (out / "report.md").write_text("\n".join(report) + "\n")
     print(f"study done in {time.perf_counter() - t0:.1f} s; tables and plots in {out}")

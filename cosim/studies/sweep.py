@@ -1,18 +1,8 @@
-"""Sweeps of any scenario: a grid of settings (any ``--set`` name) run
-through the master and the FMUs or the monolithic model
-(:mod:`cosim.studies.systems`), each run measured against a
-:class:`Reference` (the run with settings changed, another scenario, or
-the monolithic model at the run's step); observed orders, tables and plots.
-
-Per run: wall time, macro steps, FMU calls; for each compared signal ``s``
-the metrics ``max_error[s]`` and ``rms_error[s]`` of ``e(t) = |s(t) -
-s_ref(t)|`` at the times both recorded; the metrics asked (``--metric``)
-of its stored signals.  Along each numeric axis, the observed order of
-``max_error`` per series of runs sharing the other axes.  The runs go
-through :mod:`cosim.studies.batch` (resumable, local pool or Dask); the
-comparison is made from the stored signals.  docs/studies.md describes
-the outputs.  Run ``auv-cosim sweep --help``.
-"""
+"""Sweeps (``auv-cosim sweep``): a grid of settings of a system run on
+:mod:`cosim.studies.batch`, each run measured against a :class:`Reference`
+(``max_error[s]``, ``rms_error[s]`` and the ``--metric`` figures of its
+stored signals), orders along the numeric axes; docs/studies.md describes
+the outputs."""
 from __future__ import annotations
 
 import argparse
@@ -48,8 +38,7 @@ class SweepError(CosimError):
 
 
 def split_values(text: str) -> list[str]:
-    """``"2e-4,1e-4"`` -> ``["2e-4", "1e-4"]``: commas inside brackets or
-    quotes do not split (``[1, 2],[3, 4]`` is two vectors)."""
+    """``"2e-4,1e-4"`` -> ``["2e-4", "1e-4"]``, not split inside brackets or quotes."""
     out, depth, quote, cur = [], 0, None, ""
     for ch in text:
         if quote:
@@ -104,8 +93,7 @@ def _is_number(v: Any) -> bool:
 
 
 def numeric_axes(axes: Mapping[str, Sequence[Any]]) -> list[str]:
-    """The axes whose values are positive numbers, two or more: those an
-    order can be fitted along."""
+    """The axes an order can be fitted along: two or more positive numbers."""
     return [k for k, vs in axes.items()
             if len(vs) >= 2 and all(_is_number(v) and v > 0 for v in vs)]
 
@@ -116,18 +104,14 @@ def numeric_axes(axes: Mapping[str, Sequence[Any]]) -> list[str]:
 @dataclass(frozen=True)
 class Reference:
     """What a run is compared with: ``system`` (None: the sweep's own) with
-    the run's settings and then ``changes``.  A monolithic system takes
-    from the run only the settings of the problem (its step, stop time and
-    recording interval, the parameters given: :func:`problem_settings`)
-    and integrates it with the adaptive Dormand-Prince solver unless
-    ``changes`` say otherwise."""
+    the run's settings, then ``changes``; a monolithic one takes only the
+    run's problem (:func:`problem_settings`) and the adaptive solver."""
 
     system: Any = None
     changes: dict[str, Any] = field(default_factory=dict)
 
     def of(self, system: System, overrides: Mapping[str, Any]) -> tuple[System, dict[str, Any]]:
-        """The system and settings of the reference of a run of ``system``
-        with ``overrides``."""
+        """The system and settings of the reference of a run."""
         ref = self.system if self.system is not None else system
         if isinstance(self.system, MonolithicSystem):
             return ref, {**problem_settings(overrides), **_timing(system, overrides),
@@ -148,9 +132,8 @@ class Reference:
 
 
 def _timing(system: System, overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """The step, stop time and recording interval a run of ``system`` with
-    ``overrides`` has, whether the file, ``--set`` or the grid gives them:
-    what a monolithic reference must share with it."""
+    """A run's step, stop and recording interval, wherever given: what its
+    monolithic reference shares."""
     st = system.settings_with(overrides)
     out = {"experiment.step": st.step, "experiment.stop": st.stop,
            "experiment.output_interval": st.output_interval}
@@ -161,9 +144,8 @@ def _timing(system: System, overrides: Mapping[str, Any]) -> dict[str, Any]:
 
 def parse_reference(items: Sequence[str], own: System, fmu_dir: Path | None = None
                     ) -> Reference | None:
-    """``--reference`` options: ``KEY=VALUE`` (changed settings, as many
-    as needed), at most one of ``monolithic[:TEST]`` and a scenario file.
-    None without any."""
+    """``--reference`` options: ``KEY=VALUE`` changes, at most one of
+    ``monolithic[:TEST]`` and a scenario file; None without any."""
     from ..scenario import parse_value
 
     changes: dict[str, Any] = {}
@@ -215,10 +197,9 @@ def _short(v: Any) -> str:
 
 @dataclass(frozen=True)
 class SweepRun:
-    """What a run of a sweep computes: ``system`` at the task's point; it
-    stores ``stored`` and records ``record`` (those and what ``hook``
-    needs).  ``hook(outcome) -> dict`` (module level) adds figures of the
-    run to its row in the worker, where the whole result is."""
+    """A run of a sweep: ``system`` at the task's point, recording ``record``
+    and storing ``stored``; ``hook(outcome) -> dict`` (module level) adds
+    figures to the row in the worker, where the whole result is."""
 
     system: Any
     stored: tuple[str, ...]
@@ -235,9 +216,7 @@ class SweepRun:
 
     def fill(self, task: Task, row: dict[str, Any], shared: Mapping[str, bytes] | None = None
              ) -> None:
-        """Simulate at the task's point: its cost, the hook's figures, and its
-        stored signals under ``_arrays``.  ``shared``: the FMU files, for a
-        worker that does not see this machine's."""
+        """Simulate at the task's point: cost, hook's figures, stored signals."""
         out = self.system.simulate(task.point, self.record, fmus=shared)
         row.update({"wall_time": out.wall_time, "steps": out.steps,
                     "fmu_calls": out.fmu_calls, "fmu_time": out.fmu_time, **out.extra})
@@ -264,8 +243,7 @@ def rms_error_column(signal: str) -> str:
 
 
 def error_metrics(signal: str) -> tuple[Metric, Metric]:
-    """``max_error[s]`` and ``rms_error[s]``: the largest and the RMS error
-    against the reference at the common times."""
+    """``max_error[s]`` and ``rms_error[s]`` against the reference."""
     return (Metric(max_error_column(signal), signal, "max", reference=True),
             Metric(rms_error_column(signal), signal, "rms", reference=True))
 
@@ -274,17 +252,14 @@ def error_metrics(signal: str) -> tuple[Metric, Metric]:
 
 
 def series_of(row: Mapping[str, Any], axes: Sequence[str], along: str) -> str:
-    """The label of the series of ``row`` along axis ``along``: the values
-    of the other axes (``rk4, jacobi``); ``all`` when there are none."""
+    """The series of ``row`` along ``along``: the other axes' values, or ``all``."""
     others = [_short(row["point"][k]) for k in axes if k != along]
     return ", ".join(others) if others else "all"
 
 
 def fit_orders(rows: Sequence[Mapping[str, Any]], axes: Sequence[str], along: str,
                signal: str, floor: float = 0.0) -> list[dict[str, Any]]:
-    """Per series along numeric axis ``along``: the order of
-    ``max_error[signal]`` (None with fewer than two errors above ``floor``),
-    its points and the range of the errors."""
+    """Per series along ``along``: the fit of ``max_error[signal]`` (:func:`fit_series`)."""
     col = max_error_column(signal)
     groups = grouped([r for r in rows if r.get(col) is not None],
                      lambda r: series_of(r, axes, along))
@@ -299,8 +274,7 @@ def fit_orders(rows: Sequence[Mapping[str, Any]], axes: Sequence[str], along: st
 
 def _settings_error(system: System, overrides: Mapping[str, Any], what: str,
                     extra: Mapping[str, Any] | None = None) -> Any:
-    """The experiment settings of a run with ``overrides`` (and ``extra``,
-    not shown), or a SweepError naming the run."""
+    """A run's experiment settings, or a SweepError naming the run."""
     from plant.parameters import ParameterError
 
     try:
@@ -311,9 +285,8 @@ def _settings_error(system: System, overrides: Mapping[str, Any], what: str,
 
 
 def recording_interval(steps: Iterable[float], interval: float | None) -> float | None:
-    """A recording interval every run can keep, so that the runs share
-    their times: ``interval`` (the scenario's) if every step divides it,
-    else the largest step if every step divides that; None if neither."""
+    """A recording interval every step divides, so that the runs share their
+    times: ``interval``, else the largest step; None if neither."""
     hs = sorted(set(float(h) for h in steps))
 
     def divides_all(x: float) -> bool:
@@ -329,11 +302,10 @@ def recording_interval(steps: Iterable[float], interval: float | None) -> float 
 class Sweep:
     """Runs of systems with settings, each against its reference.
 
-    ``runs`` are ``(system, settings)`` pairs (:meth:`grid` makes them
-    from a cartesian grid); ``axes`` are the keys shown as columns and
-    fitted along; ``signals`` are compared (and stored); ``metrics``
-    (:class:`~cosim.studies.metrics.Metric`) are taken of every run's
-    stored signals; ``hook`` and ``record`` as in :class:`SweepRun`."""
+    ``runs`` are ``(system, settings)`` pairs (:meth:`grid` makes them);
+    ``axes`` are shown as columns and fitted along; ``signals`` are
+    compared; ``metrics`` are taken of every run's stored signals;
+    ``hook`` and ``record`` as in :class:`SweepRun`."""
 
     def __init__(self, runs: Sequence[tuple[System, Mapping[str, Any]]],
                  axes: Sequence[str], reference: Reference | None = None,
@@ -372,10 +344,8 @@ class Sweep:
     def grid(cls, system: System, axes: Mapping[str, Sequence[Any]],
              reference: Reference | None = None, signals: Sequence[str] = (),
              check: bool = True, **kw: Any) -> "Sweep":
-        """The sweep of ``system`` over every point of ``axes``; the
-        recording interval is made common to every run (see
-        :func:`recording_interval`) unless the settings give one, and each
-        run's settings are checked before anything runs."""
+        """The sweep of ``system`` over every point of ``axes``, with a common
+        recording interval, checked before anything runs."""
         points = grid_points(axes)
         if not points:
             raise SweepError("the sweep has no runs: give --grid KEY=V1,V2,...")
@@ -394,8 +364,7 @@ class Sweep:
     @staticmethod
     def _common_recording(system: System, points: Sequence[Mapping[str, Any]],
                           reference: Reference | None) -> float | None:
-        """The ``experiment.output_interval`` every run and reference can
-        keep, when the grid or the reference changes the step and the
+        """The recording interval all runs keep when the step changes and the
         settings give none; None when nothing is to change."""
         if "experiment.output_interval" in system.sets or any(
                 "experiment.output_interval" in p for p in points):
@@ -417,9 +386,8 @@ class Sweep:
         return None if chosen == interval else chosen
 
     def check(self) -> None:
-        """Refuse, before anything runs, a run whose settings cannot run
-        (a step that does not divide the run, an unknown setting) and, once
-        per system, settings or signals its FMUs do not have."""
+        """Refuse a run whose settings cannot run and, once per system,
+        settings or signals its FMUs do not have."""
         built: set[str] = set()
         for task in self.tasks:
             role = "the reference" if task.key not in self.run_keys else "the grid point"
@@ -434,7 +402,6 @@ class Sweep:
                     raise SweepError(f"{role} of {system.name}: {exc}") from None
 
     def settings(self) -> dict[str, Any]:
-        """What every run shares, for the manifest."""
         systems = {t.plan.system.name: t.plan.system for t in self.tasks}
         return {"systems": {n: s.describe() for n, s in systems.items()},
                 "signals": list(self.signals), "record": list(self.tasks[0].plan.record),
@@ -443,7 +410,6 @@ class Sweep:
                 "reference": None if self.reference is None else self.reference.describe()}
 
     def shared_fmus(self) -> dict[str, bytes]:
-        """Every FMU file of the sweep's scenarios, to send to remote workers."""
         out: dict[str, bytes] = {}
         for t in self.tasks:
             if isinstance(t.plan.system, ScenarioSystem):
@@ -457,10 +423,8 @@ class Sweep:
             dask: str | None = None, inline: bool = False, ship_fmus: bool = True,
             retry_failed: bool = False, progress: Callable[[dict[str, Any]], None] | None = None
             ) -> "SweepResult":
-        """Run what is not finished in ``out`` (a folder, the sweep's
-        :meth:`batch` of one, or None: a temporary folder) and compare every
-        run with its reference.  ``ship_fmus``: send the FMU files to Dask
-        workers (False: they read them at their paths)."""
+        """Run what is not finished in ``out`` (a folder, a :meth:`batch`, None:
+        a temporary folder) and compare; ``ship_fmus``: send Dask the FMU files."""
         if out is None:
             with tempfile.TemporaryDirectory(prefix="auv-sweep-") as tmp:
                 return self.run(tmp, workers, dask, inline, ship_fmus, retry_failed, progress)
@@ -470,9 +434,7 @@ class Sweep:
         return self.result(batch)
 
     def result(self, batch: Batch) -> "SweepResult":
-        """The rows of the finished runs of ``batch`` with their errors
-        against their references and their metrics (the signals read back
-        from ``runs/``)."""
+        """The finished runs' rows with their errors and metrics."""
         done = batch.done()
         arrays = {k: batch.arrays(r) for k, r in done.items()}
         rows = []
@@ -522,9 +484,8 @@ class Sweep:
 
 @dataclass
 class SweepResult:
-    """The compared runs of a sweep (``rows``, in grid order), its
-    references that are no grid point (``references``), and every run's
-    stored signals by key."""
+    """The compared runs (``rows``, in grid order), the references that are
+    no grid point, and every run's stored signals by key."""
 
     sweep: Sweep
     rows: list[dict[str, Any]]
@@ -532,7 +493,6 @@ class SweepResult:
     arrays: dict[str, dict[str, np.ndarray]]
 
     def table(self) -> list[dict[str, Any]]:
-        """One flat row per run and reference: the axes as columns."""
         out = []
         for r in self.rows + self.references:
             flat = {k: _cell(r.get("point", {}).get(k)) for k in self.sweep.axes}
@@ -548,7 +508,7 @@ class SweepResult:
 
 
 def _cell(v: Any) -> Any:
-    """A table cell: numbers, text and booleans as they are, anything else as JSON."""
+    """A table cell: a number, text or boolean, anything else as JSON."""
     if v is None or isinstance(v, (bool, int, float, str)):
         return v
     return json.dumps(v)
@@ -558,12 +518,10 @@ def _cell(v: Any) -> Any:
 
 
 def _error_label(signal: str, unit: str | None) -> str:
-    """``max_t |plant.r - plant.r_ref| (m)``, the signal's name as it is written."""
     return f"max$_t$ |{signal} - {signal}$_\\mathrm{{ref}}$| ({unit or '-'})"
 
 
 def _values(result: SweepResult) -> dict[str, list[Any]]:
-    """The distinct values each axis takes in the runs, in their order."""
     out: dict[str, list[Any]] = {}
     for k in result.sweep.axes:
         seen: dict[str, Any] = {}
@@ -574,8 +532,7 @@ def _values(result: SweepResult) -> dict[str, list[Any]]:
 
 
 def main_axis(result: SweepResult) -> str | None:
-    """The axis the plots run along: the macro step if it is swept, else
-    the first numeric axis."""
+    """The macro step if it is swept, else the first numeric axis."""
     num = numeric_axes(_values(result))
     if "experiment.step" in num:
         return "experiment.step"
@@ -583,9 +540,7 @@ def main_axis(result: SweepResult) -> str | None:
 
 
 def plot_sweep(result: SweepResult, out: Path, title: str, floor: float = 0.0) -> list[Path]:
-    """``error_vs_step.png`` (error of the first signal against the main
-    axis, orders in the legend) and ``work_precision.png`` (the same error
-    against wall time and FMU calls or macro steps); the files written."""
+    """``error_vs_step.png`` and ``work_precision.png`` of the first signal."""
     if not result.sweep.signals:
         return []
     s = result.sweep.signals[0]
@@ -623,8 +578,7 @@ def plot_sweep(result: SweepResult, out: Path, title: str, floor: float = 0.0) -
 
 def write_outputs(result: SweepResult, out: Path, title: str, floor: float = 0.0,
                   plots: bool = True) -> dict[str, Any]:
-    """Tables (CSV, Markdown, Parquet), orders, summary and plots of a
-    sweep in ``out``; returns the summary."""
+    """Tables, orders, summary and plots in ``out``; returns the summary."""
     table = result.table()
     sig = result.sweep.signals
     md_cols = ["role", "system", *result.sweep.axes, "status", "steps", "fmu_calls", "wall_time",

@@ -1,11 +1,7 @@
-"""What one run of a sweep or a campaign simulates: a scenario file through
-the master and its FMUs (:class:`ScenarioSystem`), or the monolithic model
-of one of the paper's TESTs (:class:`MonolithicSystem`), both with the
-settings by their ``--set`` names (the monolithic model translates them:
-:func:`monolithic_overrides`) and results under the scenario's signal
-names.  A worker on another machine is sent the FMU files themselves
-(:func:`localized`) unless every worker sees their path.
-"""
+"""What one run of a sweep or a campaign simulates, with settings by their
+``--set`` names and results under the scenario's signal names: a scenario
+through its FMUs (:class:`ScenarioSystem`) or the monolithic model of a
+TEST (:class:`MonolithicSystem`)."""
 from __future__ import annotations
 
 import copy
@@ -48,9 +44,8 @@ class SystemSettingError(CosimError):
 
 @dataclass
 class Outcome:
-    """What one run gave: its result (a :class:`cosim.master.CosimResult` or a
-    monolithic :class:`~cosim.reference.monolithic.SimulationResult`, as far as
-    it got), why it failed if it did, and its cost."""
+    """What one run gave: its result (co-simulated or monolithic, as far as it
+    got), why it failed if it did, and its cost."""
 
     result: Any
     failure: str | None
@@ -81,10 +76,8 @@ class Outcome:
             v = np.asarray(getattr(res, attr), float)
         return v.reshape(len(v), -1) if len(v) else v.reshape(0, v.shape[1] if v.ndim > 1 else 1)
 
-
     def unit(self, name: str) -> str | None:
-        """The unit of recorded signal ``name`` (a vector: of its first
-        element) as its FMU declares it; None when it declares none."""
+        """The unit its FMU declares for signal ``name`` (a vector's first element's)."""
         res = self.result
         if not hasattr(res, "unit"):
             return None
@@ -110,8 +103,7 @@ def canonical(obj: Any) -> str:
 
 
 class ScenarioSystem:
-    """A scenario file, loaded once (its FMUs resolved, the project's built),
-    with the ``--set`` values every run shares."""
+    """A scenario file, loaded once, with the ``--set`` values every run shares."""
 
     kind = "co-simulation"
 
@@ -131,13 +123,11 @@ class ScenarioSystem:
         return Path(self.path).stem
 
     def with_sets(self, extra: Mapping[str, Any]) -> "ScenarioSystem":
-        """This system with ``extra`` added to the shared settings."""
         return ScenarioSystem(self.path, {**self.sets, **extra}, scenario=self.scenario)
 
     def describe(self) -> dict[str, Any]:
-        """What the runs of this system depend on, for a manifest: the file,
-        the ``--set`` values and a digest of the loaded description and of
-        every FMU file (a changed scenario or a rebuilt FMU is another system)."""
+        """What its runs depend on, for a manifest: the file, the ``--set`` values
+        and a digest of the description and of every FMU file."""
         sc = self.scenario
         comps = [{**asdict(c), "fmu": _digest(c.fmu)} for c in sc.components]
         text = canonical({"components": comps, "connections": sc.connections,
@@ -147,14 +137,12 @@ class ScenarioSystem:
                 "digest": hashlib.sha256(text.encode()).hexdigest()}
 
     def settings_with(self, overrides: Mapping[str, Any]) -> Any:
-        """The experiment settings of a run with ``overrides`` (refused as
-        the scenario reader refuses a bad value)."""
         return self.scenario_with(overrides).settings
 
     def scenario_with(self, overrides: Mapping[str, Any],
                       record: Sequence[str] | None = None) -> Any:
-        """A copy of the scenario with the shared ``--set`` values, then
-        ``overrides``, and ``record`` as the recorded signals."""
+        """A copy of the scenario with the shared ``--set`` values, ``overrides``
+        and ``record`` as the recorded signals."""
         from ..scenario import apply_overrides
 
         sets = {**self.sets, **overrides}
@@ -163,9 +151,8 @@ class ScenarioSystem:
         return apply_overrides(copy.deepcopy(self.scenario), sets)
 
     def check(self, overrides: Mapping[str, Any], record: Sequence[str] | None = None) -> None:
-        """Build the system of a run with ``overrides`` without stepping it:
-        an unknown parameter, a value of the wrong form, a signal not
-        recorded is refused here, with where it was given."""
+        """Build a run's system without stepping it: a bad setting or signal is
+        refused here, with where it was given."""
         from ..master import Execution
         from ..scenario.files import located
         from ..system import SystemStructureError
@@ -177,14 +164,12 @@ class ScenarioSystem:
             raise located(exc, sc.path, {**self.sets, **overrides}) from None
 
     def fmu_files(self) -> dict[str, bytes]:
-        """The FMU files of the scenario by the path it names them with, to
-        send to workers that do not see this machine's files."""
+        """The scenario's FMU files by their paths, for workers on other machines."""
         return {c.fmu: Path(c.fmu).read_bytes() for c in self.scenario.components}
 
     def nominal(self, key: str) -> Any:
-        """The value of parameter ``key`` (``plant.W``) that a run takes
-        without overrides: the ``--set`` value, else the scenario's, else
-        the FMU's declared start (a vector or matrix as nested lists)."""
+        """Parameter ``key`` (``plant.W``) without overrides: the ``--set`` value,
+        the scenario's or the FMU's declared start."""
         if key in self.sets:
             return self.sets[key]
         comp_name, _, var = key.partition(".")
@@ -199,9 +184,8 @@ class ScenarioSystem:
 
     def simulate(self, overrides: Mapping[str, Any], record: Sequence[str] | None = None,
                  fmus: Mapping[str, bytes] | None = None) -> Outcome:
-        """Co-simulate with ``overrides``; ``fmus`` (from :meth:`fmu_files`)
-        are written to this machine first when given.  A fault is the
-        outcome's ``failure``; a signal (Ctrl-C) stops the caller."""
+        """Co-simulate with ``overrides`` (``fmus``: :meth:`fmu_files` sent
+        here); a fault is the outcome's ``failure``."""
         from ..master import CallTimer, Execution, Interrupted, SimulationError
 
         sc = self.scenario_with(overrides, record)
@@ -224,9 +208,8 @@ class ScenarioSystem:
 
 
     def warm(self) -> None:
-        """Load the FMUs and their kernels in this process (two macro steps),
-        so that a worker's first run is timed as its others; a system that
-        cannot run here fails its runs, saying why."""
+        """Two macro steps in this process, so that a worker's first run is
+        timed as its others (a failure here is each run's to report)."""
         st = self.settings_with({})
         try:
             self.simulate({"experiment.stop": st.start + 2 * st.step,
@@ -236,9 +219,8 @@ class ScenarioSystem:
 
 
 def declared_start(spec: Any, var: str) -> Any:
-    """The start value the FMU of component ``spec`` declares for ``var``:
-    a number, or nested lists for a vector (``H[1]``...) or a matrix
-    (``M[1,1]``...)."""
+    """The start the FMU of ``spec`` declares for ``var`` (a vector or a matrix
+    as nested lists)."""
     from ..fmi import load_component
     from ..system.structure import declared_shape, vector_elements
 
@@ -256,15 +238,10 @@ def declared_start(spec: Any, var: str) -> Any:
         comp.free()
 
 
-#: where a worker keeps the FMU files it was sent, by their digest
-def _shipped_dir() -> Path:
-    return Path(tempfile.gettempdir()) / "auv-cosim-shipped-fmus"
-
-
 def localized(sc: Any, fmus: Mapping[str, bytes]) -> Any:
-    """``sc`` with every FMU it names by a path in ``fmus`` replaced by a
-    copy of those bytes on this machine (written once per content)."""
-    folder = _shipped_dir()
+    """``sc`` with each FMU in ``fmus`` replaced by a copy of those bytes here
+    (one per content)."""
+    folder = Path(tempfile.gettempdir()) / "auv-cosim-shipped-fmus"
     folder.mkdir(parents=True, exist_ok=True)
     sc = copy.deepcopy(sc)
     for spec in sc.components:
@@ -282,11 +259,9 @@ def localized(sc: Any, fmus: Mapping[str, bytes]) -> Any:
 
 
 def monolithic_overrides(sets: Mapping[str, Any]) -> dict[str, Any]:
-    """Scenario settings (``--set`` names) as the monolithic model's:
-    ``experiment.step -> Ts``, ``plant.solver -> integrator``,
-    ``plant.W -> vehicle.W``, ``controller.lambda -> controller.lam``; its
-    own names (``Ts``, ``vehicle.W``, ``seed``) pass unchanged.  A setting
-    it has no counterpart of is refused by name."""
+    """Scenario settings (``--set`` names) as the monolithic model's
+    (``experiment.step -> Ts``, ``plant.W -> vehicle.W``); its own names pass,
+    one it has no counterpart of is refused by name."""
     out: dict[str, Any] = {}
     for key, value in sets.items():
         if key in _MONOLITHIC_SETTINGS:
@@ -318,12 +293,9 @@ def monolithic_overrides(sets: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def problem_settings(sets: Mapping[str, Any]) -> dict[str, Any]:
-    """The settings of ``sets`` that say what problem a run solves (its
-    stop time, its sampling step, its recording, the model's parameters),
-    without those that say how a co-simulation computes it (the coupling
-    algorithm, the plant's solver and substeps, every other ``experiment``
-    setting): what a monolithic reference of a co-simulated run takes from
-    it, solving the same problem with its own method."""
+    """The settings of ``sets`` that say what problem a run solves (step,
+    stop, recording, parameters), not how it is computed: what a monolithic
+    reference takes from a co-simulated run."""
     keep = set(_MONOLITHIC_SETTINGS) | {"experiment.start"}
     return {k: v for k, v in sets.items()
             if k in keep or not (k.startswith("experiment.") or k in _MONOLITHIC_METHOD
@@ -331,8 +303,7 @@ def problem_settings(sets: Mapping[str, Any]) -> dict[str, Any]:
 
 
 class MonolithicSystem:
-    """The monolithic model of one of the paper's TESTs (:mod:`cosim.reference`),
-    with the settings every run shares (``--set`` names or its own)."""
+    """The monolithic model of a TEST, with the settings every run shares."""
 
     kind = "monolithic"
 
@@ -348,21 +319,18 @@ class MonolithicSystem:
         return f"monolithic {self.test}"
 
     def with_sets(self, extra: Mapping[str, Any]) -> "MonolithicSystem":
-        """This system with ``extra`` added to the shared settings."""
         return MonolithicSystem(self.test, {**self.sets, **extra})
 
     def describe(self) -> dict[str, Any]:
         return {"kind": self.kind, "test": self.test, "set": self.sets}
 
     def experiment(self, overrides: Mapping[str, Any]) -> Any:
-        """The experiment of a run with ``overrides`` (after the shared settings)."""
         from ..reference.experiments import experiment
 
         return experiment(self.test, monolithic_overrides({**self.sets, **overrides}))
 
     def settings_with(self, overrides: Mapping[str, Any]) -> Any:
-        """The run's sampling and recording as experiment settings (step,
-        stop, output_interval), for the sweep's recording grid."""
+        """The run's step, stop and recording interval as experiment settings."""
         from ..system import Settings
 
         ex = self.experiment(overrides)
@@ -376,7 +344,7 @@ class MonolithicSystem:
                                f"(signals: {', '.join(MONOLITHIC_SIGNALS)})")
 
     def nominal(self, key: str) -> Any:
-        """The value of parameter ``key`` (``plant.W`` or ``vehicle.W``) in this TEST."""
+        """Parameter ``key`` (``plant.W`` or ``vehicle.W``) in this TEST."""
         ex = self.experiment({})
         name = next(iter(monolithic_overrides({key: None})))
         group, _, fld = name.partition(".")
@@ -387,12 +355,11 @@ class MonolithicSystem:
         return value.tolist() if isinstance(value, np.ndarray) else value
 
     def warm(self) -> None:
-        """Load the compiled kernel in this process (:func:`warm_monolithic`)."""
         warm_monolithic()
 
     def simulate(self, overrides: Mapping[str, Any], record: Sequence[str] | None = None,
                  fmus: Mapping[str, bytes] | None = None) -> Outcome:
-        """Run the monolithic model with ``overrides`` (it records every signal)."""
+        """Run the monolithic model (it records every signal)."""
         from ..reference.monolithic import simulate
 
         res = simulate(self.experiment(overrides))
@@ -402,8 +369,7 @@ class MonolithicSystem:
 
 
 def warm_monolithic() -> None:
-    """Load the compiled monolithic kernel in this process (from numba's
-    cache), so that a worker's first run is timed as its others."""
+    """Load the compiled monolithic kernel here, so that a first run is timed as the others."""
     from ..reference.monolithic import simulate
 
     simulate("TEST3", t_end=2 * 2e-4)
