@@ -367,6 +367,19 @@ class Batch:
 # -- the command line of a batch ---------------------------------------------
 
 
+def names(text: str) -> list[str]:
+    """A comma-separated option's values, ``"rk4, dopri5"`` -> ``["rk4", "dopri5"]``."""
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def add_system_options(p: argparse.ArgumentParser) -> None:
+    """The settings every run of a batch shares, and where its FMUs are."""
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a setting of every run, e.g. experiment.stop=2 or controller.a=1500")
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="folder of the project's FMUs (default $AUV_FMU_DIR or build/fmus)")
+
+
 def add_batch_options(p: argparse.ArgumentParser, out_help: str) -> None:
     """The options of a command that runs a batch: where it runs and its folder."""
     p.add_argument("--workers", type=int, default=None,

@@ -21,7 +21,7 @@ from plant.parameters import ParameterError
 
 from ..scenario import parse_sets
 from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, Task, add_batch_options,
-                    command, pool_size, resume, run_task)
+                    add_system_options, command, pool_size, resume, run_task)
 from .metrics import Metric, MetricsError, add_metric_option, parse_metric, unique_names
 from .outputs import pyplot, write_json
 from .sampling import (Distribution, DistributionError, check_distributions, draw,
@@ -504,8 +504,9 @@ def _add_plan_options(p: argparse.ArgumentParser) -> None:
     add_metric_option(p, "")
     p.add_argument("--limit", action="append", default=[], metavar="NAME=VALUE",
                    help="the summary counts the runs whose metric NAME is at or below VALUE")
-    p.add_argument("--fmu-dir", type=Path, default=None,
-                   help="folder of the project's FMUs (default $AUV_FMU_DIR or build/fmus)")
+    p.add_argument("--t-end", type=float, default=None,
+                   help="simulated time of each run (s); default 20, or the scenario's stop")
+    add_system_options(p)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -527,13 +528,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seeds: 0:100, 1,5,9 (default: the campaign file's, else 0:32)")
     r.add_argument("--test", default=None,
                    help="the TEST of the monolithic model (default TEST4)")
-    r.add_argument("--t-end", type=float, default=None,
-                   help="simulated time of each run (s); default 20, or the scenario's stop")
     r.add_argument("--Ts", type=float, default=None,
                    help="sampling period of the controller = macro step (s); default 2e-4, or "
                    "the scenario's step")
-    r.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="override for every run, e.g. controller.a=1500")
     add_batch_options(r, "campaign folder (default results/campaign, "
                       "results/campaign-<scenario> for a scenario)")
     b = sub.add_parser("bench", help="speed-up of the local pool (warm and cold)",
@@ -544,10 +541,6 @@ def build_parser() -> argparse.ArgumentParser:
     _add_plan_options(b)
     b.add_argument("--runs", type=int, default=8, help="seeds timed on each pool (default 8)")
     b.add_argument("--workers", default="1,2", help="pool sizes, default 1,2")
-    b.add_argument("--t-end", type=float, default=None,
-                   help="simulated time of each run (s), default 20 (the scenario's stop)")
-    b.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
-                   help="override for every run, e.g. experiment.step=1e-4")
     return p
 
 

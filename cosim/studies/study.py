@@ -23,6 +23,7 @@ from plant.stepping import CLOSED, Stepper
 
 from ..master import CallCounter, CosimResult, Execution
 from ..system import ComponentSpec, Settings
+from .batch import command, names
 from .metrics import Signals, reference_error, run_metrics
 from .orders import fit_series, grouped, observed_order, step_ticks
 from .orders import plot_orders as _plot_orders
@@ -445,10 +446,6 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated numbers") from None
 
 
-def _names(text: str) -> list[str]:
-    return [x.strip() for x in text.split(",") if x.strip()]
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-cosim study",
@@ -456,7 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
         "FMU's solvers, the co-simulation splitting error (Jacobi, Gauss-Seidel), a closed-loop "
         "sweep against the monolithic reference with work-precision diagrams, and the 2-SM "
         "sliding accuracy vs Ts.  Writes tables (CSV, Markdown) and PNG plots.")
-    p.add_argument("--parts", type=_names, default=list(PARTS),
+    p.add_argument("--parts", type=names, default=list(PARTS),
                    help=f"comma-separated subset of {','.join(PARTS)} (default all)")
     p.add_argument("--scenario", type=Path, default=Path("TEST3"),
                    help="closed-loop scenario: a file or a shipped scenario's name (default "
@@ -465,16 +462,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the monolithic experiment the scenario corresponds to (default TEST3)")
     p.add_argument("--steps", type=_floats, default=[8e-4, 4e-4, 2e-4],
                    help="closed-loop macro steps (s), default 8e-4,4e-4,2e-4")
-    p.add_argument("--solvers", type=_names, default=list(FIXED),
+    p.add_argument("--solvers", type=names, default=list(FIXED),
                    help="plant solvers of the closed-loop sweep (default euler,heun,rk4,dopri5)")
-    p.add_argument("--substeps", type=lambda s: [int(x) for x in _names(s)], default=[1],
+    p.add_argument("--substeps", type=lambda s: [int(x) for x in names(s)], default=[1],
                    help="plant substeps of the closed-loop sweep, e.g. 1,4 (default 1)")
-    p.add_argument("--algorithms", type=_names, default=["jacobi", "gauss-seidel"],
+    p.add_argument("--algorithms", type=names, default=["jacobi", "gauss-seidel"],
                    help="co-simulation algorithms of the closed-loop sweep, comma-separated "
                    "(default jacobi,gauss-seidel; empty: monolithic runs only)")
     p.add_argument("--no-monolithic", action="store_true",
                    help="closed loop: skip the monolithic runs of the sweep")
-    p.add_argument("--derivative-orders", type=lambda s: [int(x) for x in _names(s)],
+    p.add_argument("--derivative-orders", type=lambda s: [int(x) for x in names(s)],
                    default=[0, 1, 2, 3],
                    help="input-derivative orders of the splitting part (experiment."
                    "derivative_order; comma-separated, default 0,1,2,3)")
@@ -586,17 +583,13 @@ _PARTS = {"plant-order": _plant_order_part, "splitting": _splitting_part,
           "closed-loop": _closed_loop_part, "sliding": _sliding_part}
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
     bad = [x for x in args.parts if x not in PARTS]
     if bad:
-        print(f"error: --parts: {', '.join(bad)} unknown (choose from {', '.join(PARTS)})",
-              file=sys.stderr)
-        return 2
+        raise StudyError(f"--parts: {', '.join(bad)} unknown (choose from {', '.join(PARTS)})")
     if args.workers is not None and args.workers < 1:
-        print(f"error: --workers {args.workers}: give a number of processes >= 1 (leave it out "
-              f"to run the cases in this process)", file=sys.stderr)
-        return 2
+        raise StudyError(f"--workers {args.workers}: give a number of processes >= 1 (leave it "
+                         f"out to run the cases in this process)")
     from ..scenario import ensure_project_fmus
 
     fmu_dir = ensure_project_fmus(args.fmu_dir)
@@ -615,6 +608,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     (out / "report.md").write_text("\n".join(report) + "\n")
     print(f"study done in {time.perf_counter() - t0:.1f} s; tables and plots in {out}")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return command(_run, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -20,7 +20,8 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..errors import CosimError
-from .batch import ARRAYS, Batch, BatchInterrupted, Task, add_batch_options, command, resume
+from .batch import (ARRAYS, Batch, BatchInterrupted, Task, add_batch_options, add_system_options,
+                    command, names, resume)
 from .metrics import Metric, add_metric_option, common_times, parse_metric, unique_names
 from .orders import fit_series, grouped, plot_orders, plot_work_precision
 from .outputs import write_json, write_parquet, write_table
@@ -613,10 +614,6 @@ def write_outputs(result: SweepResult, out: Path, title: str, floor: float = 0.0
 # -- command line ------------------------------------------------------------
 
 
-def _names(text: str) -> list[str]:
-    return [x.strip() for x in text.split(",") if x.strip()]
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-cosim sweep",
@@ -640,17 +637,14 @@ def build_parser() -> argparse.ArgumentParser:
                    "(repeat: plant.solver=adaptive, experiment.step=5e-5); monolithic[:TEST] "
                    "the monolithic model at the run's step; a scenario file (.toml) another "
                    "system with the run's settings.  Default: no reference, no errors")
-    p.add_argument("--signals", type=_names, default=None, metavar="S1,S2",
+    p.add_argument("--signals", type=names, default=None, metavar="S1,S2",
                    help="recorded signals compared with the reference, e.g. plant.r,plant.quat "
                    "(default: the scenario's experiment.record)")
     add_metric_option(p, ", a column of the tables")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="a setting of every run, e.g. experiment.stop=2 or controller.a=1500")
+    add_system_options(p)
     p.add_argument("--error-floor", type=float, default=0.0,
                    help="errors at or below it are round-off and are left out of the fitted "
                    "orders (default 0)")
-    p.add_argument("--fmu-dir", type=Path, default=None,
-                   help="folder of the project's FMUs (default $AUV_FMU_DIR or build/fmus)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     add_batch_options(p, "sweep folder (default results/sweep-<scenario>)")
     return p
