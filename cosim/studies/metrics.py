@@ -70,31 +70,28 @@ def signals_of(res: Any, names: Mapping[str, str] | None = None) -> Signals:
     if isinstance(res, Signals):
         return res
     stats = dict(getattr(res, "stats", {}) or {})
-    if hasattr(res, "names") and hasattr(res, "data"):
-        mapping = {**COSIM_SIGNALS, **(names or {})}
-        got: dict[str, Arr | None] = {}
-        for key, sig in mapping.items():
-            try:
-                v = np.asarray(res[sig], dtype=float)
-            except KeyError:
-                v = None
-            if v is not None and key == "eta_tilde":
-                v = v.reshape(-1)
-            got[key] = v
-        return Signals(t=np.asarray(res.t, float), r=got["r"], quat=got["quat"], tau=got["tau"],
-                       sigma=got["sigma"], e_r=got["e_r"], eta_tilde=got["eta_tilde"],
-                       wall_time=float(res.wall_time), fmu_calls=stats.get("fmu_calls"),
-                       steps=stats.get("steps"), kind="co-simulation")
-    for attr in ("t", "r", "quat"):
+    cosim = hasattr(res, "names") and hasattr(res, "data")
+    mapping = {**COSIM_SIGNALS, **(names or {})}
+    for attr in () if cosim else ("t", "r", "quat"):
         if not hasattr(res, attr):
             raise MetricsError(
                 f"result of type {type(res).__name__} has no {attr!r}: pass a SimulationResult, "
                 f"a CosimResult or a cosim.studies.metrics.Signals")
-    return Signals(t=np.asarray(res.t, float), r=res.r, quat=res.quat,
-                   tau=getattr(res, "tau", None), sigma=getattr(res, "sigma", None),
-                   e_r=getattr(res, "e_r", None), eta_tilde=getattr(res, "eta_tilde", None),
+
+    def get(key: str) -> Arr | None:
+        if not cosim:
+            return getattr(res, key, None)
+        try:
+            v = np.asarray(res[mapping[key]], dtype=float)
+        except KeyError:
+            return None
+        return v.reshape(-1) if key == "eta_tilde" else v
+
+    return Signals(t=np.asarray(res.t, float),
+                   **{k: get(k) for k in ("r", "quat", "tau", "sigma", "e_r", "eta_tilde")},
                    wall_time=float(getattr(res, "wall_time", float("nan"))),
-                   fmu_calls=None, steps=stats.get("steps"), kind="monolithic")
+                   fmu_calls=stats.get("fmu_calls") if cosim else None, steps=stats.get("steps"),
+                   kind="co-simulation" if cosim else "monolithic")
 
 
 def rotation_angle(qa: Arr, qb: Arr) -> Arr:

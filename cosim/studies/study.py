@@ -299,14 +299,24 @@ def same_steps_as_reference(rs: Sequence[Mapping[str, Any]]) -> bool:
                and r.get("ref_rejected_steps") == 0 for r in rs)
 
 
+def closed_loop_series(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Mapping[str, Any]]]:
+    """The rows compared with their reference, by :func:`series_label`."""
+    return grouped([r for r in rows if r.get("failure") is None
+                    and r.get("ref_position_error_max") is not None], series_label)
+
+
+def errors_by_h(series: Mapping[str, Sequence[Mapping[str, Any]]]
+                ) -> dict[str, tuple[list[float], list[float]]]:
+    return {k: ([r["h"] for r in rs], [r["ref_position_error_max"] for r in rs])
+            for k, rs in series.items()}
+
+
 def closed_loop_orders(rows: Sequence[Mapping[str, Any]], floor: float = ERROR_FLOOR
                        ) -> dict[str, dict[str, Any]]:
     """Per closed-loop series, the :func:`fit_series` of ``max_t |r - r_ref|``
     in ``h`` and whether it repeats the reference's steps."""
-    groups = grouped([r for r in rows if r.get("failure") is None
-                      and r.get("ref_position_error_max") is not None], series_label)
-    fits = fit_series({k: ([r["h"] for r in rs], [r["ref_position_error_max"] for r in rs])
-                       for k, rs in groups.items()}, floor)
+    groups = closed_loop_series(rows)
+    fits = fit_series(errors_by_h(groups), floor)
     return {k: {**f, "same_steps_as_reference": same_steps_as_reference(groups[k])}
             for k, f in fits.items()}
 
@@ -350,6 +360,7 @@ def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 
 #: the final-state error of the open-loop studies mixes the units of the state
 STATE_ERROR_LABEL = ("max$_i\\,|x_i(T) - x_{\\mathrm{ref},i}(T)|$\n"
                      "($x = r$ (m), $q$ (1), $\\nu$ (m/s, rad/s))")
+POSITION_ERROR = "max$_t\\,|r - r_\\mathrm{ref}|$ (m)"
 #: line style and marker of a closed-loop series by coupling (or monolithic)
 _COUPLING_STYLE = {"jacobi": ("-", "o"), "gauss-seidel": ("--", "s"), "monolithic": (":", "^")}
 
@@ -385,13 +396,11 @@ def series_label(r: Mapping[str, Any]) -> str:
 def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: str,
                         floor: float = 0.0) -> Any:
     """Reference error against wall time and macro steps, one line per series."""
-    ok = [r for r in rows
-          if r.get("failure") is None and r.get("ref_position_error_max") is not None]
-    groups = {k: sorted(rs, key=lambda r: r["h"]) for k, rs in grouped(ok, series_label).items()}
-    return _plot_work_precision(groups, path, title, "ref_position_error_max",
-                                "max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
+    groups = {k: sorted(rs, key=lambda r: r["h"]) for k, rs in closed_loop_series(rows).items()}
+    return _plot_work_precision(groups, path, title, "ref_position_error_max", POSITION_ERROR,
                                 [("wall_time", "wall time (s)"), ("steps", "macro steps")],
-                                floor, closed_loop_styles(ok), unit="m")
+                                floor, closed_loop_styles([r for g in groups.values() for r in g]),
+                                unit="m")
 
 
 def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TEST3") -> Any:
@@ -545,12 +554,11 @@ def _closed_loop_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
                 f"took one Dormand-Prince step per sample, the steps of monolithic dopri5 x1.")
     plot_work_precision(rows, out / "work_precision.png",
                         f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)", floor=floor)
-    ok = [r for r in rows if r.get("failure") is None]
-    plot_orders({k: ([r["h"] for r in rs], [r["ref_position_error_max"] for r in rs])
-                 for k, rs in grouped(ok, series_label).items()},
-                out / "closed_loop_order.png", "Closed loop: error vs macro step",
-                xlabel="macro step h = Ts (s)", ylabel="max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
-                floor=floor, styles=closed_loop_styles(ok))
+    series = closed_loop_series(rows)
+    plot_orders(errors_by_h(series), out / "closed_loop_order.png",
+                "Closed loop: error vs macro step", xlabel="macro step h = Ts (s)",
+                ylabel=POSITION_ERROR, floor=floor,
+                styles=closed_loop_styles([r for g in series.values() for r in g]))
     fits = closed_loop_orders(rows, floor)
     summary["closed_loop_orders"] = {k: v["order"] for k, v in fits.items()}
     summary["closed_loop_fit"] = {"error_floor_m": floor, "series": fits}

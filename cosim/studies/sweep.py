@@ -348,8 +348,6 @@ class Sweep:
         """The sweep of ``system`` over every point of ``axes``, with a common
         recording interval, checked before anything runs."""
         points = grid_points(axes)
-        if not points:
-            raise SweepError("the sweep has no runs: give --grid KEY=V1,V2,...")
         interval = cls._common_recording(system, points, reference)
         if interval is not None:
             extra = {"experiment.output_interval": interval}
