@@ -395,6 +395,14 @@ def add_batch_options(p: argparse.ArgumentParser, out_help: str) -> None:
     p.add_argument("--out", type=Path, default=None, help=out_help)
 
 
+def check_batch_options(args: argparse.Namespace, ships_fmus: bool = True) -> None:
+    """Refuse ``--workers`` or ``--shared-fmus`` given wrong, before anything runs."""
+    if args.workers is not None:
+        pool_size(args.workers)
+    if ships_fmus and args.shared_fmus and args.dask is None:
+        raise BatchError("--shared-fmus: only with --dask (local workers read the files here)")
+
+
 def resume(batch: Batch, args: argparse.Namespace) -> tuple[dict[str, dict[str, Any]], int, str]:
     """``--fresh``, the folder prepared, damaged run files warned of: the
     finished rows, how many are left and a phrase saying both and where."""

@@ -21,7 +21,8 @@ from plant.parameters import ParameterError
 
 from ..scenario import parse_sets
 from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, Task, add_batch_options,
-                    add_system_options, command, pool_size, resume, run_task)
+                    add_system_options, check_batch_options, command, pool_size, resume,
+                    run_task)
 from .metrics import Metric, MetricsError, add_metric_option, parse_metric, unique_names
 from .outputs import pyplot, write_json
 from .sampling import (Distribution, DistributionError, check_distributions, draw,
@@ -665,9 +666,6 @@ def _plan_of(args: argparse.Namespace) -> tuple[Any, list[int]]:
         plan.check(seeds[0])
         args.out = args.out or Path("results/campaign")
         return plan, seeds
-    if args.shared_fmus and args.dask is None:
-        raise CampaignError("--shared-fmus: only with --dask (local workers read the files "
-                            "here)")
     plan, doc = plan_from_args(args, args.t_end, args.Ts)
     seeds = parse_seeds(args.seeds or doc.get("seeds") or "0:32")
     args.out = args.out or Path(f"results/campaign-{plan.system.name.replace(' ', '-')}")
@@ -694,8 +692,7 @@ def _resume(camp: Campaign, args: argparse.Namespace, asked: int) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.workers is not None:
-        pool_size(args.workers)
+    check_batch_options(args, ships_fmus=_is_plan(args))
     plan, seeds = _plan_of(args)
     camp = Campaign(args.out, [plan.task(s) for s in seeds], settings=plan.describe())
     left = _resume(camp, args, len(seeds))

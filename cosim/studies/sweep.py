@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import CosimError
 from .batch import (ARRAYS, Batch, BatchInterrupted, Task, add_batch_options, add_system_options,
-                    command, names, resume)
+                    check_batch_options, command, names, resume)
 from .metrics import Metric, add_metric_option, common_times, parse_metric, unique_names
 from .orders import fit_series, grouped, plot_orders, plot_work_precision
 from .outputs import write_json, write_parquet, write_table
@@ -666,12 +666,7 @@ def _sweep_of(args: argparse.Namespace) -> tuple[Sweep, System, Reference | None
     """The sweep the options describe, checked before anything runs."""
     from ..scenario import parse_sets
 
-    if args.workers is not None:
-        from .batch import pool_size
-
-        pool_size(args.workers)
-    if args.shared_fmus and args.dask is None:
-        raise SweepError("--shared-fmus: only with --dask (local workers read the files here)")
+    check_batch_options(args)
     if not args.grid:
         raise SweepError("no --grid: give at least one axis, e.g. --grid experiment.step=2e-4,"
                          "1e-4")
