@@ -47,6 +47,11 @@ class MetricsError(CosimError):
     """A result that lacks what a metric needs."""
 
 
+def is_number(v: Any) -> bool:
+    """A finite real number, and not a boolean (``true`` is an ``int`` in Python)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 @dataclass
 class Signals:
     """The time series the metrics use; a missing one is ``None``."""
@@ -271,14 +276,11 @@ class Metric:
                                f"component.variable (e.g. controller.e_r)")
         if self.window is not None:
             w = tuple(self.window) if isinstance(self.window, (list, tuple)) else ()
-            if len(w) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                      and math.isfinite(x) for x in w) or w[1] <= w[0]:
+            if len(w) != 2 or not all(map(is_number, w)) or w[1] <= w[0]:
                 raise MetricsError(f"metric {self.name}: window {self.window!r} must be two "
                                    f"times [t0, t1] (s) with t0 < t1")
             object.__setattr__(self, "window", (float(w[0]), float(w[1])))
-        if self.limit is not None and not (isinstance(self.limit, (int, float))
-                                           and not isinstance(self.limit, bool)
-                                           and math.isfinite(self.limit)):
+        if self.limit is not None and not is_number(self.limit):
             raise MetricsError(f"metric {self.name}: limit {self.limit!r} must be a number")
 
     def manifest(self) -> dict[str, Any]:

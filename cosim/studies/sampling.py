@@ -3,13 +3,13 @@
 describes them."""
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import CosimError
+from .metrics import is_number
 
 KINDS = ("uniform", "normal")
 MODES = ("relative", "absolute")
@@ -67,8 +67,7 @@ class Distribution:
                                     f"a factor on the nominal, or absolute: an offset in the "
                                     f"parameter's units)")
         s = self.spread
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) \
-                or s < 0:
+        if not is_number(s) or s < 0:
             raise DistributionError(f"{where}: spread must be a finite number >= 0, got {s!r}")
         if self.kind == "uniform" and self.mode == "relative" and s >= 1:
             raise DistributionError(f"{where}: a relative uniform spread of {s} lets the "

@@ -22,7 +22,8 @@ import numpy as np
 from ..errors import CosimError
 from .batch import (ARRAYS, Batch, BatchInterrupted, Task, add_batch_options, add_system_options,
                     check_batch_options, command, names, resume)
-from .metrics import Metric, add_metric_option, common_times, parse_metric, unique_names
+from .metrics import (Metric, add_metric_option, common_times, is_number, parse_metric,
+                      unique_names)
 from .orders import fit_series, grouped, plot_orders, plot_work_precision
 from .outputs import write_json, write_parquet, write_table
 from .systems import (MonolithicSystem, ScenarioSystem, canonical, load_system,
@@ -89,14 +90,10 @@ def grid_points(axes: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(keys, combo)) for combo in itertools.product(*(axes[k] for k in keys))]
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def numeric_axes(axes: Mapping[str, Sequence[Any]]) -> list[str]:
     """The axes an order can be fitted along: two or more positive numbers."""
     return [k for k, vs in axes.items()
-            if len(vs) >= 2 and all(_is_number(v) and v > 0 for v in vs)]
+            if len(vs) >= 2 and all(is_number(v) and v > 0 for v in vs)]
 
 
 # -- references --------------------------------------------------------------

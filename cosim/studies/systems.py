@@ -264,10 +264,8 @@ def monolithic_overrides(sets: Mapping[str, Any]) -> dict[str, Any]:
     one it has no counterpart of is refused by name."""
     out: dict[str, Any] = {}
     for key, value in sets.items():
-        if key in _MONOLITHIC_SETTINGS:
-            out[_MONOLITHIC_SETTINGS[key]] = value
-        elif key in _MONOLITHIC_METHOD:
-            out[_MONOLITHIC_METHOD[key]] = value
+        if key in _MONOLITHIC_SETTINGS or key in _MONOLITHIC_METHOD:
+            out[{**_MONOLITHIC_SETTINGS, **_MONOLITHIC_METHOD}[key]] = value
         elif key == "actuator.solver":
             raise SystemSettingError(f"{key}: the monolithic model integrates the actuator "
                                      f"with the plant (plant.solver sets both)")
