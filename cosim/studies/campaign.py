@@ -25,7 +25,7 @@ from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, Task, add_b
                     run_task)
 from .metrics import Metric, MetricsError, add_metric_option, parse_metric, unique_names
 from .outputs import pyplot, write_json
-from .sampling import (Distribution, DistributionError, check_distributions, draw,
+from .sampling import (Distribution, DistributionError, check_distributions, check_keys, draw,
                        distribution_from_table, parse_distribution, test4_distributions)
 from .systems import MonolithicSystem, ScenarioSystem, warm_monolithic
 
@@ -416,10 +416,7 @@ def load_campaign_file(path: str | Path) -> dict[str, Any]:
             raise CampaignError(f"{where}: metrics.{name} must be a table with signal, e.g. "
                                 f"{{ signal = \"controller.e_r\", stat = \"absmax\", "
                                 f"window = [10.0, 20.0], limit = 5e-4 }}")
-        extra = sorted(set(spec) - _METRIC_KEYS)
-        if extra:
-            raise CampaignError(f"{where}: metrics.{name}: unknown keys {extra} (keys: "
-                                f"{', '.join(sorted(_METRIC_KEYS))})")
+        check_keys(where, f"metrics.{name}", spec, _METRIC_KEYS, CampaignError)
         try:
             out["metrics"].append(Metric(name, **spec))
         except MetricsError as exc:

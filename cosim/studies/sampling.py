@@ -222,6 +222,14 @@ def parse_distribution(key: str, text: str) -> Distribution:
 _TABLE_KEYS = {"distribution", "spread", "mode", "symmetric", "constraint", "same_as"}
 
 
+def check_keys(where: str, entry: str, table: Mapping[str, Any], keys: set[str],
+               error: type[Exception] = DistributionError) -> None:
+    """Refuse the table ``entry`` of a campaign file with keys other than ``keys``."""
+    extra = sorted(set(table) - keys)
+    if extra:
+        raise error(f"{where}: {entry}: unknown keys {extra} (keys: {', '.join(sorted(keys))})")
+
+
 def distribution_from_table(key: str, table: Mapping[str, Any], where: str) -> Distribution:
     """A ``[parameters]`` entry of a campaign file (``where`` starts a bad one's message)."""
     if isinstance(table, str):
@@ -233,10 +241,7 @@ def distribution_from_table(key: str, table: Mapping[str, Any], where: str) -> D
         raise DistributionError(f"{where}: parameters.{key} must be a table such as "
                                 f"{{ distribution = \"uniform\", spread = 0.3 }} or a text "
                                 f"\"uniform:0.3\", got {table!r}")
-    extra = sorted(set(table) - _TABLE_KEYS)
-    if extra:
-        raise DistributionError(f"{where}: parameters.{key}: unknown keys {extra} (keys: "
-                                f"{', '.join(sorted(_TABLE_KEYS))})")
+    check_keys(where, f"parameters.{key}", table, _TABLE_KEYS)
     args = {("kind" if k == "distribution" else k): v for k, v in table.items()}
     try:
         return Distribution(key, **args)
