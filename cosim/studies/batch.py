@@ -22,6 +22,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 from ..errors import CosimError
+from ..master.execution import STOP_SIGNALS
 from ..master.recorder import RecordingError, lock_folder
 from ..progress import above, progress_bar
 from .outputs import jsonable, write_arrays, write_json, write_parquet
@@ -34,9 +35,6 @@ STOP_GRACE = 2.0
 MAX_POOL_BREAKS = 3
 #: how long a Dask scheduler address may take to answer
 DASK_CONNECT_TIMEOUT = "5s"
-#: signals that stop a batch the way Ctrl-C does
-STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
-                     if hasattr(signal, n))
 #: the row field under which a run function returns arrays to store beside its row
 ARRAYS = "_arrays"
 
