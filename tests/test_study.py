@@ -165,6 +165,23 @@ def test_closed_loop_plots_give_every_series_its_own_style_and_keep_the_legend_o
     assert (tmp_path / "wp.png").stat().st_size > 10_000
 
 
+def test_closed_loop_series_leave_out_runs_that_failed_or_whose_reference_failed(tmp_path):
+    from cosim.studies.study import closed_loop_series, errors_by_h, plot_work_precision
+
+    rows = _sweep_rows()
+    # the row of an ok run whose reference failed has no reference error (_case_row)
+    no_reference = {k: v for k, v in rows[0].items() if k != "ref_position_error_max"}
+    failed = {**rows[1], "failure": "SimulationError: non-finite output"}
+    kept = [no_reference, failed] + rows[2:]
+    series = closed_loop_series(kept)
+    assert series["jacobi euler x1"] == [rows[2]]
+    xy = errors_by_h(series)
+    assert xy["jacobi euler x1"] == ([2e-4], [rows[2]["ref_position_error_max"]])
+    assert sum(len(h) for h, _ in xy.values()) == len(rows) - 2
+    wp = figure_summary(plot_work_precision(kept, tmp_path / "wp.png", "Work-precision"))
+    assert len(wp["legend"]) == 12
+
+
 def test_open_loop_order_plot_labels_the_steps_and_the_units(tmp_path):
     from cosim.studies.study import plot_orders
 
