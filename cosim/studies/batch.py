@@ -1,32 +1,9 @@
-"""Many independent runs in parallel, resumable: the machinery under sweeps
-and campaigns.
-
-A *task* is one run to make: it has a ``key`` (its file name), a
-``manifest()`` (what the run was made with, JSON) and a ``base_row(status,
-error, pid)`` (the fields its row has whatever became of it).  A run
-function (module level: it is sent to the workers by name) turns a task
-into a row; it never raises, a failed run is a row with ``status =
-"failed"`` and its error.  A row may carry arrays under ``"_arrays"`` (the
-recorded signals a sweep compares): they are stored beside the row.
-
-A :class:`Batch` keeps one JSON file per finished run under ``OUT/runs/``
-(written atomically as each run ends, after its arrays), so an interrupted
-batch resumes with the runs that have no file; ``OUT/<what>.json`` holds
-the settings every run shares and each run's manifest, and resuming with
-different ones is refused, naming what differs.  Runs execute in this
-process (``inline``), on a local process pool
-(``concurrent.futures.ProcessPoolExecutor``) or on a Dask cluster
-(``dask.distributed``: a scheduler address, or a local cluster).
-
-Off the happy path: Ctrl-C, SIGTERM or SIGHUP cancel the runs not started,
-give the runs in progress :data:`STOP_GRACE` seconds, stop the workers and
-raise :class:`BatchInterrupted`.  A worker that dies (killed, or a crash
-inside native code) makes its run a failed row that says so, and the other
-runs go on in a new pool.  A run file that cannot be read is ignored and
-its run goes again; an unreadable manifest is refused.
-"""
+"""Many independent runs (:class:`Task`) in parallel and resumable, under
+sweeps and campaigns: one file per finished run, in this process, on a
+local process pool or on Dask (docs/reliability.md says what survives)."""
 from __future__ import annotations
 
+import argparse
 import json
 import multiprocessing
 import os
@@ -35,16 +12,20 @@ import signal
 import sys
 import threading
 import time
+import traceback
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping, Protocol, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import CosimError
+from ..master.execution import STOP_SIGNALS
 from ..master.recorder import RecordingError, lock_folder
 from ..progress import above, progress_bar
+from .outputs import jsonable, write_arrays, write_json, write_parquet
 
 #: seconds the runs in progress get to finish after a stop is asked, before
 #: their workers are stopped (a second Ctrl-C stops them at once)
@@ -54,9 +35,6 @@ STOP_GRACE = 2.0
 MAX_POOL_BREAKS = 3
 #: how long a Dask scheduler address may take to answer
 DASK_CONNECT_TIMEOUT = "5s"
-#: signals that stop a batch the way Ctrl-C does
-STOP_SIGNALS = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP")
-                     if hasattr(signal, n))
 #: the row field under which a run function returns arrays to store beside its row
 ARRAYS = "_arrays"
 
@@ -66,10 +44,8 @@ class BatchError(CosimError):
 
 
 class BatchInterrupted(KeyboardInterrupt):
-    """A signal stopped the batch; the runs that finished are recorded.
-
-    A KeyboardInterrupt, so that a caller who knows nothing of batches
-    stops as on Ctrl-C."""
+    """A signal stopped the batch; the runs that finished are recorded (a
+    KeyboardInterrupt: a caller who knows nothing of batches stops as on Ctrl-C)."""
 
     def __init__(self, signum: int, what: str = "campaign") -> None:
         self.signum = signum
@@ -77,19 +53,45 @@ class BatchInterrupted(KeyboardInterrupt):
         super().__init__(f"{what} stopped by {self.signame}")
 
 
-class Task(Protocol):
-    """One run of a batch."""
+@dataclass(frozen=True)
+class Task:
+    """One run of a batch: ``key`` names its files, ``fields`` start its row,
+    ``made_with`` is its manifest; ``plan.fill(task, row, shared)`` computes
+    it (a campaign's plan draws with ``seed``, a sweep's runs at ``point``)."""
 
-    @property
-    def key(self) -> str: ...
+    key: str
+    plan: Any
+    fields: dict[str, Any] = field(default_factory=dict)
+    made_with: dict[str, Any] = field(default_factory=dict)
+    seed: int | None = None
+    point: dict[str, Any] = field(default_factory=dict)
 
-    def manifest(self) -> dict[str, Any]: ...
+    def manifest(self) -> dict[str, Any]:
+        return self.made_with
 
     def base_row(self, status: str = "ok", error: str | None = None,
-                 pid: int | None = None) -> dict[str, Any]: ...
+                 pid: int | None = None) -> dict[str, Any]:
+        return {"key": self.key, **self.fields, "status": status, "error": error, "pid": pid}
 
 
 RunFunction = Callable[..., dict[str, Any]]
+
+
+def run_task(task: Task, shared: Any = None) -> dict[str, Any]:
+    """The row of one run, filled by its plan; a run that fails is a row
+    with its error (only Ctrl-C raises).  ``shared``: what the batch sent
+    every worker (the FMU files)."""
+    row = task.base_row(pid=os.getpid())
+    t0 = time.perf_counter()
+    try:
+        task.plan.fill(task, row, shared)
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:  # a failed run is a result, not the end of the batch
+        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
+                   traceback="".join(traceback.format_exception(exc))[-2000:])
+    row.setdefault("wall_time", time.perf_counter() - t0)
+    return row
 
 
 def json_problem(exc: Exception) -> str:
@@ -109,8 +111,7 @@ _HELD: dict[str, Any] = {}
 
 
 def hold(out: Path, what: str) -> None:
-    """Hold ``out`` for this process (``out/.lock``, as a run's output folder
-    is held): a second process on the same folder is refused by name."""
+    """Hold ``out`` for this process (``out/.lock``): a second process is refused."""
     key = str(out.resolve())
     if key in _HELD:
         return
@@ -131,40 +132,6 @@ def release(out: Path) -> None:
         f.close()
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return float(obj)
-
-
-def write_json(path: Path, obj: Any) -> None:
-    """Write ``obj`` to ``path`` whole or not at all (a temporary, then a rename)."""
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    try:
-        tmp.write_text(json.dumps(obj, indent=1, default=_jsonable))
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise BatchError(f"{path}: cannot be written ({exc.strerror or exc}); what was "
-                         f"recorded before is kept: free space or fix the permissions and "
-                         f"run the same command again to resume") from None
-
-
-def _write_arrays(path: Path, arrays: Mapping[str, Any]) -> None:
-    """``arrays`` as an ``.npz`` at ``path``, whole or not at all."""
-    tmp = path.with_name(path.name + ".tmp.npz")
-    try:
-        np.savez(tmp, **{k: np.asarray(v) for k, v in arrays.items()})
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise BatchError(f"{path}: cannot be written ({exc.strerror or exc}); free space "
-                         f"or fix the permissions and run the same command again to "
-                         f"resume") from None
-
-
 def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
     """The fields of two JSON values that differ, as ``name: old -> new``."""
     if isinstance(old, dict) and isinstance(new, dict):
@@ -181,18 +148,23 @@ def _differences(old: Any, new: Any, prefix: str = "") -> list[str]:
     return [f"{prefix or 'value'}: {shown[0]} then, {shown[1]} now"]
 
 
+def _as_json(obj: Any) -> Any:
+    """``obj`` as it reads back from its JSON file."""
+    return json.loads(json.dumps(obj, default=jsonable))
+
+
 class Batch:
-    """A set of runs with its folder: ``runs/<key>.json`` (and
-    ``runs/<key>.npz`` for a row with arrays), ``<what>.json`` and
-    ``<what>.parquet``.  ``settings`` is what every run shares (a JSON
-    object); ``what`` names the batch in messages and files."""
+    """A set of runs with its folder: ``runs/<key>.json`` (``.npz`` beside it
+    for a row with arrays), ``<what>.json`` (``settings``, what every run
+    shares, and the runs' manifests) and ``<what>.parquet``; ``what`` names
+    the batch in messages.  Each run file is read once."""
 
     def __init__(self, out_dir: str | Path, specs: Sequence[Task], what: str = "campaign",
                  settings: Mapping[str, Any] | None = None) -> None:
         self.out = Path(out_dir)
         self.specs = list(specs)
         self.what = what
-        self.settings = json.loads(json.dumps(dict(settings or {}), default=_jsonable))
+        self.settings = _as_json(dict(settings or {}))
         keys = [s.key for s in self.specs]
         if len(set(keys)) != len(keys):
             dup = sorted({k for k in keys if keys.count(k) > 1})
@@ -200,22 +172,18 @@ class Batch:
         self.runs_dir = self.out / "runs"
         #: run files found damaged by :meth:`done`, with why: their runs go again
         self.unreadable: dict[Path, str] = {}
+        self._finished: dict[str, dict[str, Any]] | None = None
+        self._prepared = False
 
     @property
     def manifest_path(self) -> Path:
         return self.out / f"{self.what}.json"
 
-    def _manifest(self) -> dict[str, Any]:
-        runs = {s.key: s.manifest() for s in self.specs}
-        out: dict[str, Any] = {"runs": json.loads(json.dumps(runs, default=_jsonable))}
-        if self.settings:
-            out["settings"] = self.settings
-        return out
-
     def prepare(self) -> None:
-        """Create the folder and hold it (a second process is refused); refuse
-        to resume runs that were made with other settings, or whose settings
-        are unknown (runs without a manifest)."""
+        """Create and hold the folder; refuse to resume runs made with other
+        settings, or with unknown ones (no manifest)."""
+        if self._prepared:
+            return
         try:
             self.runs_dir.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -224,32 +192,36 @@ class Batch:
                              f"write") from None
         hold(self.out, self.what)
         path = self.manifest_path
-        mine = self._manifest()
+        mine: dict[str, Any] = {"runs": _as_json({s.key: s.manifest() for s in self.specs})}
+        if self.settings:
+            mine["settings"] = self.settings
         if not path.exists() and any(self.runs_dir.glob("*.json")):
             raise BatchError(f"{self.what} {self.out}: runs/ holds runs but there is no "
                              f"{path.name} to say what settings made them (a --fresh cut "
                              f"short, or the file removed); use --fresh to start over or "
                              f"another --out folder")
         if path.exists():
-            old = self._read_manifest(path)
-            remedy = "use another --out folder or --fresh to start over"
-            changed = _differences(old.get("settings", {}), mine.get("settings", {}))
-            if changed and old["runs"]:
-                raise BatchError(f"{self.what} {self.out}: its runs were made with other "
-                                 f"settings ({'; '.join(changed[:4])}); {remedy}")
-            for key, spec in mine["runs"].items():
-                prev = old["runs"].get(key)
-                if prev is not None and prev != spec:
-                    raise BatchError(
-                        f"{self.what} {self.out}: run {key} was made with {prev}, now asked "
-                        f"with {spec}; {remedy}")
-            mine["runs"] = {**old["runs"], **mine["runs"]}
+            mine["runs"] = {**self._same_settings(self._read_manifest(path), mine),
+                            **mine["runs"]}
         write_json(path, mine)
+        self._prepared = True
+
+    def _same_settings(self, old: dict[str, Any], mine: dict[str, Any]) -> dict[str, Any]:
+        """The runs of manifest ``old``; settings or runs unlike ``mine`` refused."""
+        remedy = "use another --out folder or --fresh to start over"
+        changed = _differences(old.get("settings", {}), mine.get("settings", {}))
+        if changed and old["runs"]:
+            raise BatchError(f"{self.what} {self.out}: its runs were made with other "
+                             f"settings ({'; '.join(changed[:4])}); {remedy}")
+        for key, spec in mine["runs"].items():
+            prev = old["runs"].get(key)
+            if prev is not None and prev != spec:
+                raise BatchError(f"{self.what} {self.out}: run {key} was made with {prev}, "
+                                 f"now asked with {spec}; {remedy}")
+        return old["runs"]
 
     def start_over(self) -> None:
-        """``--fresh``: remove what an earlier batch left in the folder, and
-        only from a folder that is one (its manifest or ``runs/``), while
-        holding it."""
+        """``--fresh``: empty the folder of an earlier batch (and only of one)."""
         out = self.out
         if not out.exists():
             return
@@ -268,6 +240,7 @@ class Batch:
                 shutil.rmtree(child)
             else:
                 child.unlink()
+        self._finished, self._prepared = None, False
 
     def _read_manifest(self, path: Path) -> dict[str, Any]:
         try:
@@ -285,8 +258,7 @@ class Batch:
                          f"{self.out}) or another --out folder")
 
     def _read_run(self, key: str) -> dict[str, Any] | None:
-        """The row of run ``key``; None if it has no file or none that is whole
-        (its arrays too, when it has them)."""
+        """The row of run ``key``; None without a whole file (and arrays)."""
         path = self.runs_dir / f"{key}.json"
         if not path.exists():
             return None
@@ -302,36 +274,34 @@ class Batch:
         if row.get("arrays") and not (self.runs_dir / row["arrays"]).exists():
             self.unreadable[path] = f"its signals {row['arrays']} are missing"
             return None
-        self.unreadable.pop(path, None)
         return row
 
     def done(self, retry_failed: bool = False) -> dict[str, dict[str, Any]]:
-        """Rows of the finished runs of this batch, by key (a run whose
-        file is damaged is not finished: see :attr:`unreadable`)."""
-        out = {}
-        for s in self.specs:
-            row = self._read_run(s.key)
-            if row is None or (retry_failed and row.get("status") != "ok"):
-                continue
-            out[s.key] = row
-        return out
+        """Rows of the finished runs by key (a damaged file is not finished)."""
+        if self._finished is None:
+            rows = {s.key: self._read_run(s.key) for s in self.specs}
+            self._finished = {k: r for k, r in rows.items() if r is not None}
+        return {k: r for k, r in self._finished.items()
+                if not (retry_failed and r.get("status") != "ok")}
 
     def pending(self, retry_failed: bool = False) -> list[Task]:
         finished = self.done(retry_failed)
         return [s for s in self.specs if s.key not in finished]
 
     def record(self, row: dict[str, Any]) -> None:
-        """Store a finished run: its arrays first, then its row (the row
-        file is what makes the run finished)."""
+        """Store a finished run: its arrays, then the row that makes it finished."""
         arrays = row.pop(ARRAYS, None)
         if arrays:
             name = f"{row['key']}.npz"
-            _write_arrays(self.runs_dir / name, arrays)
+            write_arrays(self.runs_dir / name, arrays)
             row["arrays"] = name
-        write_json(self.runs_dir / f"{row['key']}.json", row)
+        path = self.runs_dir / f"{row['key']}.json"
+        write_json(path, row)
+        self.unreadable.pop(path, None)
+        if self._finished is not None:
+            self._finished[row["key"]] = _as_json(row)
 
     def arrays(self, row: Mapping[str, Any]) -> dict[str, np.ndarray]:
-        """The arrays stored with ``row`` (empty when it has none)."""
         if not row.get("arrays"):
             return {}
         path = self.runs_dir / row["arrays"]
@@ -343,41 +313,43 @@ class Batch:
                              f"{path.with_suffix('.json').name} to run it again") from None
 
     def rows(self) -> list[dict[str, Any]]:
-        """Every finished row of the batch, in the order of its runs."""
         done = self.done()
         return [done[s.key] for s in self.specs if s.key in done]
 
     def run(self, workers: int | None = None, dask: str | None = None,
             retry_failed: bool = False,
             progress: Callable[[dict[str, Any]], None] | None = None,
-            run: RunFunction | None = None, warm: Callable[[], None] | None = None,
+            run: RunFunction = run_task, warm: Callable[[], None] | None = None,
             shared: Any = None, inline: bool = False) -> list[dict[str, Any]]:
-        """Execute the pending runs and return every row of the batch, in
-        order: in this process (``inline``), on a Dask cluster (``dask``: a
-        scheduler address, ``"local"`` for a local Dask cluster) or on the
-        local process pool.  ``run`` computes one row; ``warm`` prepares
-        each worker before its first run; ``shared`` (Dask only) is sent
-        once to every worker and handed to ``run`` as ``shared=``.
-
-        Raises :class:`BatchInterrupted` on Ctrl-C, SIGTERM or SIGHUP,
-        after the runs that finished were recorded."""
-        if run is None:
-            raise BatchError(f"{self.what}: no run function given")
+        """Execute the pending runs and return every row, in order: in this
+        process (``inline``), on Dask (``dask``: a scheduler address or
+        ``"local"``) or on the local pool.  ``warm`` (default: the plan's)
+        prepares each worker; ``shared`` (Dask) reaches ``run`` as
+        ``shared=``.  A signal raises :class:`BatchInterrupted`, the
+        finished runs recorded."""
         self.prepare()
+        if warm is None and self.specs:
+            warm = getattr(self.specs[0].plan, "warm", None)
         try:
             todo = self.pending(retry_failed)
             if todo:
                 with progress_bar(len(todo), self.what, "run") as bar:
-                    execute(todo, self._on_row(progress, bar), run, workers, dask, warm,
-                            shared, inline, self.what)
+                    on_row = self._on_row(progress, bar)
+                    if inline:
+                        for task in todo:
+                            on_row(run(task))
+                    elif dask is None:
+                        run_local(todo, workers, on_row, run, warm, self.what)
+                    else:
+                        run_dask(todo, dask, workers, on_row, run, warm, shared, self.what)
             return self.rows()
         finally:
             release(self.out)
+            self._prepared = False
 
     def _on_row(self, progress: Callable[[dict[str, Any]], None] | None,
                 bar: Any) -> Callable[[dict[str, Any]], None]:
-        """Record a finished row, hand it to ``progress`` (whose lines go
-        above the progress bar) and count it on the bar."""
+        """Record a row, show it with ``progress`` above the bar, count it."""
         def on_row(row: dict[str, Any]) -> None:
             self.record(row)
             if progress is not None:
@@ -387,46 +359,84 @@ class Batch:
         return on_row
 
     def write_parquet(self, rows: Sequence[dict[str, Any]], name: str | None = None) -> Path:
-        """All rows as one Parquet file (columns: the union of the rows' keys)."""
         return write_parquet(rows, self.out / (name or f"{self.what}.parquet"))
 
 
-def write_parquet(rows: Sequence[Mapping[str, Any]], path: Path) -> Path:
-    """``rows`` as a Parquet file; columns are the union of the rows' keys."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
+# -- the command line of a batch ---------------------------------------------
 
-    cols: list[str] = []
-    for r in rows:
-        cols += [k for k in r if k not in cols]
-    table = pa.Table.from_pylist([{c: r.get(c) for c in cols} for r in rows])
-    pq.write_table(table, path)
-    return path
+
+def names(text: str) -> list[str]:
+    """A comma-separated option's values, ``"rk4, dopri5"`` -> ``["rk4", "dopri5"]``."""
+    return [x.strip() for x in text.split(",") if x.strip()]
+
+
+def add_system_options(p: argparse.ArgumentParser) -> None:
+    """The settings every run of a batch shares, and where its FMUs are."""
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a setting of every run, e.g. experiment.stop=2 or controller.a=1500")
+    p.add_argument("--fmu-dir", type=Path, default=None,
+                   help="folder of the project's FMUs (default $AUV_FMU_DIR or build/fmus)")
+
+
+def add_batch_options(p: argparse.ArgumentParser, out_help: str) -> None:
+    """The options of a command that runs a batch: where it runs and its folder."""
+    p.add_argument("--workers", type=int, default=None,
+                   help="local worker processes (default all cores)")
+    p.add_argument("--dask", "--scheduler", dest="dask", default=None, metavar="ADDRESS",
+                   help="run on a Dask cluster: a scheduler address (tcp://host:8786) or "
+                   "'local' for a local cluster of --workers processes")
+    p.add_argument("--shared-fmus", action="store_true",
+                   help="with --dask: the workers read the FMU files at their paths here (a "
+                   "shared file system) instead of being sent them")
+    p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
+    p.add_argument("--fresh", action="store_true", help="discard earlier results in --out")
+    p.add_argument("--out", type=Path, default=None, help=out_help)
+
+
+def check_batch_options(args: argparse.Namespace, ships_fmus: bool = True) -> None:
+    """Refuse ``--workers`` or ``--shared-fmus`` given wrong, before anything runs."""
+    if args.workers is not None:
+        pool_size(args.workers)
+    if ships_fmus and args.shared_fmus and args.dask is None:
+        raise BatchError("--shared-fmus: only with --dask (local workers read the files here)")
+
+
+def resume(batch: Batch, args: argparse.Namespace) -> tuple[dict[str, dict[str, Any]], int, str]:
+    """``--fresh``, the folder prepared, damaged run files warned of: the
+    finished rows, how many are left and a phrase saying both and where."""
+    if args.fresh:
+        batch.start_over()
+    batch.prepare()
+    finished = batch.done()
+    for path, why in batch.unreadable.items():
+        print(f"warning: {path}: {why}; ignored, its run goes again", file=sys.stderr)
+    left = len(batch.pending(args.retry_failed))
+    where = (f"Dask {args.dask}" if args.dask
+             else f"{args.workers or os.cpu_count()} local process(es)")
+    return finished, left, (f"{len(finished)} finished earlier, {left} left"
+                            + (f" to run on {where}" if left else ""))
+
+
+def command(run: Callable[[argparse.Namespace], int], args: argparse.Namespace) -> int:
+    """``run(args)`` as an exit code: a user's mistake one ``error:`` line and 2."""
+    from plant.parameters import ParameterError
+
+    try:
+        return run(args)
+    except (CosimError, ParameterError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # outside the runs: nothing of theirs is lost
+        print("error: interrupted", file=sys.stderr)
+        return 130
 
 
 # -- execution -------------------------------------------------------------
 
 
-def execute(tasks: Sequence[Task], on_row: Callable[[dict[str, Any]], None], run: RunFunction,
-            workers: int | None = None, dask: str | None = None,
-            warm: Callable[[], None] | None = None, shared: Any = None, inline: bool = False,
-            what: str = "campaign") -> None:
-    """Run ``tasks``, handing each row to ``on_row`` as it finishes (see
-    :meth:`Batch.run` for where they run)."""
-    if inline:
-        for task in tasks:
-            on_row(run(task))
-    elif dask is None:
-        run_local(tasks, workers, on_row, run, warm, what)
-    else:
-        run_dask(tasks, dask, workers, on_row, run, warm, shared, what)
-
-
 class _StopRequest:
-    """Ctrl-C, SIGTERM and SIGHUP while runs execute: the first asks the
-    batch to stop, a second to stop without waiting for the runs in
-    progress.  Handlers are only set in the main thread (Python allows no
-    other), and a signal ignored before (``nohup``) stays ignored."""
+    """Ctrl-C, SIGTERM and SIGHUP while runs execute: the first asks to stop,
+    a second not to wait (set in the main thread only; an ignored one stays so)."""
 
     def __init__(self) -> None:
         self.signum: int | None = None
@@ -477,8 +487,7 @@ _SKIP: Any = None
 
 
 def _die_with(parent: int) -> None:
-    """On Linux, have the kernel kill this process when ``parent`` dies, even
-    by SIGKILL: an orphaned worker would go on computing runs nobody records."""
+    """On Linux, die with ``parent`` (even by SIGKILL): no orphan computes on."""
     if not sys.platform.startswith("linux"):
         return
     import ctypes
@@ -493,8 +502,7 @@ def _die_with(parent: int) -> None:
 
 def _init_worker(parent: int, started: Any, skip: Any,
                  warm: Callable[[], None] | None) -> None:
-    """Start a pool worker.  Ctrl-C and a hang-up reach the whole process
-    group: the parent alone decides what they do."""
+    """Start a pool worker; Ctrl-C and hang-ups are the parent's to handle."""
     global _STARTED, _SKIP
     _die_with(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -517,9 +525,8 @@ def _in_worker(run: RunFunction, spec: Task) -> dict[str, Any] | None:
 
 
 class _PoolRound:
-    """One local process pool over some runs, until they all finished, a
-    worker died (which breaks the pool: the runs not finished are returned,
-    to go on in a new one) or a stop was asked."""
+    """One local process pool over some runs, until they finished, a worker
+    died (the rest go on in a new pool) or a stop was asked."""
 
     def __init__(self, specs: Sequence[Task], size: int, run: RunFunction,
                  on_row: Callable[[dict[str, Any]], None], stop: _StopRequest,
@@ -622,8 +629,7 @@ class _PoolRound:
         return list(unfinished.values())
 
     def _stop(self, pending: set[Future]) -> None:
-        """Cancel the runs not started, give those in progress STOP_GRACE
-        seconds, then stop the workers."""
+        """Cancel the queued runs, give the others STOP_GRACE s, stop the workers."""
         self._skip.set()
         for f in pending:
             f.cancel()
@@ -653,10 +659,8 @@ class _PoolRound:
 def run_local(specs: Sequence[Task], workers: int | None,
               on_row: Callable[[dict[str, Any]], None], run: RunFunction,
               warm: Callable[[], None] | None = None, what: str = "campaign") -> None:
-    """Run ``specs`` on a local process pool (default: all cores); ``on_row``
-    gets each row as it finishes.  A worker that dies makes its run a failed
-    row and the others go on in a new pool; Ctrl-C, SIGTERM or SIGHUP raise
-    :class:`BatchInterrupted` once the workers are stopped."""
+    """Run ``specs`` on local process pools, ``on_row`` getting each row;
+    a dead worker's run is a failed row."""
     size = pool_size(workers)
     breaks: dict[str | None, int] = {}
     todo = list(specs)
@@ -667,8 +671,7 @@ def run_local(specs: Sequence[Task], workers: int | None,
 
 
 def dask_client(address: str, workers: int | None = None) -> Any:
-    """A Dask client for ``address`` (``"local"``: a local cluster with
-    ``workers`` single-threaded worker processes)."""
+    """A Dask client for ``address`` (``"local"``: ``workers`` local processes)."""
     try:
         from dask.distributed import Client, LocalCluster
     except ImportError:
@@ -692,12 +695,8 @@ def run_dask(specs: Sequence[Task], address: str, workers: int | None,
              on_row: Callable[[dict[str, Any]], None], run: RunFunction,
              warm: Callable[[], None] | None = None, shared: Any = None,
              what: str = "campaign") -> None:
-    """Run ``specs`` on a Dask cluster; ``on_row`` gets each row as it
-    finishes.  ``shared`` is sent once to every worker (``scatter`` with
-    ``broadcast``) and reaches ``run`` as ``shared=``.  A run whose task
-    fails (Dask gives up on a task whose workers died: ``KilledWorker``) is
-    a failed row; Ctrl-C, SIGTERM or SIGHUP cancel the tasks and raise
-    :class:`BatchInterrupted`."""
+    """Run ``specs`` on Dask, ``on_row`` getting each row; ``shared`` is
+    broadcast once; a task Dask gives up on (``KilledWorker``) is a failed row."""
     from dask.distributed import TimeoutError as DaskTimeout, wait as dask_wait
 
     client = dask_client(address, workers)

@@ -1,41 +1,23 @@
 """Figures of merit of one closed-loop run, for monolithic and co-simulation results.
 
-:func:`run_metrics` turns a :class:`cosim.reference.monolithic.SimulationResult` or a
-:class:`cosim.master.CosimResult` into one flat row: tracking errors over a
-transient and a steady window, reaching time and sliding accuracy of the
-sliding vector (48), control effort, chattering, the error against a
-reference solution, wall time and FMU calls.  :func:`write_table` writes rows
-as CSV and as a Markdown table.
+:func:`run_metrics` turns a monolithic ``SimulationResult`` or a
+``CosimResult`` into one flat row of the paper's figures (``e_r = r -
+r_d``, ``theta~ = 2 acos|eta~|`` of (28), windows ``[t0, t1]``): RMS, IAE
+and peak of the tracking errors (trapezoidal rule); the reaching time
+(the last exit of ``max_i |sigma_i|`` from the band ``tol``) and the
+sliding accuracy of (48) (``O(Ts^2)`` for the 2-SM law); the control
+effort ``int |tau|^2 dt``, the total variation and the largest jump of
+``tau``; the error against a reference run.
 
-Definitions (``e_r = r - r_d``, ``theta~ = 2 acos|eta~|`` the attitude error
-angle of (28), ``[t0, t1]`` a window):
-
-- ``RMS = sqrt(1/(t1-t0) int |e|^2 dt)``, ``IAE = int |e| dt``, ``peak = sup |e|``
-  (trapezoidal rule on the recorded samples);
-- reaching time ``t_r``: the first recorded time after which
-  ``max_i |sigma_i| < tol`` holds until the end (the last exit from the band;
-  ``sigma(0) = 0`` in the TESTs, so "the first time below tol" would be 0);
-- sliding accuracy: ``sup_{t >= t_r} max_i |sigma_i|`` and the same over the
-  steady window (the 2-SM estimate is ``O(Ts^2)``);
-- control effort ``int |tau|^2 dt``; chattering ``TV_i = sum_k |tau_i(t_k+1) - tau_i(t_k)|``
-  per channel (sampled at the recording interval) and the largest jump
-  ``max_k |tau(t_k+1) - tau(t_k)|``, which stays ``O(a Ts)`` for a continuous
-  force and ``O(K)`` for a switching one;
-- reference error: ``max_t |r(t) - r_ref(t)|`` and the attitude difference
-  ``max_t`` of the angle of ``conj(q_ref) (x) q`` on the run's recorded times (the
-  reference is interpolated linearly; record both on the same grid).
-
-:class:`Metric` is the figure a campaign asks of any recorded signal: a
-statistic of ``|x(t)|`` (the Euclidean norm over the signal's elements, or
-the largest element) over a time window.
+:class:`Metric` is the figure sweeps and campaigns ask of any recorded
+signal: a statistic (:data:`STATS`) of ``|x(t)|`` over a window, or of its
+error against a reference run.
 """
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import asdict, dataclass
-from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 from numpy.typing import NDArray
@@ -65,6 +47,11 @@ class MetricsError(CosimError):
     """A result that lacks what a metric needs."""
 
 
+def is_number(v: Any) -> bool:
+    """A finite real number, and not a boolean (``true`` is an ``int`` in Python)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 @dataclass
 class Signals:
     """The time series the metrics use; a missing one is ``None``."""
@@ -83,45 +70,38 @@ class Signals:
 
 
 def signals_of(res: Any, names: Mapping[str, str] | None = None) -> Signals:
-    """The signals of a monolithic or a co-simulation result.
-
-    A co-simulation result is read by the names of :data:`COSIM_SIGNALS`
-    (``names`` maps other ones); signals that were not recorded are ``None``.
-    """
+    """The signals of a monolithic or a co-simulation result (read by the names
+    of :data:`COSIM_SIGNALS`, ``names`` mapping others); unrecorded ones ``None``."""
     if isinstance(res, Signals):
         return res
     stats = dict(getattr(res, "stats", {}) or {})
-    if hasattr(res, "names") and hasattr(res, "data"):
-        mapping = {**COSIM_SIGNALS, **(names or {})}
-        got: dict[str, Arr | None] = {}
-        for key, sig in mapping.items():
-            try:
-                v = np.asarray(res[sig], dtype=float)
-            except KeyError:
-                v = None
-            if v is not None and key == "eta_tilde":
-                v = v.reshape(-1)
-            got[key] = v
-        return Signals(t=np.asarray(res.t, float), r=got["r"], quat=got["quat"], tau=got["tau"],
-                       sigma=got["sigma"], e_r=got["e_r"], eta_tilde=got["eta_tilde"],
-                       wall_time=float(res.wall_time), fmu_calls=stats.get("fmu_calls"),
-                       steps=stats.get("steps"), kind="co-simulation")
-    for attr in ("t", "r", "quat"):
+    cosim = hasattr(res, "names") and hasattr(res, "data")
+    mapping = {**COSIM_SIGNALS, **(names or {})}
+    for attr in () if cosim else ("t", "r", "quat"):
         if not hasattr(res, attr):
             raise MetricsError(
                 f"result of type {type(res).__name__} has no {attr!r}: pass a SimulationResult, "
                 f"a CosimResult or a cosim.studies.metrics.Signals")
-    return Signals(t=np.asarray(res.t, float), r=res.r, quat=res.quat,
-                   tau=getattr(res, "tau", None), sigma=getattr(res, "sigma", None),
-                   e_r=getattr(res, "e_r", None), eta_tilde=getattr(res, "eta_tilde", None),
+
+    def get(key: str) -> Arr | None:
+        if not cosim:
+            return getattr(res, key, None)
+        try:
+            v = np.asarray(res[mapping[key]], dtype=float)
+        except KeyError:
+            return None
+        return v.reshape(-1) if key == "eta_tilde" else v
+
+    return Signals(t=np.asarray(res.t, float),
+                   **{k: get(k) for k in ("r", "quat", "tau", "sigma", "e_r", "eta_tilde")},
                    wall_time=float(getattr(res, "wall_time", float("nan"))),
-                   fmu_calls=None, steps=stats.get("steps"), kind="monolithic")
+                   fmu_calls=stats.get("fmu_calls") if cosim else None, steps=stats.get("steps"),
+                   kind="co-simulation" if cosim else "monolithic")
 
 
 def rotation_angle(qa: Arr, qb: Arr) -> Arr:
-    """Angle (rad) of the rotation ``conj(qa) (x) qb``, eq. (22), row by row:
-    ``2 atan2(|vec|, |scalar|)``, accurate for small angles (unlike ``acos``)
-    and insensitive to the norms and signs of the quaternions."""
+    """Angle (rad) of ``conj(qa) (x) qb``, eq. (22), row by row: ``2 atan2(|vec|,
+    |scalar|)``, accurate for small angles, blind to norms and signs."""
     a, b = qa.T, qb.T
     d = py_func(qmul)(a[0], -a[1], -a[2], -a[3], b[0], b[1], b[2], b[3])
     return 2.0 * np.arctan2(np.sqrt(d[1] ** 2 + d[2] ** 2 + d[3] ** 2), np.abs(d[0]))
@@ -164,8 +144,8 @@ def total_variation(x: Arr) -> Arr:
 
 
 def reference_error(sig: Signals, ref: Signals) -> dict[str, float]:
-    """``max_t |r - r_ref|`` (m), the same at the final time, and
-    the largest angle of ``conj(q_ref) (x) q`` (rad) on the run's recorded times."""
+    """``max_t |r - r_ref|`` (m), the same at the end, and the largest angle of
+    ``conj(q_ref) (x) q`` (rad), at the run's times."""
     if sig.r is None or ref.r is None:
         raise MetricsError("reference error needs the position r of both runs (record plant.r)")
     t = sig.t
@@ -184,12 +164,8 @@ def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = SIGMA
                 transient: tuple[float, float] = TRANSIENT,
                 steady: tuple[float, float] = STEADY,
                 names: Mapping[str, str] | None = None) -> dict[str, Any]:
-    """All metrics of one run as a flat dict (see the module docstring).
-
-    ``reference`` (any result) adds the reference error; ``sigma_tol`` is the
-    band of the reaching time.  A metric whose signal was not recorded is
-    ``None``.
-    """
+    """All metrics of one run as a flat dict (the module docstring); a
+    ``reference`` adds its error, a signal not recorded gives ``None``."""
     if not sigma_tol > 0:
         raise MetricsError(f"sigma_tol: must be > 0, got {sigma_tol}")
     s = signals_of(res, names)
@@ -231,28 +207,63 @@ def run_metrics(res: Any, reference: Any | None = None, sigma_tol: float = SIGMA
     return row
 
 
-#: statistics a :class:`Metric` takes of a signal over its window
-STATS = {
-    "max": "largest |x(t)|",
-    "absmax": "largest |x_i(t)| of any element",
-    "rms": "RMS of |x(t)| over the window (trapezoidal rule)",
-    "iae": "integral of |x(t)| over the window",
-    "final": "|x| at the last sample of the window",
+def common_times(ta: Arr, tb: Arr) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Indices ``(ia, ib)`` of the times ``ta`` and ``tb`` share (to 1e-9 of the span)."""
+    if len(ta) == 0 or len(tb) == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    tol = 1e-9 * max(1.0, float(np.max(np.abs(ta))), float(np.max(np.abs(tb))))
+    j = np.clip(np.searchsorted(tb, ta), 1, max(len(tb) - 1, 1))
+    lo = np.clip(j - 1, 0, len(tb) - 1)
+    hi = np.clip(j, 0, len(tb) - 1)
+    near = np.where(np.abs(tb[lo] - ta) <= np.abs(tb[hi] - ta), lo, hi)
+    ok = np.abs(tb[near] - ta) <= tol
+    return np.flatnonzero(ok), near[ok]
+
+
+def _rms(t: Arr, n: Arr, x: Arr) -> float | None:
+    if len(n) < 2:  # the RMS of one sample is its value
+        return float(n[0])
+    return window_stats(t, n, (float(t[0]), float(t[-1])))["rms"]
+
+
+def _iae(t: Arr, n: Arr, x: Arr) -> float | None:
+    v = window_stats(t, n, (float(t[0]), float(t[-1])))["iae"]
+    return None if math.isnan(v) else v
+
+
+@dataclass(frozen=True)
+class Statistic:
+    """What a :class:`Metric` takes of a signal: ``of(t, n, x)`` of the times,
+    norms ``|x(t)|`` and elements (None: no value); ``times_s``: an integral."""
+
+    description: str
+    of: Callable[[Arr, Arr, Arr], float | None]
+    times_s: bool = False
+
+
+#: statistics by the name ``--metric NAME=STAT:SIGNAL`` gives them
+STATS: dict[str, Statistic] = {
+    "max": Statistic("largest |x(t)|", lambda t, n, x: float(n.max())),
+    "absmax": Statistic("largest |x_i(t)| of any element", lambda t, n, x: float(np.abs(x).max())),
+    "rms": Statistic("RMS of |x(t)| over the window (trapezoidal rule)", _rms),
+    "iae": Statistic("integral of |x(t)| over the window", _iae, times_s=True),
+    "final": Statistic("|x| at the last sample of the window", lambda t, n, x: float(n[-1])),
 }
 
 
 @dataclass(frozen=True)
 class Metric:
-    """A figure of one run: statistic ``stat`` (:data:`STATS`) of the recorded
-    signal ``signal`` over ``window`` (s; None: the whole run), where
-    ``|x(t)|`` is the Euclidean norm over the signal's elements.  A
-    campaign's summary counts the runs at or below ``limit``."""
+    """A figure of one run: statistic ``stat`` (:data:`STATS`) of ``|x(t)|``
+    of ``signal`` over ``window`` (s; None: the whole run); with
+    ``reference``, of ``|x(t) - x_ref(t)|`` at the common times.  A
+    campaign counts the runs at or below ``limit``."""
 
     name: str
     signal: str
     stat: str = "max"
     window: tuple[float, float] | None = None
     limit: float | None = None
+    reference: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.stat, str) or self.stat not in STATS:
@@ -265,44 +276,44 @@ class Metric:
                                f"component.variable (e.g. controller.e_r)")
         if self.window is not None:
             w = tuple(self.window) if isinstance(self.window, (list, tuple)) else ()
-            if len(w) != 2 or not all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                      and math.isfinite(x) for x in w) or w[1] <= w[0]:
+            if len(w) != 2 or not all(map(is_number, w)) or w[1] <= w[0]:
                 raise MetricsError(f"metric {self.name}: window {self.window!r} must be two "
                                    f"times [t0, t1] (s) with t0 < t1")
             object.__setattr__(self, "window", (float(w[0]), float(w[1])))
-        if self.limit is not None and not (isinstance(self.limit, (int, float))
-                                           and not isinstance(self.limit, bool)
-                                           and math.isfinite(self.limit)):
+        if self.limit is not None and not is_number(self.limit):
             raise MetricsError(f"metric {self.name}: limit {self.limit!r} must be a number")
 
     def manifest(self) -> dict[str, Any]:
-        return asdict(self)
+        out = asdict(self)
+        if not self.reference:  # the manifests of campaigns made before it existed
+            del out["reference"]
+        return out
 
     def unit(self, signal_unit: str | None) -> str | None:
-        """The metric's unit for a signal in ``signal_unit`` (``iae``: times s)."""
-        if signal_unit is None:
-            return "s" if self.stat == "iae" else None
-        return f"{signal_unit} s" if self.stat == "iae" else signal_unit
+        if not STATS[self.stat].times_s:
+            return signal_unit
+        return "s" if signal_unit is None else f"{signal_unit} s"
 
-    def value(self, t: Arr, x: Arr | None) -> float | None:
-        """The metric of samples ``x`` (samples x elements) at times ``t``;
-        None when the signal was not recorded or the window holds no sample."""
+    def value(self, t: Arr, x: Arr | None, ref: tuple[Arr, Arr] | None = None) -> float | None:
+        """The metric of samples ``x`` at times ``t`` (against ``ref = (t_ref,
+        x_ref)``); None without a signal or a sample in the window."""
         if x is None or len(t) == 0:
             return None
         x = np.asarray(x, float).reshape(len(t), -1)
+        if self.reference:
+            t_ref, x_ref = ref if ref is not None else (np.zeros(0), None)
+            ia, ib = common_times(t, t_ref)
+            if len(ia) and x.shape[1] != x_ref.shape[1]:
+                raise MetricsError(f"the signal has {x.shape[1]} elements in the run and "
+                                   f"{x_ref.shape[1]} in its reference")
+            t, n = t[ia], np.linalg.norm(x[ia] - x_ref[ib], axis=1)
+            x = n[:, None]
+        else:
+            n = np.linalg.norm(x, axis=1)
         w = _mask(t, self.window) if self.window is not None else np.ones(len(t), bool)
         if not w.any():
             return None
-        norm = np.linalg.norm(x, axis=1)
-        if self.stat == "max":
-            return float(norm[w].max())
-        if self.stat == "absmax":
-            return float(np.abs(x[w]).max())
-        if self.stat == "final":
-            return float(norm[np.flatnonzero(w)[-1]])
-        st = window_stats(t, norm, (float(t[w][0]), float(t[w][-1])))
-        v = st["rms" if self.stat == "rms" else "iae"]
-        return None if math.isnan(v) else v
+        return STATS[self.stat].of(t[w], n[w], x[w])
 
 
 def parse_metric(text: str) -> Metric:
@@ -322,52 +333,20 @@ def parse_metric(text: str) -> Metric:
     return Metric(name.strip(), parts[1].strip(), parts[0].strip(), window)
 
 
-def _columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    cols: list[str] = []
-    for r in rows:
-        for k in r:
-            if k not in cols:
-                cols.append(k)
-    return cols
+def add_metric_option(p: Any, what: str) -> None:
+    """``--metric``, as sweeps and campaigns take it; ``what`` ends its first phrase."""
+    p.add_argument("--metric", action="append", default=[], metavar="NAME=STAT:SIGNAL[:T0:T1]",
+                   help=f"a figure of each run{what}: steady=absmax:controller.e_r:10:20 "
+                   f"(statistics {', '.join(STATS)} of the signal over the window)")
 
 
-def _fmt(v: Any) -> str:
-    """A Markdown table cell: a line of its own kind (a multi-line error
-    message would end the row, a ``|`` split it)."""
-    if v is None:
-        return ""
-    if isinstance(v, float):
-        return "nan" if math.isnan(v) else f"{v:.4g}"
-    return " ".join(str(v).split()).replace("|", "\\|")
-
-
-def write_table(rows: Iterable[Mapping[str, Any]], csv_path: str | Path,
-                md_path: str | Path | None = None, columns: Sequence[str] | None = None,
-                title: str | None = None, note: str | None = None) -> list[Path]:
-    """Write ``rows`` (dicts) as CSV (every column, full precision) and, if
-    ``md_path`` is given, as a Markdown table of ``columns`` (default all)."""
-    rows = list(rows)
-    cols = _columns(rows)
-    csv_path = Path(csv_path)
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
-    with csv_path.open("w", newline="", encoding="utf-8") as fh:
-        w = csv.DictWriter(fh, fieldnames=cols, restval="")
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if v is None else v) for k, v in r.items()})
-    out = [csv_path]
-    if md_path is not None:
-        md_cols = list(columns) if columns is not None else cols
-        lines = []
-        if title:
-            lines += [f"## {title}", ""]
-        if note:
-            lines += [note, ""]
-        lines.append("| " + " | ".join(map(_fmt, md_cols)) + " |")
-        lines.append("|" + "---|" * len(md_cols))
-        for r in rows:
-            lines.append("| " + " | ".join(_fmt(r.get(c)) for c in md_cols) + " |")
-        md_path = Path(md_path)
-        md_path.write_text("\n".join(lines) + "\n", encoding="utf-8")
-        out.append(md_path)
-    return out
+def unique_names(metrics: Sequence[Metric], taken: Sequence[str]) -> None:
+    """Refuse two metrics of one name, or a name a row has for itself."""
+    names = [m.name for m in metrics]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise MetricsError(f"metric {twice[0]}: given twice; give each metric one name")
+    for name in names:
+        if name in taken or name.endswith("_within") and name[:-7] in names:
+            raise MetricsError(f"metric {name}: the name is one of a row's own fields "
+                               f"({', '.join(sorted(taken))}); give the metric another name")

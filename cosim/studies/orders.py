@@ -1,17 +1,16 @@
 """Observed orders of convergence and the plots of error against step and
-against work, for sweeps and the study.
-
-The order of a series of runs is the least-squares slope ``p`` of
-``log error = p log h + c``, fitted only on the errors above a floor (an
-error at the floor measures round-off, not the method).
-"""
+against work, for sweeps and the study."""
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any, Callable, Iterable, Mapping, Sequence, TypeVar
 
 import numpy as np
+
+from .outputs import pyplot
+
+T = TypeVar("T")
 
 
 def observed_order(h: Sequence[float], err: Sequence[float], floor: float = 0.0) -> float:
@@ -26,21 +25,32 @@ def observed_order(h: Sequence[float], err: Sequence[float], floor: float = 0.0)
     return float(np.polyfit(np.log(h_a[ok]), np.log(e_a[ok]), 1)[0])
 
 
-def _plt() -> Any:
-    import matplotlib
+def fit_series(series: Mapping[str, tuple[Sequence[float], Sequence[float]]],
+               floor: float = 0.0) -> dict[str, dict[str, Any]]:
+    """Per series of ``(steps, errors)``: the order (None without two errors
+    above ``floor``), the points, those above the floor, the errors' range."""
+    out = {}
+    for label, (h, e) in series.items():
+        p = observed_order(h, e, floor)
+        out[label] = {"order": p if math.isfinite(p) else None, "points": len(e),
+                      "above_floor": sum(v > floor for v in e), "error_min": min(e),
+                      "error_max": max(e)}
+    return out
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    return plt
+def grouped(rows: Iterable[T], label: Callable[[T], str]) -> dict[str, list[T]]:
+    """``rows`` by their ``label``, in the order the labels first appear."""
+    out: dict[str, list[T]] = {}
+    for r in rows:
+        out.setdefault(label(r), []).append(r)
+    return out
 
 
 _MARKERS = "osD^vP*X<>"
 
 
 def step_ticks(axis: Any, values: Iterable[float]) -> None:
-    """Label a log axis at the steps used (a few, far enough apart) and then
-    never at minor ticks, whose labels (3e-3, 4e-3, ...) run into them."""
+    """Label a log axis at the steps used (a few, far enough apart), not at minor ticks."""
     from matplotlib.ticker import NullFormatter
 
     from .plots import sci_notation
@@ -53,9 +63,8 @@ def step_ticks(axis: Any, values: Iterable[float]) -> None:
 
 
 def default_styles(labels: Iterable[str]) -> dict[str, dict[str, Any]]:
-    """A colour, a marker and a line style of its own for each label, the
-    markers shrinking from one label to the next (lines that coincide stay
-    visible)."""
+    """A colour, marker and line style per label, the markers shrinking so
+    that lines that coincide stay visible."""
     return {k: {"color": f"C{i % 10}", "marker": _MARKERS[i % len(_MARKERS)],
                 "ls": ("-", "--", "-.", ":")[i % 4], "ms": max(3.0, 8.5 - 1.5 * i)}
             for i, k in enumerate(labels)}
@@ -65,13 +74,11 @@ def plot_orders(groups: Mapping[str, tuple[Sequence[float], Sequence[float]]], p
                 title: str, xlabel: str = "step h (s)", ylabel: str = "error",
                 floor: float = 0.0, styles: Mapping[str, Mapping[str, Any]] | None = None
                 ) -> Any:
-    """Error vs step on log-log axes, one line per group, the order fitted on
-    the errors above ``floor`` in the legend (outside the axes); points at or
-    below the floor are hollow and the floor is drawn.  Writes ``path`` and
-    returns the figure."""
+    """Error vs step on log-log axes, one line per group with its order in
+    the legend, points at or below ``floor`` hollow; writes ``path``."""
     from .plots import sci_notation
 
-    plt = _plt()
+    plt = pyplot()
     styles = styles or default_styles(groups)
     few = len(groups) <= 4  # a legend of a few lines fits below the axes, a long one beside
     fig, ax = plt.subplots(figsize=(8.0, 5.2) if few else (11.0, 5.0), layout="constrained")
@@ -111,13 +118,11 @@ def plot_work_precision(series: Mapping[str, Sequence[Mapping[str, Any]]], path:
                         floor: float = 0.0,
                         styles: Mapping[str, Mapping[str, Any]] | None = None,
                         unit: str | None = None) -> Any:
-    """Error (row field ``error``, in ``unit``) against each measure of
-    work in ``work`` (``(row field, axis label)``: wall time, FMU calls,
-    macro steps), one panel each, one line per series (rows in order), and
-    the round-off floor; writes ``path`` and returns the figure."""
+    """Row field ``error`` against each ``(field, label)`` of ``work``, one
+    panel each, one line per series; writes ``path``."""
     from .plots import sci_notation
 
-    plt = _plt()
+    plt = pyplot()
     styles = styles or default_styles(series)
     fig, ax = plt.subplots(1, len(work), figsize=(6.5 * len(work), 4.8), layout="constrained",
                            squeeze=False)

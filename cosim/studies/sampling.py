@@ -1,35 +1,15 @@
-"""Parameter distributions of a Monte-Carlo campaign, and the draws of one run.
-
-A :class:`Distribution` says how one component parameter (``plant.W``,
-``plant.M``, ``actuator.H``) is drawn around its nominal value ``x0``:
-
-- ``uniform``, ``relative``: ``x = x0 f``, ``f ~ U(1 - s, 1 + s)``;
-- ``uniform``, ``absolute``: ``x = x0 + d``, ``d ~ U(-s, s)`` (in the parameter's units);
-- ``normal``, ``relative``: ``x = x0 f``, ``f ~ N(1, s^2)``;
-- ``normal``, ``absolute``: ``x = x0 + d``, ``d ~ N(0, s^2)``.
-
-A vector or a matrix is drawn element by element (one factor each), a
-``symmetric`` matrix one factor per entry of its upper triangle, mirrored;
-a ``constraint`` (:data:`CONSTRAINTS`, e.g. ``positive-definite`` for the
-mass matrix ``M``) redraws the whole parameter until it holds.  ``same_as``
-takes the draw of another parameter instead of its own (TEST 4's weight
-and buoyancy share a factor).  The draws of a run come from
-``numpy.random.default_rng(seed)`` in the order the distributions are
-listed, so a seed gives the same parameters on any machine.
-
-TEST 4 of the paper is one such set (:func:`test4_distributions`): it
-draws exactly what :meth:`plant.parameters.VehicleParameters.perturbed`
-draws for the same seed.
-"""
+"""Parameter distributions of a Monte-Carlo campaign and the draws of one run
+(``numpy.random.default_rng(seed)``, in the order listed); docs/campaigns.md
+describes them."""
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
 from ..errors import CosimError
+from .metrics import is_number
 
 KINDS = ("uniform", "normal")
 MODES = ("relative", "absolute")
@@ -60,7 +40,9 @@ CONSTRAINTS: dict[str, Callable[[np.ndarray], bool]] = {
 
 @dataclass(frozen=True)
 class Distribution:
-    """How one parameter is drawn (see the module docstring)."""
+    """How one parameter is drawn around its nominal ``x0``: ``relative``
+    ``x = x0 f`` (``f ~ U(1 - s, 1 + s)`` or ``N(1, s^2)``) or ``absolute``
+    ``x = x0 + d``, element by element."""
 
     key: str  # "plant.W": component.parameter
     kind: str = "uniform"  # "uniform" or "normal"
@@ -85,8 +67,7 @@ class Distribution:
                                     f"a factor on the nominal, or absolute: an offset in the "
                                     f"parameter's units)")
         s = self.spread
-        if isinstance(s, bool) or not isinstance(s, (int, float)) or not math.isfinite(s) \
-                or s < 0:
+        if not is_number(s) or s < 0:
             raise DistributionError(f"{where}: spread must be a finite number >= 0, got {s!r}")
         if self.kind == "uniform" and self.mode == "relative" and s >= 1:
             raise DistributionError(f"{where}: a relative uniform spread of {s} lets the "
@@ -125,9 +106,8 @@ class Distribution:
 
 def check_distributions(dists: Sequence[Distribution],
                         nominals: Mapping[str, Any]) -> None:
-    """Refuse a set of distributions that cannot be drawn: a parameter
-    twice, a ``same_as`` that names none listed before it or one of another
-    size, a nominal that is not a number or a list of numbers."""
+    """Refuse distributions that cannot be drawn: a parameter twice, a bad
+    ``same_as``, a nominal that is not numbers."""
     seen: dict[str, Distribution] = {}
     for d in dists:
         if d.key in seen:
@@ -159,9 +139,8 @@ def check_distributions(dists: Sequence[Distribution],
 def draw(dists: Sequence[Distribution], nominals: Mapping[str, Any], seed: int,
          constraints: Mapping[str, Callable[[np.ndarray], bool]] | None = None
          ) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The parameters of run ``seed``: ``(values, factors)``, each by key,
-    as numbers or nested lists (``factors`` holds the factor of a relative
-    draw and the offset of an absolute one)."""
+    """The parameters of run ``seed``: ``(values, factors)`` by key (a factor,
+    or the offset of an absolute draw)."""
     rules = {**CONSTRAINTS, **(constraints or {})}
     rng = np.random.default_rng(int(seed))
     values: dict[str, Any] = {}
@@ -194,11 +173,8 @@ TEST4_PARAMETERS = ("M", "DL", "DQ", "rG", "rB", "W", "B")
 
 def test4_distributions(spread: float = 0.3, buoyancy: str = "joint",
                         component: str = "plant") -> list[Distribution]:
-    """TEST 4 (docs/design.md section 3): every plant parameter times a
-    factor uniform in ``[1 - spread, 1 + spread]``, one per independent
-    entry of the symmetric ``M`` (redrawn until positive definite); ``W``
-    and ``B`` share one factor (``buoyancy = "joint"``) or draw one each
-    (``"independent"``)."""
+    """The draws of :meth:`plant.parameters.VehicleParameters.perturbed`
+    (docs/design.md section 3); ``W`` and ``B`` share one factor or not."""
     if buoyancy not in ("joint", "independent"):
         raise DistributionError(f"buoyancy: {buoyancy!r} is unknown (choose 'joint' or "
                                 f"'independent')")
@@ -212,9 +188,7 @@ def test4_distributions(spread: float = 0.3, buoyancy: str = "joint",
 
 
 def parse_distribution(key: str, text: str) -> Distribution:
-    """``--param KEY=TEXT``: ``uniform:0.3`` (relative by default),
-    ``normal:20:absolute``, ``uniform:0.3:relative:symmetric:positive-definite``,
-    ``same:plant.W``."""
+    """``--param KEY=TEXT``: ``uniform:0.3``, ``normal:20:absolute``, ``same:plant.W``."""
     parts = [p.strip() for p in text.split(":")]
     form = ("KIND:SPREAD[:relative|absolute][:symmetric][:CONSTRAINT] (uniform:0.3, "
             "normal:20:absolute) or same:OTHER.KEY")
@@ -248,9 +222,16 @@ def parse_distribution(key: str, text: str) -> Distribution:
 _TABLE_KEYS = {"distribution", "spread", "mode", "symmetric", "constraint", "same_as"}
 
 
+def check_keys(where: str, entry: str, table: Mapping[str, Any], keys: set[str],
+               error: type[Exception] = DistributionError) -> None:
+    """Refuse the table ``entry`` of a campaign file with keys other than ``keys``."""
+    extra = sorted(set(table) - keys)
+    if extra:
+        raise error(f"{where}: {entry}: unknown keys {extra} (keys: {', '.join(sorted(keys))})")
+
+
 def distribution_from_table(key: str, table: Mapping[str, Any], where: str) -> Distribution:
-    """A ``[parameters]`` entry of a campaign file: ``"plant.W" = { distribution =
-    "normal", spread = 0.05 }`` (``where`` starts the message of a bad one)."""
+    """A ``[parameters]`` entry of a campaign file (``where`` starts a bad one's message)."""
     if isinstance(table, str):
         try:
             return parse_distribution(key, table)
@@ -260,10 +241,7 @@ def distribution_from_table(key: str, table: Mapping[str, Any], where: str) -> D
         raise DistributionError(f"{where}: parameters.{key} must be a table such as "
                                 f"{{ distribution = \"uniform\", spread = 0.3 }} or a text "
                                 f"\"uniform:0.3\", got {table!r}")
-    extra = sorted(set(table) - _TABLE_KEYS)
-    if extra:
-        raise DistributionError(f"{where}: parameters.{key}: unknown keys {extra} (keys: "
-                                f"{', '.join(sorted(_TABLE_KEYS))})")
+    check_keys(where, f"parameters.{key}", table, _TABLE_KEYS)
     args = {("kind" if k == "distribution" else k): v for k, v in table.items()}
     try:
         return Distribution(key, **args)

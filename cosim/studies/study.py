@@ -1,46 +1,8 @@
-"""Comparison studies: step sizes x integrators x coupling, with orders and plots.
-
-Four studies, each a table (CSV + Markdown) and PNG plots in one folder:
-
-- ``plant-order``: the AUVPlant FMU alone, open loop, constant (smooth)
-  inputs, stepped at communication step ``h`` with each fixed-step solver;
-  error of the final state against the same FMU with the adaptive
-  Dormand-Prince 5(4) solver at ``rtol = 1e-13``.  The initial velocity and
-  the held force are chosen so that no component of ``nu`` crosses zero,
-  where the quadratic damping ``DQ_i |nu_i| nu_i`` of (14)-(16) is not smooth.
-  Expected orders 1, 2, 4, 5 (euler, heun, rk4, dopri5).
-- ``splitting``: the open-loop chain Actuator -> AUVPlant with a constant
-  ``cmd`` (no switching law), Jacobi and Gauss-Seidel, against the coupled
-  19-state system (18) + (10) integrated monolithically with the adaptive
-  solver: the coupling error of holding ``tau`` over a macro step.
-- ``closed-loop``: a scenario (default TEST 3) swept over macro steps, plant
-  solver and substeps, algorithm, and co-simulation vs monolithic.  The
-  reference of a run with macro step ``h`` is the monolithic model with the
-  same controller sampling ``Ts = h`` and the adaptive Dormand-Prince 5(4)
-  solver (``rtol = 1e-10``, ``atol = 1e-12``): the study measures the
-  numerical error of the sampled-data loop, not the effect of ``Ts`` itself.
-- ``sliding``: sliding accuracy ``sup |sigma|`` in the steady window against
-  ``Ts`` (monolithic, TEST 3); the 2-SM estimate is ``O(Ts^2)``.
-
-The orders are least-squares slopes of ``log error`` against ``log h``.  In
-the closed loop they are fitted on the errors above :data:`ERROR_FLOOR` only:
-below it the difference from the reference is round-off (the monolithic
-dopri5 run takes the same Dormand-Prince steps as its adaptive reference, so
-its difference is round-off at every ``h`` and grows as ``h`` shrinks).  A
-solver whose error changes the switching law's sign decisions (Euler, Heun
-and every co-simulation at these steps) runs a chattering trajectory of its
-own: its difference from the reference includes that of two sliding motions,
-of the size of the tracking accuracy, and its observed order is not the
-solver's alone.
-
-The closed-loop sweep runs on the sweep machinery (:mod:`cosim.studies.sweep`):
-its co-simulated and monolithic runs and their references are the runs of
-one :class:`~cosim.studies.sweep.Sweep`, in this process or in parallel,
-and a run's figures are taken where it ran (:func:`paper_metrics`).
-
-The controller comparison is :mod:`cosim.studies.controllers`.  Run
-``auv-cosim study --help``.
-"""
+"""The step-size, integrator and coupling study (``auv-cosim study``): the
+parts ``plant-order``, ``splitting``, ``closed-loop`` (a sweep of
+:mod:`cosim.studies.sweep`) and ``sliding``, each a table and plots;
+docs/studies.md says what each measures and why orders are fitted above
+:data:`ERROR_FLOOR` only."""
 from __future__ import annotations
 
 import argparse
@@ -61,10 +23,12 @@ from plant.stepping import CLOSED, Stepper
 
 from ..master import CallCounter, CosimResult, Execution
 from ..system import ComponentSpec, Settings
-from .metrics import Signals, reference_error, run_metrics, write_table
-from .orders import observed_order, step_ticks
+from .batch import command, names
+from .metrics import Signals, reference_error, run_metrics
+from .orders import fit_series, grouped, observed_order, step_ticks
 from .orders import plot_orders as _plot_orders
 from .orders import plot_work_precision as _plot_work_precision
+from .outputs import pyplot, write_table
 from ..errors import CosimError
 from ..progress import progress_bar
 
@@ -101,8 +65,7 @@ def holding_force(vehicle: VehicleParameters, nu: Sequence[float]) -> Arr:
 
 
 def run_counted(ex: Execution) -> CosimResult:
-    """``ex.run()`` with ``stats["fmu_calls"]``: every batched FMI call the
-    master makes (set, step, get), initialization included."""
+    """``ex.run()`` with ``stats["fmu_calls"]``, the master's batched FMI calls."""
     counter = ex.add_observer(CallCounter())
     res = ex.run()
     res.stats["fmu_calls"] = counter.count
@@ -124,43 +87,53 @@ def _fmu(fmu_dir: Path, name: str) -> str:
 # -- plant order (open loop, one FMU) --------------------------------------
 
 
-def _plant_run(fmu_dir: Path, solver: str, h: float, t_end: float, tau: Arr,
-               extra: Mapping[str, Any] | None = None) -> CosimResult:
-    params = {"solver": solver, "substeps": 1, **(extra or {})}
-    spec = ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"), parameters=params,
-                         start={"nu": list(NU0), "tau": tau.tolist()})
-    st = Settings(start=0.0, stop=t_end, step=h, output_interval=t_end, record=PLANT_RECORD)
-    return run_counted(Execution([spec], [], st))
+def _plant(fmu_dir: Path, solver: str, substeps: int = 1, **start: Any) -> ComponentSpec:
+    """The AUVPlant FMU starting at :data:`NU0`."""
+    return ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"),
+                         parameters={"solver": solver, "substeps": substeps},
+                         start={"nu": list(NU0), **start})
+
+
+def _final_state_rows(study: str, runs: Sequence[tuple[dict[str, Any], Callable[[], Execution]]],
+                      y_ref: Arr) -> list[dict[str, Any]]:
+    """One row per ``(fields, execution)``: its final-state error against ``y_ref``
+    and its cost (each execution is built when it runs)."""
+    rows = []
+    with progress_bar(len(runs), study.replace("-", " "), "run") as bar:
+        for fields, make in runs:
+            res = run_counted(make())
+            rows.append({"study": study, **fields, "steps": res.stats["steps"],
+                         "error": float(np.max(np.abs(_plant_state(res) - y_ref))),
+                         "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
+            bar.update()
+    return rows
+
+
+def _settings(h: float, t_end: float, **kw: Any) -> Settings:
+    return Settings(start=0.0, stop=t_end, step=h, output_interval=t_end, record=PLANT_RECORD,
+                    **kw)
 
 
 def plant_order_study(fmu_dir: Path, t_end: float = 2.0,
                       steps: Mapping[str, Sequence[float]] | None = None) -> list[dict[str, Any]]:
     """Open-loop AUVPlant FMU: final-state error vs communication step per
-    solver (see the module docstring); one row per run."""
-    steps = dict(steps or PLANT_STEPS)
-    tau = holding_force(VehicleParameters(), NU0)
-    ref = _plant_run(fmu_dir, "adaptive", 0.1, t_end, tau, {"rtol": 1e-13, "atol": 1e-15})
-    y_ref = _plant_state(ref)
-    rows = []
-    with progress_bar(sum(map(len, steps.values())), "plant order", "run") as bar:
-        for solver, hs in steps.items():
-            for h in hs:
-                res = _plant_run(fmu_dir, solver, h, t_end, tau)
-                err = float(np.max(np.abs(_plant_state(res) - y_ref)))
-                rows.append({"study": "plant-order", "solver": solver, "h": h,
-                             "steps": res.stats["steps"], "error": err,
-                             "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
-                bar.update()
-    return rows
+    solver, against the adaptive solver at ``rtol = 1e-13``; one row per run."""
+    tau = holding_force(VehicleParameters(), NU0).tolist()
+    ref = _plant(fmu_dir, "adaptive", tau=tau)
+    ref.parameters.update(rtol=1e-13, atol=1e-15)
+    y_ref = _plant_state(run_counted(Execution([ref], [], _settings(0.1, t_end))))
+    runs = [({"solver": s, "h": h},
+             lambda s=s, h=h: Execution([_plant(fmu_dir, s, tau=tau)], [], _settings(h, t_end)))
+            for s, hs in dict(steps or PLANT_STEPS).items() for h in hs]
+    return _final_state_rows("plant-order", runs, y_ref)
 
 
 # -- splitting (open-loop chain actuator -> plant) -------------------------
 
 
 def chain_reference(t_end: float, tau0: Arr, cmd: Arr) -> Arr:
-    """The coupled actuator (18) + vehicle (10) as one 19-state ODE with the
-    constant ``cmd`` and no disturbance, adaptive Dormand-Prince 5(4) at
-    ``rtol = 1e-13``; returns the final ``[r, q, nu]``."""
+    """The final ``[r, q, nu]`` of actuator (18) + vehicle (10) as one 19-state
+    ODE, constant ``cmd``, adaptive Dormand-Prince 5(4) at ``rtol = 1e-13``."""
     p = np.concatenate([VehicleParameters().packed(), ActuatorParameters().packed(),
                         DisturbanceParameters.none().packed()])
     y = np.zeros(N_CLOSED)
@@ -181,39 +154,24 @@ def splitting_study(fmu_dir: Path, t_end: float = 2.0,
                     solver: str = "dopri5", substeps: int = 4,
                     derivative_orders: Sequence[int] = (0,)) -> list[dict[str, Any]]:
     """Coupling error of Actuator -> AUVPlant with a constant ``cmd`` that
-    raises ``tau`` from the holding force to 1.3 times it (so ``nu`` stays
-    away from zero), per macro step, algorithm and derivative order (the
-    input derivatives of ``tau`` the actuator serves and the plant
-    interpolates; 0 holds ``tau``).  Gauss-Seidel steps the actuator first,
-    so the plant sees ``tau(t_k+1)``.  Both components use ``solver`` (the
-    actuator is linear and is integrated exactly enough)."""
+    raises ``tau`` from the holding force to 1.3 times it, per macro step,
+    algorithm and input-derivative order (0 holds ``tau``); both FMUs use
+    ``solver``."""
     tau0 = holding_force(VehicleParameters(), NU0)
     cmd = -ActuatorParameters().H * 1.3 * tau0  # tau -> cmd / (-H) = 1.3 tau0
     y_ref = chain_reference(t_end, tau0, cmd)
-    rows = []
-    with progress_bar(len(algorithms) * len(derivative_orders) * len(steps), "splitting",
-                      "run") as bar:
-        for alg in algorithms:
-            for order in derivative_orders:
-                for h in steps:
-                    comps = [
-                        ComponentSpec(name="actuator", fmu=_fmu(fmu_dir, "Actuator"),
-                                      parameters={"solver": solver},
-                                      start={"cmd": cmd.tolist(), "tau": tau0.tolist()}),
-                        ComponentSpec(name="plant", fmu=_fmu(fmu_dir, "AUVPlant"),
-                                      parameters={"solver": solver, "substeps": substeps},
-                                      start={"nu": list(NU0)}),
-                    ]
-                    st = Settings(start=0.0, stop=t_end, step=h, algorithm=alg,
-                                  output_interval=t_end, record=PLANT_RECORD,
-                                  derivative_order=order)
-                    res = run_counted(Execution(comps, ["actuator.tau -> plant.tau"], st))
-                    err = float(np.max(np.abs(_plant_state(res) - y_ref)))
-                    rows.append({"study": "splitting", "algorithm": alg, "derivative_order": order,
-                                 "h": h, "steps": res.stats["steps"], "error": err,
-                                 "wall_time": res.wall_time, "fmu_calls": res.stats["fmu_calls"]})
-                    bar.update()
-    return rows
+
+    def chain(alg: str, order: int, h: float) -> Execution:
+        actuator = ComponentSpec(name="actuator", fmu=_fmu(fmu_dir, "Actuator"),
+                                 parameters={"solver": solver},
+                                 start={"cmd": cmd.tolist(), "tau": tau0.tolist()})
+        return Execution([actuator, _plant(fmu_dir, solver, substeps)],
+                         ["actuator.tau -> plant.tau"],
+                         _settings(h, t_end, algorithm=alg, derivative_order=order))
+
+    runs = [({"algorithm": a, "derivative_order": o, "h": h}, lambda a=a, o=o, h=h: chain(a, o, h))
+            for a in algorithms for o in derivative_orders for h in steps]
+    return _final_state_rows("splitting", runs, y_ref)
 
 
 # -- closed loop -----------------------------------------------------------
@@ -236,7 +194,7 @@ class Case:
 def sweep_cases(steps: Iterable[float], solvers: Iterable[str], substeps: Iterable[int],
                 algorithms: Iterable[str], monolithic: bool = True,
                 cosim: bool = True) -> list[Case]:
-    """The cartesian product of the sweep, co-simulation and monolithic."""
+    """The cartesian product, co-simulation and monolithic."""
     cases = []
     for h in steps:
         for s in solvers:
@@ -250,22 +208,13 @@ def sweep_cases(steps: Iterable[float], solvers: Iterable[str], substeps: Iterab
     return cases
 
 
-def _record_interval(steps: Sequence[float], t_end: float) -> float:
-    """The largest step if it is a whole multiple of every step (a common
-    recording grid), else the smallest step."""
-    big = max(steps)
-    ok = all(abs(big / h - round(big / h)) < 1e-9 * big / h for h in steps)
-    return big if ok else min(steps)
-
-
 #: the sweep's name of each of a case's settings
 CASE_SETTINGS = {"h": "experiment.step", "algorithm": "experiment.algorithm",
                  "solver": "plant.solver", "substeps": "plant.substeps"}
 
 
 def case_settings(c: Case) -> dict[str, Any]:
-    """The settings of a case by their ``--set`` names (a monolithic run has
-    no coupling algorithm)."""
+    """The settings of a case by their ``--set`` names (none of coupling if monolithic)."""
     out = {CASE_SETTINGS[k]: getattr(c, k) for k in ("h", "algorithm", "solver", "substeps")}
     if c.mode == "monolithic":
         del out["experiment.algorithm"]
@@ -273,17 +222,13 @@ def case_settings(c: Case) -> dict[str, Any]:
 
 
 def paper_metrics(outcome: Any) -> dict[str, Any]:
-    """The metrics of :func:`cosim.studies.metrics.run_metrics` of a run, in
-    their order, taken in the worker that ran it (the reference errors are
-    added from the stored signals)."""
+    """:func:`~cosim.studies.metrics.run_metrics` of a run, taken in its worker."""
     return {"paper_metrics": run_metrics(outcome.result)}
 
 
 def closed_loop_sweep(scenario: Path, test: str, fmu_dir: Path | None, cases: Sequence[Case],
                       t_end: float, output_interval: float) -> Any:
-    """The sweep of the cases: the scenario co-simulated and the
-    monolithic model of ``test``, each run against the monolithic adaptive
-    reference at its ``Ts``."""
+    """The sweep of the cases, each against the monolithic adaptive reference at its ``Ts``."""
     from .sweep import Reference, Sweep
     from .systems import MonolithicSystem, ScenarioSystem
 
@@ -298,9 +243,8 @@ def closed_loop_sweep(scenario: Path, test: str, fmu_dir: Path | None, cases: Se
 
 def _case_row(c: Case, run: Mapping[str, Any] | None, ref: Mapping[str, Any] | None,
               arrays: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """The study's row of case ``c``: the case, its failure, its metrics and
-    its errors against the reference (:func:`reference_error` on the
-    recorded ``r`` and ``q`` of both)."""
+    """The row of case ``c``: the case, its failure, its metrics and its
+    :func:`reference_error` from the stored ``r`` and ``q``."""
     failure = None if run is None or run.get("status") == "ok" else run.get("error")
     row = {"mode": c.mode, "h": c.h, "solver": c.solver, "substeps": c.substeps,
            "algorithm": c.algorithm, "failure": failure if run is not None else "not run",
@@ -323,10 +267,8 @@ def closed_loop_study(scenario: Path, test: str, fmu_dir: Path | None, cases: Se
                       progress: Callable[[str], None] | None = None,
                       workers: int | None = None, out: Path | None = None
                       ) -> list[dict[str, Any]]:
-    """Run every case and compare it with the monolithic adaptive reference
-    at the same ``Ts``; one metrics row per case.  The runs go in this
-    process, or on ``workers`` local processes; ``out`` keeps them (a
-    study run again there runs only what is missing)."""
+    """One row per case against its reference, run here or on ``workers``
+    processes; ``out`` keeps the runs (the same study there resumes)."""
     sweep = closed_loop_sweep(scenario, test, fmu_dir, cases, t_end, output_interval)
     labels = {sweep.run_keys[i]: c for i, c in enumerate(cases)}
 
@@ -351,32 +293,32 @@ ERROR_FLOOR = 1e-11
 
 
 def same_steps_as_reference(rs: Sequence[Mapping[str, Any]]) -> bool:
-    """Whether a monolithic series repeats its reference's steps: dopri5 with
-    one substep, and a reference that took exactly one Dormand-Prince step per
-    sample (rejected none), so that only round-off separates the two."""
+    """Whether a monolithic series repeats its reference's steps (dopri5 x1,
+    the reference rejecting none): only round-off separates them."""
     return all(r["mode"] == "monolithic" and r["solver"] == "dopri5" and r["substeps"] == 1
                and r.get("ref_rejected_steps") == 0 for r in rs)
 
 
+def closed_loop_series(rows: Sequence[Mapping[str, Any]]) -> dict[str, list[Mapping[str, Any]]]:
+    """The rows compared with their reference, by :func:`series_label`."""
+    return grouped([r for r in rows if r.get("failure") is None
+                    and r.get("ref_position_error_max") is not None], series_label)
+
+
+def errors_by_h(series: Mapping[str, Sequence[Mapping[str, Any]]]
+                ) -> dict[str, tuple[list[float], list[float]]]:
+    return {k: ([r["h"] for r in rs], [r["ref_position_error_max"] for r in rs])
+            for k, rs in series.items()}
+
+
 def closed_loop_orders(rows: Sequence[Mapping[str, Any]], floor: float = ERROR_FLOOR
                        ) -> dict[str, dict[str, Any]]:
-    """Per closed-loop series (:func:`series_label`): the order of
-    ``max_t |r - r_ref|`` in ``h`` fitted on the errors above ``floor``
-    (``None`` with fewer than two), how many points that is, the range of the
-    errors and whether the series repeats the reference's steps."""
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in rows:
-        if r.get("failure") is None and r.get("ref_position_error_max") is not None:
-            groups.setdefault(series_label(r), []).append(r)
-    out = {}
-    for label, rs in groups.items():
-        h = [r["h"] for r in rs]
-        e = [r["ref_position_error_max"] for r in rs]
-        p = observed_order(h, e, floor)
-        out[label] = {"order": p if math.isfinite(p) else None, "points": len(rs),
-                      "above_floor": sum(x > floor for x in e), "error_min": min(e),
-                      "error_max": max(e), "same_steps_as_reference": same_steps_as_reference(rs)}
-    return out
+    """Per closed-loop series, the :func:`fit_series` of ``max_t |r - r_ref|``
+    in ``h`` and whether it repeats the reference's steps."""
+    groups = closed_loop_series(rows)
+    fits = fit_series(errors_by_h(groups), floor)
+    return {k: {**f, "same_steps_as_reference": same_steps_as_reference(groups[k])}
+            for k, f in fits.items()}
 
 
 def describe_order(label: str, fit: Mapping[str, Any], floor: float) -> str:
@@ -399,8 +341,7 @@ def describe_order(label: str, fit: Mapping[str, Any], floor: float) -> str:
 
 def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 1e-4, 5e-5),
                   t_end: float = 20.0) -> list[dict[str, Any]]:
-    """Steady sliding accuracy ``sup_{10 s <= t <= 20 s} max_i |sigma_i|``
-    against ``Ts`` (monolithic, dopri5)."""
+    """Steady ``sup_{10-20 s} max_i |sigma_i|`` against ``Ts`` (monolithic, dopri5)."""
     from ..reference.monolithic import simulate
 
     rows = []
@@ -416,28 +357,17 @@ def sliding_study(test: str = "TEST3", Ts: Sequence[float] = (1e-3, 5e-4, 2e-4, 
 # -- plots -----------------------------------------------------------------
 
 
-def _plt() -> Any:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 #: the final-state error of the open-loop studies mixes the units of the state
 STATE_ERROR_LABEL = ("max$_i\\,|x_i(T) - x_{\\mathrm{ref},i}(T)|$\n"
                      "($x = r$ (m), $q$ (1), $\\nu$ (m/s, rad/s))")
+POSITION_ERROR = "max$_t\\,|r - r_\\mathrm{ref}|$ (m)"
 #: line style and marker of a closed-loop series by coupling (or monolithic)
 _COUPLING_STYLE = {"jacobi": ("-", "o"), "gauss-seidel": ("--", "s"), "monolithic": (":", "^")}
-_step_ticks = step_ticks
 
 
 def closed_loop_styles(rows: Sequence[Mapping[str, Any]]) -> dict[str, dict[str, Any]]:
-    """Styles of the closed-loop series (:func:`series_label`): the colour
-    says the plant solver and substeps, the line style and marker the
-    coupling (Jacobi, Gauss-Seidel, monolithic).  Markers shrink from one
-    solver to the next, so that series that coincide stay visible as rings."""
+    """Styles of the closed-loop series: colour by solver and substeps, line
+    and marker by coupling, markers shrinking so that coinciding ones show."""
     solvers = list(dict.fromkeys((r["solver"], r["substeps"]) for r in rows))
     styles = {}
     for r in rows:
@@ -452,8 +382,7 @@ def plot_orders(groups: Mapping[str, tuple[Sequence[float], Sequence[float]]], p
                 title: str, xlabel: str = "step h (s)", ylabel: str = STATE_ERROR_LABEL,
                 floor: float = 0.0, styles: Mapping[str, Mapping[str, Any]] | None = None
                 ) -> Any:
-    """:func:`cosim.studies.orders.plot_orders` with the open-loop studies'
-    final-state error as the default label."""
+    """:func:`cosim.studies.orders.plot_orders` labelled with the final-state error."""
     return _plot_orders(groups, path, title, xlabel, ylabel, floor, styles)
 
 
@@ -466,26 +395,17 @@ def series_label(r: Mapping[str, Any]) -> str:
 
 def plot_work_precision(rows: Sequence[Mapping[str, Any]], path: Path, title: str,
                         floor: float = 0.0) -> Any:
-    """Reference error against wall time and against the number of macro
-    steps, one line per (mode or algorithm, solver, substeps), and the
-    round-off floor; writes ``path`` and returns the figure."""
-    ok = [r for r in rows
-          if r.get("failure") is None and r.get("ref_position_error_max") is not None]
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in ok:
-        groups.setdefault(series_label(r), []).append(r)
-    groups = {k: sorted(rs, key=lambda r: r["h"]) for k, rs in groups.items()}
-    return _plot_work_precision(groups, path, title, "ref_position_error_max",
-                                "max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
+    """Reference error against wall time and macro steps, one line per series."""
+    groups = {k: sorted(rs, key=lambda r: r["h"]) for k, rs in closed_loop_series(rows).items()}
+    return _plot_work_precision(groups, path, title, "ref_position_error_max", POSITION_ERROR,
                                 [("wall_time", "wall time (s)"), ("steps", "macro steps")],
-                                floor, closed_loop_styles(ok), unit="m")
+                                floor, closed_loop_styles([r for g in groups.values() for r in g]),
+                                unit="m")
 
 
 def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TEST3") -> Any:
-    """Steady ``sup |sigma|`` against ``Ts`` with the fitted slope and an
-    ``O(Ts^2)`` guide through the finest point; writes ``path`` and returns
-    the figure."""
-    plt = _plt()
+    """Steady ``sup |sigma|`` against ``Ts``, its slope and an ``O(Ts^2)`` guide."""
+    plt = pyplot()
     ts = np.array([r["Ts"] for r in rows])
     s = np.array([r["sliding_accuracy_steady"] for r in rows])
     p = observed_order(ts, s)
@@ -493,7 +413,7 @@ def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TES
     ax.loglog(ts, s, "o-", label=f"measured: slope {p:.2f}")
     k = int(np.argmin(ts))
     ax.loglog(ts, s[k] * (ts / ts[k]) ** 2, "k:", label="$O(T_s^2)$ through the finest point")
-    _step_ticks(ax.xaxis, ts)
+    step_ticks(ax.xaxis, ts)
     ax.set_xlabel("$T_s$ (s)")
     ax.set_ylabel("sup max$_i|\\sigma_i|$, 10-20 s (m/s, rad/s)")
     ax.set_title(f"2-SM sliding accuracy vs sampling period ({test}, monolithic)")
@@ -507,26 +427,16 @@ def plot_sliding(rows: Sequence[Mapping[str, Any]], path: Path, test: str = "TES
 # -- orders summary --------------------------------------------------------
 
 
+def _groups(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
+            y: str = "error") -> dict[str, tuple[list[float], list[float]]]:
+    return {k: ([r[x] for r in rs], [r[y] for r in rs]) for k, rs in
+            grouped([r for r in rows if r.get(y) is not None], lambda r: str(r[key])).items()}
+
+
 def orders_by(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
               y: str = "error") -> dict[str, float]:
     """Fitted order per value of ``key`` (e.g. per solver)."""
-    out: dict[str, float] = {}
-    for k in dict.fromkeys(r[key] for r in rows):
-        rs = [r for r in rows if r[key] == k and r.get(y) is not None]
-        out[str(k)] = observed_order([r[x] for r in rs], [r[y] for r in rs])
-    return out
-
-
-def _groups(rows: Sequence[Mapping[str, Any]], key: str, x: str = "h",
-            y: str = "error") -> dict[str, tuple[list[float], list[float]]]:
-    g: dict[str, tuple[list[float], list[float]]] = {}
-    for r in rows:
-        if r.get(y) is None:
-            continue
-        xs, ys = g.setdefault(str(r[key]), ([], []))
-        xs.append(r[x])
-        ys.append(r[y])
-    return g
+    return {k: observed_order(*xy) for k, xy in _groups(rows, key, x, y).items()}
 
 
 # -- command line ----------------------------------------------------------
@@ -545,10 +455,6 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated numbers") from None
 
 
-def _names(text: str) -> list[str]:
-    return [x.strip() for x in text.split(",") if x.strip()]
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-cosim study",
@@ -556,7 +462,7 @@ def build_parser() -> argparse.ArgumentParser:
         "FMU's solvers, the co-simulation splitting error (Jacobi, Gauss-Seidel), a closed-loop "
         "sweep against the monolithic reference with work-precision diagrams, and the 2-SM "
         "sliding accuracy vs Ts.  Writes tables (CSV, Markdown) and PNG plots.")
-    p.add_argument("--parts", type=_names, default=list(PARTS),
+    p.add_argument("--parts", type=names, default=list(PARTS),
                    help=f"comma-separated subset of {','.join(PARTS)} (default all)")
     p.add_argument("--scenario", type=Path, default=Path("TEST3"),
                    help="closed-loop scenario: a file or a shipped scenario's name (default "
@@ -565,16 +471,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the monolithic experiment the scenario corresponds to (default TEST3)")
     p.add_argument("--steps", type=_floats, default=[8e-4, 4e-4, 2e-4],
                    help="closed-loop macro steps (s), default 8e-4,4e-4,2e-4")
-    p.add_argument("--solvers", type=_names, default=list(FIXED),
+    p.add_argument("--solvers", type=names, default=list(FIXED),
                    help="plant solvers of the closed-loop sweep (default euler,heun,rk4,dopri5)")
-    p.add_argument("--substeps", type=lambda s: [int(x) for x in _names(s)], default=[1],
+    p.add_argument("--substeps", type=lambda s: [int(x) for x in names(s)], default=[1],
                    help="plant substeps of the closed-loop sweep, e.g. 1,4 (default 1)")
-    p.add_argument("--algorithms", type=_names, default=["jacobi", "gauss-seidel"],
+    p.add_argument("--algorithms", type=names, default=["jacobi", "gauss-seidel"],
                    help="co-simulation algorithms of the closed-loop sweep, comma-separated "
                    "(default jacobi,gauss-seidel; empty: monolithic runs only)")
     p.add_argument("--no-monolithic", action="store_true",
                    help="closed loop: skip the monolithic runs of the sweep")
-    p.add_argument("--derivative-orders", type=lambda s: [int(x) for x in _names(s)],
+    p.add_argument("--derivative-orders", type=lambda s: [int(x) for x in names(s)],
                    default=[0, 1, 2, 3],
                    help="input-derivative orders of the splitting part (experiment."
                    "derivative_order; comma-separated, default 0,1,2,3)")
@@ -593,115 +499,127 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+def _plant_order_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                      summary: dict[str, Any]) -> str:
+    rows = plant_order_study(fmu_dir)
+    orders = orders_by(rows, "solver")
+    summary["plant_orders"] = orders
+    write_table(rows, out / "plant_order.csv", out / "plant_order.md",
+                title="Open-loop AUVPlant FMU: final-state error vs communication step",
+                note="Reference: the same FMU with the adaptive Dormand-Prince 5(4) solver, "
+                "rtol 1e-13.  Constant held force; nu(0) = " + str(list(NU0)) + ".")
+    plot_orders({f"{k} (expected {EXPECTED_ORDER[k]})": v
+                 for k, v in _groups(rows, "solver").items()}, out / "plant_order.png",
+                "AUVPlant FMU, open loop: error vs step")
+    print("plant-order: observed orders " + ", ".join(
+        f"{k} {v:.2f} (expected {EXPECTED_ORDER[k]})" for k, v in orders.items()))
+    return f"- plant solver orders: {orders}"
+
+
+def _splitting_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                    summary: dict[str, Any]) -> str:
+    rows = splitting_study(fmu_dir, derivative_orders=args.derivative_orders)
+    for r in rows:
+        r["coupling"] = f"{r['algorithm']}, derivative order {r['derivative_order']}"
+    orders = orders_by(rows, "coupling")
+    summary["splitting_orders"] = orders
+    write_table(rows, out / "splitting.csv", out / "splitting.md",
+                title="Co-simulation splitting error, Actuator -> AUVPlant, constant cmd",
+                note="Reference: the coupled 19-state system, adaptive Dormand-Prince 5(4), "
+                "rtol 1e-13.  Both FMUs dopri5 (plant 4 substeps).")
+    plot_orders(_groups(rows, "coupling"), out / "splitting.png",
+                "Splitting error, actuator -> plant (open loop)", xlabel="macro step h (s)")
+    print("splitting (open-loop chain): observed orders " + ", ".join(
+        f"{k} {v:.2f}" for k, v in orders.items()))
+    return f"- open-loop splitting orders: {orders}"
+
+
+def _closed_loop_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                      summary: dict[str, Any]) -> str:
+    from .sweep import recording_interval
+
+    cases = sweep_cases(args.steps, args.solvers, args.substeps, args.algorithms,
+                        monolithic=not args.no_monolithic)
+    interval = recording_interval(args.steps, None) or min(args.steps)
+    rows = closed_loop_study(args.scenario, args.test, fmu_dir, cases, args.t_end, interval,
+                             progress=lambda s: print("  " + s, flush=True),
+                             workers=args.workers)
+    floor = args.error_floor
+    write_table(rows, out / "closed_loop.csv", out / "closed_loop.md", columns=_MD_CLOSED,
+                title=f"Closed-loop sweep of {args.scenario.name}",
+                note=f"Reference of each run: monolithic {args.test} at the same Ts with the "
+                f"adaptive Dormand-Prince 5(4) solver (rtol 1e-10, atol 1e-12); recorded "
+                f"every {interval:g} s.  Errors at or below {floor:g} m are "
+                f"round-off and are not fitted; ref_rejected_steps = 0 means the reference "
+                f"took one Dormand-Prince step per sample, the steps of monolithic dopri5 x1.")
+    plot_work_precision(rows, out / "work_precision.png",
+                        f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)", floor=floor)
+    series = closed_loop_series(rows)
+    plot_orders(errors_by_h(series), out / "closed_loop_order.png",
+                "Closed loop: error vs macro step", xlabel="macro step h = Ts (s)",
+                ylabel=POSITION_ERROR, floor=floor,
+                styles=closed_loop_styles([r for g in series.values() for r in g]))
+    fits = closed_loop_orders(rows, floor)
+    summary["closed_loop_orders"] = {k: v["order"] for k, v in fits.items()}
+    summary["closed_loop_fit"] = {"error_floor_m": floor, "series": fits}
+    print(f"closed loop: order of max |r - r_ref| in h, fitted on the errors above "
+          f"{floor:g} m (below it they are round-off):")
+    for k, v in fits.items():
+        print("  " + describe_order(k, v, floor))
+    return (f"- closed-loop orders (errors above {floor:g} m): "
+            f"{summary['closed_loop_orders']}")
+
+
+def _sliding_part(args: argparse.Namespace, fmu_dir: Path, out: Path,
+                  summary: dict[str, Any]) -> str:
+    rows = sliding_study(args.test, args.sliding_ts)
+    p = observed_order([r["Ts"] for r in rows], [r["sliding_accuracy_steady"] for r in rows])
+    summary["sliding_order"] = p
+    write_table(rows, out / "sliding.csv", out / "sliding.md",
+                columns=["Ts", "sliding_accuracy_steady", "reaching_time", "pos_peak_steady",
+                         "att_peak_steady", "wall_time"],
+                title="2-SM sliding accuracy vs Ts (monolithic, dopri5)",
+                note=f"Fitted slope of sup|sigma| (10-20 s) vs Ts: {p:.2f} (theory: 2).")
+    plot_sliding(rows, out / "sliding_accuracy.png", args.test)
+    print(f"sliding accuracy: sup|sigma| ~ Ts^{p:.2f} (2-SM theory: Ts^2)")
+    return f"- sliding accuracy slope: {p:.3f}"
+
+
+#: each part of the study: it writes its tables and plots, adds to the
+#: summary and returns its line of the report
+_PARTS = {"plant-order": _plant_order_part, "splitting": _splitting_part,
+          "closed-loop": _closed_loop_part, "sliding": _sliding_part}
+
+
+def _run(args: argparse.Namespace) -> int:
     bad = [x for x in args.parts if x not in PARTS]
     if bad:
-        print(f"error: --parts: {', '.join(bad)} unknown (choose from {', '.join(PARTS)})",
-              file=sys.stderr)
-        return 2
+        raise StudyError(f"--parts: {', '.join(bad)} unknown (choose from {', '.join(PARTS)})")
     if args.workers is not None and args.workers < 1:
-        print(f"error: --workers {args.workers}: give a number of processes >= 1 (leave it out "
-              f"to run the cases in this process)", file=sys.stderr)
-        return 2
+        raise StudyError(f"--workers {args.workers}: give a number of processes >= 1 (leave it "
+                         f"out to run the cases in this process)")
     from ..scenario import ensure_project_fmus
 
     fmu_dir = ensure_project_fmus(args.fmu_dir)
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
-    report: list[str] = ["# Study report", ""]
     summary_path = out / "summary.json"
     # parts run separately add up in one summary
     summary: dict[str, Any] = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     t0 = time.perf_counter()
-
-    if "plant-order" in args.parts:
-        rows = plant_order_study(fmu_dir)
-        orders = orders_by(rows, "solver")
-        summary["plant_orders"] = orders
-        write_table(rows, out / "plant_order.csv", out / "plant_order.md",
-                    title="Open-loop AUVPlant FMU: final-state error vs communication step",
-                    note="Reference: the same FMU with the adaptive Dormand-Prince 5(4) solver, "
-                    "rtol 1e-13.  Constant held force; nu(0) = " + str(list(NU0)) + ".")
-        plot_orders({f"{k} (expected {EXPECTED_ORDER[k]})": v
-                     for k, v in _groups(rows, "solver").items()}, out / "plant_order.png",
-                    "AUVPlant FMU, open loop: error vs step")
-        print("plant-order: observed orders " + ", ".join(
-            f"{k} {v:.2f} (expected {EXPECTED_ORDER[k]})" for k, v in orders.items()))
-        report += [f"- plant solver orders: {orders}"]
-
-    if "splitting" in args.parts:
-        rows = splitting_study(fmu_dir, derivative_orders=args.derivative_orders)
-        for r in rows:
-            r["coupling"] = f"{r['algorithm']}, derivative order {r['derivative_order']}"
-        orders = orders_by(rows, "coupling")
-        summary["splitting_orders"] = orders
-        write_table(rows, out / "splitting.csv", out / "splitting.md",
-                    title="Co-simulation splitting error, Actuator -> AUVPlant, constant cmd",
-                    note="Reference: the coupled 19-state system, adaptive Dormand-Prince 5(4), "
-                    "rtol 1e-13.  Both FMUs dopri5 (plant 4 substeps).")
-        plot_orders(_groups(rows, "coupling"), out / "splitting.png",
-                    "Splitting error, actuator -> plant (open loop)", xlabel="macro step h (s)")
-        print("splitting (open-loop chain): observed orders " + ", ".join(
-            f"{k} {v:.2f}" for k, v in orders.items()))
-        report += [f"- open-loop splitting orders: {orders}"]
-
-    if "closed-loop" in args.parts:
-        cases = sweep_cases(args.steps, args.solvers, args.substeps, args.algorithms,
-                            monolithic=not args.no_monolithic)
-        interval = _record_interval(args.steps, args.t_end)
-        rows = closed_loop_study(args.scenario, args.test, fmu_dir, cases, args.t_end, interval,
-                                 progress=lambda s: print("  " + s, flush=True),
-                                 workers=args.workers)
-        write_table(rows, out / "closed_loop.csv", out / "closed_loop.md", columns=_MD_CLOSED,
-                    title=f"Closed-loop sweep of {args.scenario.name}",
-                    note=f"Reference of each run: monolithic {args.test} at the same Ts with the "
-                    f"adaptive Dormand-Prince 5(4) solver (rtol 1e-10, atol 1e-12); recorded "
-                    f"every {interval:g} s.  Errors at or below {args.error_floor:g} m are "
-                    f"round-off and are not fitted; ref_rejected_steps = 0 means the reference "
-                    f"took one Dormand-Prince step per sample, the steps of monolithic dopri5 x1.")
-        plot_work_precision(rows, out / "work_precision.png",
-                            f"Work-precision, {args.scenario.stem} ({args.t_end:g} s)",
-                            floor=args.error_floor)
-        ok = [r for r in rows if r.get("failure") is None]
-        g: dict[str, tuple[list[float], list[float]]] = {}
-        for r in ok:
-            xs, ys = g.setdefault(series_label(r), ([], []))
-            xs.append(r["h"])
-            ys.append(r["ref_position_error_max"])
-        plot_orders(g, out / "closed_loop_order.png", "Closed loop: error vs macro step",
-                    xlabel="macro step h = Ts (s)", ylabel="max$_t\\,|r - r_\\mathrm{ref}|$ (m)",
-                    floor=args.error_floor, styles=closed_loop_styles(ok))
-        fits = closed_loop_orders(rows, args.error_floor)
-        summary["closed_loop_orders"] = {k: v["order"] for k, v in fits.items()}
-        summary["closed_loop_fit"] = {"error_floor_m": args.error_floor, "series": fits}
-        print(f"closed loop: order of max |r - r_ref| in h, fitted on the errors above "
-              f"{args.error_floor:g} m (below it they are round-off):")
-        for k, v in fits.items():
-            print("  " + describe_order(k, v, args.error_floor))
-        report += [f"- closed-loop orders (errors above {args.error_floor:g} m): "
-                   f"{summary['closed_loop_orders']}"]
-
-    if "sliding" in args.parts:
-        rows = sliding_study(args.test, args.sliding_ts)
-        p = observed_order([r["Ts"] for r in rows], [r["sliding_accuracy_steady"] for r in rows])
-        summary["sliding_order"] = p
-        write_table(rows, out / "sliding.csv", out / "sliding.md",
-                    columns=["Ts", "sliding_accuracy_steady", "reaching_time", "pos_peak_steady",
-                             "att_peak_steady", "wall_time"],
-                    title="2-SM sliding accuracy vs Ts (monolithic, dopri5)",
-                    note=f"Fitted slope of sup|sigma| (10-20 s) vs Ts: {p:.2f} (theory: 2).")
-        plot_sliding(rows, out / "sliding_accuracy.png", args.test)
-        print(f"sliding accuracy: sup|sigma| ~ Ts^{p:.2f} (2-SM theory: Ts^2)")
-        report += [f"- sliding accuracy slope: {p:.3f}"]
-
+    report = ["# Study report", ""] + [part(args, fmu_dir, out, summary)
+                                       for name, part in _PARTS.items() if name in args.parts]
     summary_path.write_text(json.dumps(summary, indent=2))
-    tables = [f"{part}.md" for part in ("plant_order", "splitting", "closed_loop", "sliding")
-              if (out / f"{part}.md").exists()]
+    tables = [f"{name.replace('-', '_')}.md" for name in PARTS
+              if (out / f"{name.replace('-', '_')}.md").exists()]
     report += ["", "Tables: " + ", ".join(tables)]
     (out / "report.md").write_text("\n".join(report) + "\n")
     print(f"study done in {time.perf_counter() - t0:.1f} s; tables and plots in {out}")
     return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return command(_run, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":

@@ -1,38 +1,8 @@
-"""Sweeps of any scenario: a grid of settings run through the master and the
-FMUs, each run measured against a reference; observed orders, tables and
-plots.
-
-A sweep is a list of runs, each a system (:mod:`cosim.studies.systems`: a
-scenario file, or the monolithic model of a TEST) with settings by their
-``--set`` names: a cartesian grid (:func:`grid_points`) over
-``experiment.step``, ``experiment.algorithm``, ``plant.solver``, any
-parameter.  The *reference* of a run (:class:`Reference`) is that run with
-some settings changed (``plant.solver = "adaptive"``, ``experiment.step =
-1e-5``: the same system, or another scenario file), or the monolithic
-model of the TEST at the run's step (``monolithic:TEST3``: the paper's
-Simulink setting, with the adaptive Dormand-Prince solver).  References
-are runs like the others; one that equals a grid point is that point.
-
-Per run: wall time, macro steps, FMU calls, and for each chosen signal
-``s`` the error against the reference at the times both recorded,
-``e(t) = |s(t) - s_ref(t)|`` (Euclidean norm over the signal's elements):
-``max_error[s] = max_t e`` and ``rms_error[s]``, the RMS of ``e`` over
-those times (trapezoidal rule).  Along each numeric axis with two values
-or more, the observed order of ``max_error`` (the least-squares slope of
-``log error`` against ``log value``, fitted on the errors above a floor)
-per series of runs that share the other axes.
-
-The runs go through :mod:`cosim.studies.batch`: in this process, on a
-local process pool or on Dask, resumable (a finished run is not run
-again; a change of the shared settings, the scenario or its FMUs is
-refused).  Each run stores its row and its chosen signals (``runs/``);
-the comparison is made from those, so a sweep can be summed up again
-without running.  Outputs: ``sweep.csv``, ``sweep.md``,
-``sweep.parquet``, ``orders.csv``, ``orders.md``, ``summary.json``,
-``work_precision.png`` and ``error_vs_step.png``.
-
-Run ``auv-cosim sweep --help``.
-"""
+"""Sweeps (``auv-cosim sweep``): a grid of settings of a system run on
+:mod:`cosim.studies.batch`, each run measured against a :class:`Reference`
+(``max_error[s]``, ``rms_error[s]`` and the ``--metric`` figures of its
+stored signals), orders along the numeric axes; docs/studies.md describes
+the outputs."""
 from __future__ import annotations
 
 import argparse
@@ -40,11 +10,9 @@ import hashlib
 import itertools
 import json
 import math
-import os
 import sys
 import tempfile
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterable, Mapping, Sequence
@@ -52,10 +20,14 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..errors import CosimError
-from .batch import ARRAYS, Batch, BatchInterrupted, write_json, write_parquet
-from .metrics import window_stats, write_table
-from .orders import observed_order, plot_orders, plot_work_precision
-from .systems import MonolithicSystem, ScenarioSystem, load_system, problem_settings
+from .batch import (ARRAYS, Batch, BatchInterrupted, Task, add_batch_options, add_system_options,
+                    check_batch_options, command, names, resume)
+from .metrics import (Metric, add_metric_option, common_times, is_number, parse_metric,
+                      unique_names)
+from .orders import fit_series, grouped, plot_orders, plot_work_precision
+from .outputs import write_json, write_parquet, write_table
+from .systems import (MonolithicSystem, ScenarioSystem, canonical, load_system,
+                      problem_settings)
 
 System = ScenarioSystem | MonolithicSystem
 
@@ -68,8 +40,7 @@ class SweepError(CosimError):
 
 
 def split_values(text: str) -> list[str]:
-    """``"2e-4,1e-4"`` -> ``["2e-4", "1e-4"]``: commas inside brackets or
-    quotes do not split (``[1, 2],[3, 4]`` is two vectors)."""
+    """``"2e-4,1e-4"`` -> ``["2e-4", "1e-4"]``, not split inside brackets or quotes."""
     out, depth, quote, cur = [], 0, None, ""
     for ch in text:
         if quote:
@@ -105,7 +76,7 @@ def parse_grid(items: Sequence[str]) -> dict[str, list[Any]]:
         vals = [parse_value(v) for v in split_values(values)]
         if not vals:
             raise SweepError(f"--grid {item!r}: no values; give KEY=V1,V2,...")
-        shown = [_canonical(v) for v in vals]
+        shown = [canonical(v) for v in vals]
         twice = sorted({v for v in shown if shown.count(v) > 1})
         if twice:
             raise SweepError(f"--grid {key}: value {twice[0]} given twice")
@@ -119,19 +90,10 @@ def grid_points(axes: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
     return [dict(zip(keys, combo)) for combo in itertools.product(*(axes[k] for k in keys))]
 
 
-def _canonical(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, default=str)
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
 def numeric_axes(axes: Mapping[str, Sequence[Any]]) -> list[str]:
-    """The axes whose values are positive numbers, two or more: those an
-    order can be fitted along."""
+    """The axes an order can be fitted along: two or more positive numbers."""
     return [k for k, vs in axes.items()
-            if len(vs) >= 2 and all(_is_number(v) and v > 0 for v in vs)]
+            if len(vs) >= 2 and all(is_number(v) and v > 0 for v in vs)]
 
 
 # -- references --------------------------------------------------------------
@@ -140,18 +102,14 @@ def numeric_axes(axes: Mapping[str, Sequence[Any]]) -> list[str]:
 @dataclass(frozen=True)
 class Reference:
     """What a run is compared with: ``system`` (None: the sweep's own) with
-    the run's settings and then ``changes``.  A monolithic system takes
-    from the run only the settings of the problem (its step, stop time and
-    recording interval, the parameters given: :func:`problem_settings`)
-    and integrates it with the adaptive Dormand-Prince solver unless
-    ``changes`` say otherwise."""
+    the run's settings, then ``changes``; a monolithic one takes only the
+    run's problem (:func:`problem_settings`) and the adaptive solver."""
 
     system: Any = None
     changes: dict[str, Any] = field(default_factory=dict)
 
     def of(self, system: System, overrides: Mapping[str, Any]) -> tuple[System, dict[str, Any]]:
-        """The system and settings of the reference of a run of ``system``
-        with ``overrides``."""
+        """The system and settings of the reference of a run."""
         ref = self.system if self.system is not None else system
         if isinstance(self.system, MonolithicSystem):
             return ref, {**problem_settings(overrides), **_timing(system, overrides),
@@ -172,9 +130,8 @@ class Reference:
 
 
 def _timing(system: System, overrides: Mapping[str, Any]) -> dict[str, Any]:
-    """The step, stop time and recording interval a run of ``system`` with
-    ``overrides`` has, whether the file, ``--set`` or the grid gives them:
-    what a monolithic reference must share with it."""
+    """A run's step, stop and recording interval, wherever given: what its
+    monolithic reference shares."""
     st = system.settings_with(overrides)
     out = {"experiment.step": st.step, "experiment.stop": st.stop,
            "experiment.output_interval": st.output_interval}
@@ -185,9 +142,8 @@ def _timing(system: System, overrides: Mapping[str, Any]) -> dict[str, Any]:
 
 def parse_reference(items: Sequence[str], own: System, fmu_dir: Path | None = None
                     ) -> Reference | None:
-    """``--reference`` options: ``KEY=VALUE`` (changed settings, as many
-    as needed), at most one of ``monolithic[:TEST]`` and a scenario file.
-    None without any."""
+    """``--reference`` options: ``KEY=VALUE`` changes, at most one of
+    ``monolithic[:TEST]`` and a scenario file; None without any."""
     from ..scenario import parse_value
 
     changes: dict[str, Any] = {}
@@ -238,96 +194,42 @@ def _short(v: Any) -> str:
 
 
 @dataclass(frozen=True)
-class SweepTask:
-    """One run of a sweep: a system with settings; it stores ``signals``
-    and records ``record`` (the signals and what ``hook`` needs).
-    ``hook(outcome) -> dict`` (module level) adds figures of the run to its
-    row in the worker, where the whole result is."""
+class SweepRun:
+    """A run of a sweep: ``system`` at the task's point, recording ``record``
+    and storing ``stored``; ``hook(outcome) -> dict`` (module level) adds
+    figures to the row in the worker, where the whole result is."""
 
     system: Any
-    overrides: dict[str, Any]
-    signals: tuple[str, ...]
+    stored: tuple[str, ...]
     record: tuple[str, ...]
     hook: Callable[[Any], dict[str, Any]] | None = None
 
-    @property
-    def key(self) -> str:
-        ident = [self.system.kind, getattr(self.system, "path", getattr(self.system, "test", ""))]
-        digest = hashlib.sha1(_canonical([ident, self.overrides]).encode()).hexdigest()
-        return f"run-{digest[:12]}"
+    def task(self, overrides: Mapping[str, Any]) -> Task:
+        s = self.system
+        ident = [s.kind, getattr(s, "path", getattr(s, "test", ""))]
+        digest = hashlib.sha1(canonical([ident, dict(overrides)]).encode()).hexdigest()
+        return Task(f"run-{digest[:12]}", self,
+                    {"system": s.name, "kind": s.kind, "settings": canonical(dict(overrides))},
+                    {"system": s.name, "overrides": dict(overrides)}, point=dict(overrides))
 
-    def manifest(self) -> dict[str, Any]:
-        return {"system": self.system.name, "overrides": self.overrides}
-
-    def base_row(self, status: str = "ok", error: str | None = None,
-                 pid: int | None = None) -> dict[str, Any]:
-        return {"key": self.key, "system": self.system.name, "kind": self.system.kind,
-                "settings": _canonical(self.overrides), "status": status, "error": error,
-                "pid": pid}
-
-
-def run_task(task: SweepTask, shared: Mapping[str, bytes] | None = None) -> dict[str, Any]:
-    """Simulate one run of a sweep and return its row, with its signals
-    under ``_arrays``; never raises (but on Ctrl-C).  ``shared``: the FMU
-    files, for a worker that does not see this machine's."""
-    row = task.base_row(pid=os.getpid())
-    t0 = time.perf_counter()
-    try:
-        out = task.system.simulate(task.overrides, task.record, fmus=shared)
+    def fill(self, task: Task, row: dict[str, Any], shared: Mapping[str, bytes] | None = None
+             ) -> None:
+        """Simulate at the task's point: cost, hook's figures, stored signals."""
+        out = self.system.simulate(task.point, self.record, fmus=shared)
         row.update({"wall_time": out.wall_time, "steps": out.steps,
                     "fmu_calls": out.fmu_calls, "fmu_time": out.fmu_time, **out.extra})
-        if out.failure is None and task.hook is not None:
-            row.update(task.hook(out))
+        if out.failure is None and self.hook is not None:
+            row.update(self.hook(out))
         if out.failure is not None:
             row.update(status="failed", error=out.failure)
-        arrays = {"t": out.t}
-        units = {}
-        for s in task.signals:
+        arrays, units = {"t": out.t}, {}
+        for s in self.stored:
             v = out.signal(s)
             if v is not None:
                 arrays[s] = v
                 units[s] = out.unit(s)
         row["units"] = units
         row[ARRAYS] = arrays
-    except KeyboardInterrupt:
-        raise
-    except Exception as exc:  # a failed run is a result, not the end of the sweep
-        row.update(status="failed", error=f"{type(exc).__name__}: {exc}",
-                   traceback="".join(traceback.format_exception(exc))[-2000:])
-    row.setdefault("wall_time", time.perf_counter() - t0)
-    return row
-
-
-# -- errors against the reference -------------------------------------------
-
-
-def common_times(ta: np.ndarray, tb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Indices ``(ia, ib)`` of the times ``ta`` and ``tb`` share (to 1e-9 of
-    the span: the same instant computed as ``k h`` in two runs)."""
-    if len(ta) == 0 or len(tb) == 0:
-        return np.zeros(0, int), np.zeros(0, int)
-    tol = 1e-9 * max(1.0, float(np.max(np.abs(ta))), float(np.max(np.abs(tb))))
-    j = np.clip(np.searchsorted(tb, ta), 1, max(len(tb) - 1, 1))
-    lo = np.clip(j - 1, 0, len(tb) - 1)
-    hi = np.clip(j, 0, len(tb) - 1)
-    near = np.where(np.abs(tb[lo] - ta) <= np.abs(tb[hi] - ta), lo, hi)
-    ok = np.abs(tb[near] - ta) <= tol
-    return np.flatnonzero(ok), near[ok]
-
-
-def signal_error(t: np.ndarray, x: np.ndarray, t_ref: np.ndarray, x_ref: np.ndarray
-                 ) -> dict[str, Any]:
-    """``max`` and ``rms`` of ``e = |x - x_ref|`` at the common times, and how many."""
-    ia, ib = common_times(t, t_ref)
-    if len(ia) == 0:
-        return {"max": None, "rms": None, "samples": 0}
-    if x.shape[1] != x_ref.shape[1]:
-        raise SweepError(f"the signal has {x.shape[1]} elements in the run and "
-                         f"{x_ref.shape[1]} in its reference")
-    e = np.linalg.norm(x[ia] - x_ref[ib], axis=1)
-    tc = t[ia]
-    rms = float(e[0]) if len(e) < 2 else window_stats(tc, e, (tc[0], tc[-1]))["rms"]
-    return {"max": float(e.max()), "rms": rms, "samples": len(ia)}
 
 
 def max_error_column(signal: str) -> str:
@@ -338,37 +240,31 @@ def rms_error_column(signal: str) -> str:
     return f"rms_error[{signal}]"
 
 
+def error_metrics(signal: str) -> tuple[Metric, Metric]:
+    """``max_error[s]`` and ``rms_error[s]`` against the reference."""
+    return (Metric(max_error_column(signal), signal, "max", reference=True),
+            Metric(rms_error_column(signal), signal, "rms", reference=True))
+
+
 # -- orders ------------------------------------------------------------------
 
 
 def series_of(row: Mapping[str, Any], axes: Sequence[str], along: str) -> str:
-    """The label of the series of ``row`` along axis ``along``: the values
-    of the other axes (``rk4, jacobi``); ``all`` when there are none."""
+    """The series of ``row`` along ``along``: the other axes' values, or ``all``."""
     others = [_short(row["point"][k]) for k in axes if k != along]
     return ", ".join(others) if others else "all"
 
 
 def fit_orders(rows: Sequence[Mapping[str, Any]], axes: Sequence[str], along: str,
                signal: str, floor: float = 0.0) -> list[dict[str, Any]]:
-    """Per series along numeric axis ``along``: the order of
-    ``max_error[signal]`` (None with fewer than two errors above ``floor``),
-    its points and the range of the errors."""
+    """Per series along ``along``: the fit of ``max_error[signal]`` (:func:`fit_series`)."""
     col = max_error_column(signal)
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in rows:
-        if r.get(col) is not None:
-            groups.setdefault(series_of(r, axes, along), []).append(r)
-    out = []
-    for label, rs in groups.items():
-        rs = sorted(rs, key=lambda r: r["point"][along])
-        x = [r["point"][along] for r in rs]
-        e = [r[col] for r in rs]
-        p = observed_order(x, e, floor)
-        out.append({"axis": along, "series": label, "signal": signal,
-                    "order": p if math.isfinite(p) else None, "points": len(rs),
-                    "above_floor": sum(v > floor for v in e), "error_min": min(e),
-                    "error_max": max(e)})
-    return out
+    groups = grouped([r for r in rows if r.get(col) is not None],
+                     lambda r: series_of(r, axes, along))
+    fits = fit_series({k: ([r["point"][along] for r in rs], [r[col] for r in rs])
+                       for k, rs in ((k, sorted(rs, key=lambda r: r["point"][along]))
+                                     for k, rs in groups.items())}, floor)
+    return [{"axis": along, "series": k, "signal": signal, **f} for k, f in fits.items()]
 
 
 # -- the sweep ---------------------------------------------------------------
@@ -376,8 +272,7 @@ def fit_orders(rows: Sequence[Mapping[str, Any]], axes: Sequence[str], along: st
 
 def _settings_error(system: System, overrides: Mapping[str, Any], what: str,
                     extra: Mapping[str, Any] | None = None) -> Any:
-    """The experiment settings of a run with ``overrides`` (and ``extra``,
-    not shown), or a SweepError naming the run."""
+    """A run's experiment settings, or a SweepError naming the run."""
     from plant.parameters import ParameterError
 
     try:
@@ -388,9 +283,8 @@ def _settings_error(system: System, overrides: Mapping[str, Any], what: str,
 
 
 def recording_interval(steps: Iterable[float], interval: float | None) -> float | None:
-    """A recording interval every run can keep, so that the runs share
-    their times: ``interval`` (the scenario's) if every step divides it,
-    else the largest step if every step divides that; None if neither."""
+    """A recording interval every step divides, so that the runs share their
+    times: ``interval``, else the largest step; None if neither."""
     hs = sorted(set(float(h) for h in steps))
 
     def divides_all(x: float) -> bool:
@@ -406,49 +300,51 @@ def recording_interval(steps: Iterable[float], interval: float | None) -> float 
 class Sweep:
     """Runs of systems with settings, each against its reference.
 
-    ``runs`` are ``(system, settings)`` pairs (:meth:`grid` makes them
-    from a cartesian grid); ``axes`` are the keys shown as columns and
-    fitted along; ``signals`` are compared (and stored); ``hook`` and
-    ``record`` as in :class:`SweepTask`."""
+    ``runs`` are ``(system, settings)`` pairs (:meth:`grid` makes them);
+    ``axes`` are shown as columns and fitted along; ``signals`` are
+    compared; ``metrics`` are taken of every run's stored signals;
+    ``hook`` and ``record`` as in :class:`SweepRun`."""
 
     def __init__(self, runs: Sequence[tuple[System, Mapping[str, Any]]],
                  axes: Sequence[str], reference: Reference | None = None,
                  signals: Sequence[str] = (), hook: Callable[[Any], dict[str, Any]] | None = None,
-                 record: Sequence[str] = ()) -> None:
+                 record: Sequence[str] = (), metrics: Sequence[Metric] = ()) -> None:
         if not runs:
             raise SweepError("the sweep has no runs: give --grid KEY=V1,V2,...")
         self.axes = list(axes)
         self.reference = reference
         self.signals = tuple(dict.fromkeys(signals))
-        rec = tuple(dict.fromkeys([*self.signals, *record]))
+        self.metrics = tuple(metrics)
+        try:
+            unique_names(self.metrics, [c for s in self.signals for c in (
+                max_error_column(s), rms_error_column(s))] + ["common_samples"])
+        except CosimError as exc:
+            raise SweepError(str(exc)) from None
+        stored = tuple(dict.fromkeys([*self.signals, *(m.signal for m in self.metrics)]))
+        rec = tuple(dict.fromkeys([*stored, *record]))
         self.hook = hook
-        self.tasks: list[SweepTask] = []
         self.run_keys: list[str] = []
         self.reference_of: dict[str, str] = {}
-        by_key: dict[str, SweepTask] = {}
+        by_key: dict[str, Task] = {}
         for system, point in runs:
-            task = SweepTask(system, dict(point), self.signals, rec, hook)
+            task = SweepRun(system, stored, rec, hook).task(point)
             by_key.setdefault(task.key, task)
             self.run_keys.append(task.key)
             if reference is not None:
                 ref_sys, ref_over = reference.of(system, point)
-                ref = SweepTask(ref_sys, ref_over, self.signals, rec, hook)
+                ref = SweepRun(ref_sys, stored, rec, hook).task(ref_over)
                 by_key.setdefault(ref.key, ref)
                 self.reference_of[task.key] = ref.key
         self.tasks = list(by_key.values())
-        self.points = {t.key: t.overrides for t in self.tasks}
+        self.points = {t.key: t.point for t in self.tasks}
 
     @classmethod
     def grid(cls, system: System, axes: Mapping[str, Sequence[Any]],
              reference: Reference | None = None, signals: Sequence[str] = (),
              check: bool = True, **kw: Any) -> "Sweep":
-        """The sweep of ``system`` over every point of ``axes``; the
-        recording interval is made common to every run (see
-        :func:`recording_interval`) unless the settings give one, and each
-        run's settings are checked before anything runs."""
+        """The sweep of ``system`` over every point of ``axes``, with a common
+        recording interval, checked before anything runs."""
         points = grid_points(axes)
-        if not points:
-            raise SweepError("the sweep has no runs: give --grid KEY=V1,V2,...")
         interval = cls._common_recording(system, points, reference)
         if interval is not None:
             extra = {"experiment.output_interval": interval}
@@ -464,8 +360,7 @@ class Sweep:
     @staticmethod
     def _common_recording(system: System, points: Sequence[Mapping[str, Any]],
                           reference: Reference | None) -> float | None:
-        """The ``experiment.output_interval`` every run and reference can
-        keep, when the grid or the reference changes the step and the
+        """The recording interval all runs keep when the step changes and the
         settings give none; None when nothing is to change."""
         if "experiment.output_interval" in system.sets or any(
                 "experiment.output_interval" in p for p in points):
@@ -487,79 +382,81 @@ class Sweep:
         return None if chosen == interval else chosen
 
     def check(self) -> None:
-        """Refuse, before anything runs, a run whose settings cannot run
-        (a step that does not divide the run, an unknown setting) and, once
-        per system, settings or signals its FMUs do not have."""
+        """Refuse a run whose settings cannot run and, once per system,
+        settings or signals its FMUs do not have."""
         built: set[str] = set()
         for task in self.tasks:
             role = "the reference" if task.key not in self.run_keys else "the grid point"
-            _settings_error(task.system, task.overrides, role)
-            ident = task.system.name + _canonical(sorted(task.overrides))
+            system = task.plan.system
+            _settings_error(system, task.point, role)
+            ident = system.name + canonical(sorted(task.point))
             if ident not in built:
                 built.add(ident)
                 try:
-                    task.system.check(task.overrides, task.record)
+                    system.check(task.point, task.plan.record)
                 except CosimError as exc:
-                    raise SweepError(f"{role} of {task.system.name}: {exc}") from None
+                    raise SweepError(f"{role} of {system.name}: {exc}") from None
 
     def settings(self) -> dict[str, Any]:
-        """What every run shares, for the manifest."""
-        systems = {t.system.name: t.system for t in self.tasks}
+        systems = {t.plan.system.name: t.plan.system for t in self.tasks}
         return {"systems": {n: s.describe() for n, s in systems.items()},
-                "signals": list(self.signals), "record": list(self.tasks[0].record),
+                "signals": list(self.signals), "record": list(self.tasks[0].plan.record),
                 "hook": None if self.hook is None else
                 f"{self.hook.__module__}.{self.hook.__qualname__}",
                 "reference": None if self.reference is None else self.reference.describe()}
 
     def shared_fmus(self) -> dict[str, bytes]:
-        """Every FMU file of the sweep's scenarios, to send to remote workers."""
         out: dict[str, bytes] = {}
         for t in self.tasks:
-            if isinstance(t.system, ScenarioSystem):
-                out.update(t.system.fmu_files())
+            if isinstance(t.plan.system, ScenarioSystem):
+                out.update(t.plan.system.fmu_files())
         return out
 
     def batch(self, out: str | Path) -> Batch:
         return Batch(out, self.tasks, what="sweep", settings=self.settings())
 
-    def run(self, out: str | Path | None = None, workers: int | None = None,
+    def run(self, out: str | Path | Batch | None = None, workers: int | None = None,
             dask: str | None = None, inline: bool = False, ship_fmus: bool = True,
             retry_failed: bool = False, progress: Callable[[dict[str, Any]], None] | None = None
             ) -> "SweepResult":
-        """Run what is not finished in ``out`` (None: a temporary folder)
-        and compare every run with its reference.  ``ship_fmus``: send the
-        FMU files to Dask workers (False: they read them at their paths)."""
+        """Run what is not finished in ``out`` (a folder, a :meth:`batch`, None:
+        a temporary folder) and compare; ``ship_fmus``: send Dask the FMU files."""
         if out is None:
             with tempfile.TemporaryDirectory(prefix="auv-sweep-") as tmp:
                 return self.run(tmp, workers, dask, inline, ship_fmus, retry_failed, progress)
-        batch = self.batch(out)
+        batch = out if isinstance(out, Batch) else self.batch(out)
         shared = self.shared_fmus() if dask is not None and ship_fmus else None
-        batch.run(workers, dask, retry_failed, progress, run=run_task, shared=shared,
-                  inline=inline)
+        batch.run(workers, dask, retry_failed, progress, shared=shared, inline=inline)
         return self.result(batch)
 
     def result(self, batch: Batch) -> "SweepResult":
-        """The rows of the finished runs of ``batch`` with their errors
-        against their references (the signals read back from ``runs/``)."""
+        """The finished runs' rows with their errors and metrics."""
         done = batch.done()
         arrays = {k: batch.arrays(r) for k, r in done.items()}
         rows = []
         for key in dict.fromkeys(self.run_keys):
             if key not in done:
                 continue
-            row = dict(done[key])
-            row["point"] = {k: self.points[key].get(k) for k in self.axes}
-            row["role"] = "run"
+            row = {**done[key], "point": {k: self.points[key].get(k) for k in self.axes},
+                   "role": "run"}
             ref_key = self.reference_of.get(key)
             if ref_key is not None:
                 row.update(self._errors(key, ref_key, done, arrays))
-            rows.append(row)
+            rows.append(self._measured(row, arrays[key]))
         refs = []
         for key in dict.fromkeys(self.reference_of.values()):
             if key in done and key not in self.run_keys:
                 point = {k: self.points[key][k] for k in self.axes if k in self.points[key]}
-                refs.append({**done[key], "role": "reference", "point": point})
+                refs.append(self._measured({**done[key], "role": "reference", "point": point},
+                                           arrays[key]))
         return SweepResult(self, rows, refs, arrays)
+
+    def _measured(self, row: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+        """``row`` with the metrics of its stored signals (none of a failed run)."""
+        for m in self.metrics:
+            ok = row.get("status") == "ok" and m.signal in arrays
+            row[m.name] = m.value(arrays["t"], arrays[m.signal]) if ok else None
+        return row
 
     def _errors(self, key: str, ref_key: str, done: Mapping[str, Mapping[str, Any]],
                 arrays: Mapping[str, Mapping[str, np.ndarray]]) -> dict[str, Any]:
@@ -575,18 +472,16 @@ class Sweep:
             if s not in a or s not in b:
                 out["reference_note"] = f"{s} was not recorded"
                 continue
-            e = signal_error(a["t"], a[s], b["t"], b[s])
-            out[max_error_column(s)] = e["max"]
-            out[rms_error_column(s)] = e["rms"]
-            out["common_samples"] = e["samples"]
+            for m in error_metrics(s):
+                out[m.name] = m.value(a["t"], a[s], (b["t"], b[s]))
+            out["common_samples"] = len(common_times(a["t"], b["t"])[0])
         return out
 
 
 @dataclass
 class SweepResult:
-    """The compared runs of a sweep (``rows``, in grid order), its
-    references that are no grid point (``references``), and every run's
-    stored signals by key."""
+    """The compared runs (``rows``, in grid order), the references that are
+    no grid point, and every run's stored signals by key."""
 
     sweep: Sweep
     rows: list[dict[str, Any]]
@@ -594,7 +489,6 @@ class SweepResult:
     arrays: dict[str, dict[str, np.ndarray]]
 
     def table(self) -> list[dict[str, Any]]:
-        """One flat row per run and reference: the axes as columns."""
         out = []
         for r in self.rows + self.references:
             flat = {k: _cell(r.get("point", {}).get(k)) for k in self.sweep.axes}
@@ -610,7 +504,7 @@ class SweepResult:
 
 
 def _cell(v: Any) -> Any:
-    """A table cell: numbers, text and booleans as they are, anything else as JSON."""
+    """A table cell: a number, text or boolean, anything else as JSON."""
     if v is None or isinstance(v, (bool, int, float, str)):
         return v
     return json.dumps(v)
@@ -620,24 +514,21 @@ def _cell(v: Any) -> Any:
 
 
 def _error_label(signal: str, unit: str | None) -> str:
-    """``max_t |plant.r - plant.r_ref| (m)``, the signal's name as it is written."""
     return f"max$_t$ |{signal} - {signal}$_\\mathrm{{ref}}$| ({unit or '-'})"
 
 
 def _values(result: SweepResult) -> dict[str, list[Any]]:
-    """The distinct values each axis takes in the runs, in their order."""
     out: dict[str, list[Any]] = {}
     for k in result.sweep.axes:
         seen: dict[str, Any] = {}
         for r in result.rows:
-            seen.setdefault(_canonical(r["point"][k]), r["point"][k])
+            seen.setdefault(canonical(r["point"][k]), r["point"][k])
         out[k] = list(seen.values())
     return out
 
 
 def main_axis(result: SweepResult) -> str | None:
-    """The axis the plots run along: the macro step if it is swept, else
-    the first numeric axis."""
+    """The macro step if it is swept, else the first numeric axis."""
     num = numeric_axes(_values(result))
     if "experiment.step" in num:
         return "experiment.step"
@@ -645,9 +536,7 @@ def main_axis(result: SweepResult) -> str | None:
 
 
 def plot_sweep(result: SweepResult, out: Path, title: str, floor: float = 0.0) -> list[Path]:
-    """``error_vs_step.png`` (error of the first signal against the main
-    axis, orders in the legend) and ``work_precision.png`` (the same error
-    against wall time and FMU calls or macro steps); the files written."""
+    """``error_vs_step.png`` and ``work_precision.png`` of the first signal."""
     if not result.sweep.signals:
         return []
     s = result.sweep.signals[0]
@@ -659,10 +548,7 @@ def plot_sweep(result: SweepResult, out: Path, title: str, floor: float = 0.0) -
     unit = next((r.get("units", {}).get(s) for r in ok if r.get("units", {}).get(s)), None)
     ylabel = _error_label(s, unit)
     written = []
-    series: dict[str, list[Mapping[str, Any]]] = {}
-    for r in ok:
-        label = series_of(r, result.sweep.axes, along) if along else "runs"
-        series.setdefault(label, []).append(r)
+    series = grouped(ok, lambda r: series_of(r, result.sweep.axes, along) if along else "runs")
     if along is not None:
         for label in series:
             series[label].sort(key=lambda r: r["point"][along])
@@ -688,12 +574,12 @@ def plot_sweep(result: SweepResult, out: Path, title: str, floor: float = 0.0) -
 
 def write_outputs(result: SweepResult, out: Path, title: str, floor: float = 0.0,
                   plots: bool = True) -> dict[str, Any]:
-    """Tables (CSV, Markdown, Parquet), orders, summary and plots of a
-    sweep in ``out``; returns the summary."""
+    """Tables, orders, summary and plots in ``out``; returns the summary."""
     table = result.table()
     sig = result.sweep.signals
     md_cols = ["role", "system", *result.sweep.axes, "status", "steps", "fmu_calls", "wall_time",
-               *[c for s in sig for c in (max_error_column(s), rms_error_column(s))], "error"]
+               *[c for s in sig for c in (max_error_column(s), rms_error_column(s))],
+               *[m.name for m in result.sweep.metrics], "error"]
     ref = result.sweep.reference
     note = (f"Reference of each run: {ref.label()}.  Errors at the times both recorded, "
             f"e(t) = |s(t) - s_ref(t)|: max_error is its largest value, rms_error its RMS "
@@ -723,10 +609,6 @@ def write_outputs(result: SweepResult, out: Path, title: str, floor: float = 0.0
 # -- command line ------------------------------------------------------------
 
 
-def _names(text: str) -> list[str]:
-    return [x.strip() for x in text.split(",") if x.strip()]
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="auv-cosim sweep",
@@ -750,29 +632,16 @@ def build_parser() -> argparse.ArgumentParser:
                    "(repeat: plant.solver=adaptive, experiment.step=5e-5); monolithic[:TEST] "
                    "the monolithic model at the run's step; a scenario file (.toml) another "
                    "system with the run's settings.  Default: no reference, no errors")
-    p.add_argument("--signals", type=_names, default=None, metavar="S1,S2",
+    p.add_argument("--signals", type=names, default=None, metavar="S1,S2",
                    help="recorded signals compared with the reference, e.g. plant.r,plant.quat "
                    "(default: the scenario's experiment.record)")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="a setting of every run, e.g. experiment.stop=2 or controller.a=1500")
+    add_metric_option(p, ", a column of the tables")
+    add_system_options(p)
     p.add_argument("--error-floor", type=float, default=0.0,
                    help="errors at or below it are round-off and are left out of the fitted "
                    "orders (default 0)")
-    p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default all cores)")
-    p.add_argument("--dask", "--scheduler", dest="dask", default=None, metavar="ADDRESS",
-                   help="run on a Dask cluster: a scheduler address (tcp://host:8786) or "
-                   "'local' for a local cluster of --workers processes")
-    p.add_argument("--shared-fmus", action="store_true",
-                   help="with --dask: the workers read the FMU files at their paths here (a "
-                   "shared file system) instead of being sent them")
-    p.add_argument("--fmu-dir", type=Path, default=None,
-                   help="folder of the project's FMUs (default $AUV_FMU_DIR or build/fmus)")
-    p.add_argument("--retry-failed", action="store_true", help="run failed runs again")
-    p.add_argument("--fresh", action="store_true", help="discard earlier results in --out")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
-    p.add_argument("--out", type=Path, default=None,
-                   help="sweep folder (default results/sweep-<scenario>)")
+    add_batch_options(p, "sweep folder (default results/sweep-<scenario>)")
     return p
 
 
@@ -790,15 +659,11 @@ def _progress(sweep: Sweep) -> Callable[[dict[str, Any]], None]:
     return show
 
 
-def _run(args: argparse.Namespace) -> int:
+def _sweep_of(args: argparse.Namespace) -> tuple[Sweep, System, Reference | None]:
+    """The sweep the options describe, checked before anything runs."""
     from ..scenario import parse_sets
 
-    if args.workers is not None:
-        from .batch import pool_size
-
-        pool_size(args.workers)
-    if args.shared_fmus and args.dask is None:
-        raise SweepError("--shared-fmus: only with --dask (local workers read the files here)")
+    check_batch_options(args)
     if not args.grid:
         raise SweepError("no --grid: give at least one axis, e.g. --grid experiment.step=2e-4,"
                          "1e-4")
@@ -812,6 +677,7 @@ def _run(args: argparse.Namespace) -> int:
         raise SweepError(f"--set {both[0]}: the grid also sweeps {both[0]} (--grid "
                          f"{both[0]}=...), which would override the --set; give it once, in "
                          f"the grid or as a --set")
+    metrics = [parse_metric(m) for m in args.metric]
     system = load_system(args.scenario, sets, args.fmu_dir)
     reference = parse_reference(args.reference, system, args.fmu_dir)
     signals = args.signals
@@ -821,39 +687,11 @@ def _run(args: argparse.Namespace) -> int:
     if not signals and reference is not None:
         raise SweepError("no signals to compare: give --signals plant.r (the scenario records "
                          "none)")
-    sweep = Sweep.grid(system, axes, reference, signals)
-    name = system.name.replace(" ", "-")
-    out = Path(args.out or f"results/sweep-{name}")
-    batch = sweep.batch(out)
-    if args.fresh:
-        batch.start_over()
-    batch.prepare()
-    finished = batch.done()
-    for path, why in batch.unreadable.items():
-        print(f"warning: {path}: {why}; ignored, its run goes again", file=sys.stderr)
-    left = len(batch.pending(args.retry_failed))
-    where = (f"Dask {args.dask}" if args.dask
-             else f"{args.workers or os.cpu_count()} local process(es)")
-    runs = len(dict.fromkeys(sweep.run_keys))
-    print(f"sweep {out}: {runs} runs and {len(sweep.tasks) - runs} reference run(s) of "
-          f"{system.name}; {len(finished)} finished earlier, {left} left"
-          + (f" to run on {where}" if left else ""), flush=True)
-    if reference is not None:
-        print(f"  reference: {reference.label()}", flush=True)
-    t0 = time.perf_counter()
-    try:
-        result = sweep.run(out, args.workers, args.dask, ship_fmus=not args.shared_fmus,
-                           retry_failed=args.retry_failed,
-                           progress=_progress(sweep))
-    except BatchInterrupted as stop:
-        print(f"error: sweep stopped by {stop.signame} after {time.perf_counter() - t0:.1f} s; "
-              f"the finished runs are kept in {batch.runs_dir}: the same command resumes",
-              file=sys.stderr)
-        return 128 + stop.signum
-    summary = write_outputs(result, out, f"Sweep of {system.name}", args.error_floor,
-                            plots=not args.no_plots)
-    print((f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: ")
-          + f"{summary['ok']} of {summary['runs']} runs ok")
+    return Sweep.grid(system, axes, reference, signals, metrics=metrics), system, reference
+
+
+def _report(summary: Mapping[str, Any], out: Path, took: str) -> int:
+    print(took + f"{summary['ok']} of {summary['runs']} runs ok")
     for o in summary["orders"]:
         if o["order"] is not None:
             print(f"  order of max_error[{o['signal']}] along {o['axis']} ({o['series']}): "
@@ -866,18 +704,33 @@ def _run(args: argparse.Namespace) -> int:
     return 0 if not summary["failures"] else 1
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    from plant.parameters import ParameterError
-
-    args = build_parser().parse_args(argv)
+def _run(args: argparse.Namespace) -> int:
+    sweep, system, reference = _sweep_of(args)
+    out = Path(args.out or f"results/sweep-{system.name.replace(' ', '-')}")
+    batch = sweep.batch(out)
+    _, left, phrase = resume(batch, args)
+    runs = len(dict.fromkeys(sweep.run_keys))
+    print(f"sweep {out}: {runs} runs and {len(sweep.tasks) - runs} reference run(s) of "
+          f"{system.name}; {phrase}", flush=True)
+    if reference is not None:
+        print(f"  reference: {reference.label()}", flush=True)
+    t0 = time.perf_counter()
     try:
-        return _run(args)
-    except (CosimError, ParameterError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        return 130
+        result = sweep.run(batch, args.workers, args.dask, ship_fmus=not args.shared_fmus,
+                           retry_failed=args.retry_failed, progress=_progress(sweep))
+    except BatchInterrupted as stop:
+        print(f"error: sweep stopped by {stop.signame} after {time.perf_counter() - t0:.1f} s; "
+              f"the finished runs are kept in {batch.runs_dir}: the same command resumes",
+              file=sys.stderr)
+        return 128 + stop.signum
+    summary = write_outputs(result, out, f"Sweep of {system.name}", args.error_floor,
+                            plots=not args.no_plots)
+    took = f"done in {time.perf_counter() - t0:.1f} s: " if left else "earlier runs: "
+    return _report(summary, out, took)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return command(_run, build_parser().parse_args(argv))
 
 
 if __name__ == "__main__":
