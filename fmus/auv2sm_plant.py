@@ -63,6 +63,9 @@ class AUVPlant(PortSlave):
                           "inertia matrix incl. added mass (symmetric positive definite"
                           + (", so > 0 on the diagonal)" if i == j else ")"),
                           PAPER_M[i][j], min=0.0 if i == j else None)
+        self.array("M", self.M.start, (6, 6), "inertia matrix incl. added mass (symmetric "
+                   "positive definite); kg, kg.m, kg.m2 by block: M[1:3,1:3] kg, M[4:6,4:6] "
+                   "kg.m2, the others kg.m")
         d = VehicleParameters()
         self.DL = self.reals("DL", 6, PARAMETER, ["N.s/m"] * 3 + ["N.m.s/rad"] * 3,
                              "linear damping (>= 0)", d.DL, labels=DOF, min=0.0)

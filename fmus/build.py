@@ -54,6 +54,7 @@ import pythonfmu
 from pythonfmu import FmuBuilder
 
 from fmus import FMUS
+from fmus import fmi3
 from fmus.kernels import FOLDER as KERNELS
 from fmus.kernels import compile_kernels, slave_instance, toolchain
 
@@ -215,7 +216,10 @@ def compile_shim(dest: Path, win64: bool = False) -> None:
         install = "install gcc-mingw-w64-x86-64"
     else:
         compiler = "gcc"
-        cmd = ["gcc", "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-pthread", f"-I{generated}",
+        # -Bsymbolic: the FMI 3.0 front calls this binary's own FMI 2.0 functions,
+        # never those of pythonfmu's binary or another FMU loaded before it
+        cmd = ["gcc", "-shared", "-fPIC", "-Wl,-Bsymbolic", "-O2", "-Wall", "-Werror", "-pthread",
+               f"-I{generated}",
                f"-I{headers}", "-o", str(dest), *sources, "-ldl", "-lm"]
         install = "install gcc, e.g. apt-get install gcc"
     try:
@@ -307,7 +311,7 @@ def sources_digests(names: Sequence[str] = tuple(FMUS),
                     if f.is_file() and "__pycache__" not in f.parts)
     common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py",
                                   "kernels.py")]
-    common += [HERE / n for n in ("documentation.py", "standalone.py")]
+    common += [HERE / n for n in ("documentation.py", "standalone.py", "fmi3.py")]
     common += shim_sources()
     h = hashlib.sha256(
         f"pythonfmu {pythonfmu.__version__}\n{sys.platform}\n{REQUIREMENTS}\n"
@@ -326,12 +330,15 @@ def sources_digests(names: Sequence[str] = tuple(FMUS),
 def expected_binaries(name: str) -> list[str]:
     """The binaries a build of ``name`` on this platform puts in the FMU
     (on Linux the shim as ``<id>.so`` in front of pythonfmu's ``<id>.pythonfmu.so``;
-    with mingw-w64, the win64 shim as ``<id>.dll`` in front of ``<id>.pythonfmu.dll``)."""
+    with mingw-w64, the win64 shim as ``<id>.dll`` in front of ``<id>.pythonfmu.dll``);
+    for the FMI 3.0 version (:func:`fmus.fmi3.fmi3_name`) in FMI 3.0's platform folders."""
+    model = fmi3.model_of(name)
+    linux, windows = ("linux64", "win64") if model == name else tuple(fmi3.PLATFORMS.values())
     found = []
     if sys.platform.startswith("linux"):
-        found += [f"binaries/linux64/{name}.so", f"binaries/linux64/{name}.pythonfmu.so"]
+        found += [f"binaries/{linux}/{model}.so", f"binaries/{linux}/{model}.pythonfmu.so"]
     if win64_compiler():
-        found += [f"binaries/win64/{name}.dll", f"binaries/win64/{name}.pythonfmu.dll"]
+        found += [f"binaries/{windows}/{model}.dll", f"binaries/{windows}/{model}.pythonfmu.dll"]
     return found
 
 
@@ -365,8 +372,10 @@ def fmu_problems(fmu: Path, name: str, digest: str | None = None) -> list[str]:
             root = ET.fromstring(zf.read("modelDescription.xml"))
             cs = root.find("CoSimulation")
             ident = cs.get("modelIdentifier") if cs is not None else None
-            if ident != name:
-                return [f"its model description is of {ident!r}, not of {name!r}"]
+            version = "3.0" if fmi3.model_of(name) != name else "2.0"
+            if ident != fmi3.model_of(name) or root.get("fmiVersion") != version:
+                return [f"its model description is of {ident!r} (FMI {root.get('fmiVersion')})"
+                        f", not of {fmi3.model_of(name)!r} (FMI {version})"]
             if digest is not None and zf.read(SOURCES_MEMBER).decode().strip() != digest:
                 return ["built from other sources than the current ones"]
     except (zipfile.BadZipFile, ET.ParseError, OSError, EOFError, ValueError) as exc:
@@ -417,7 +426,8 @@ def build(out: Path | None = None, names: Sequence[str] = tuple(FMUS),
         for part in out.glob(f"{PART_PREFIX}*"):  # left by a builder that was killed
             part.unlink(missing_ok=True)
         digests = sources_digests(names, standalone)
-        todo = [n for n in names if force or fmu_problems(out / f"{n}.fmu", n, digests[n])]
+        todo = [n for n in names if force or any(
+            fmu_problems(out / f"{v}.fmu", v, digests[n]) for v in (n, fmi3.fmi3_name(n)))]
         if todo:
             _build_into(out, todo, digests, standalone)
     return [out / f"{name}.fmu" for name in names]
@@ -454,21 +464,29 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str],
 
 def _build_one(out: Path, name: str, project: list[Path], shim: Path | None, digest: str,
                standalone: bool, win64_shim: Path | None) -> None:
-    """Build ``name``, check it, and put it in place of ``out/<name>.fmu``."""
+    """Build ``name`` and its FMI 3.0 version (:mod:`fmus.fmi3`), check them,
+    and put them in place of ``out/<name>.fmu`` and ``out/<name>-fmi3.fmu``."""
     module = FMUS[name]
     part = part_path(out, name)
+    name3 = fmi3.fmi3_name(name)
+    part3 = part_path(out, name3)
     try:
         FmuBuilder.build_FMU(HERE / f"{module}.py", dest=part, project_files=project,
                              canGetAndSetFMUstate=True, canSerializeFMUstate=True)
-        rewrite_fmu(part, slave_instance(module), shim, digest, standalone, win64_shim)
-        problems = fmu_problems(part, name, digest)
-        if problems:
-            raise SystemExit(f"fmus.build: the {name}.fmu just built is broken "
-                             f"({'; '.join(problems)}); {out / (name + '.fmu')} was "
-                             f"left as it was")
+        slave = slave_instance(module)
+        rewrite_fmu(part, slave, shim, digest, standalone, win64_shim)
+        fmi3.write_fmu(part, slave, part3)
+        for built, called in ((part, name), (part3, name3)):
+            problems = fmu_problems(built, called, digest)
+            if problems:
+                raise SystemExit(f"fmus.build: the {called}.fmu just built is broken "
+                                 f"({'; '.join(problems)}); {out / (called + '.fmu')} was "
+                                 f"left as it was")
+        os.replace(part3, out / f"{name3}.fmu")
         os.replace(part, out / f"{name}.fmu")
     finally:
         part.unlink(missing_ok=True)
+        part3.unlink(missing_ok=True)
 
 
 def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
@@ -476,7 +494,8 @@ def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog=prog,
         description="Build the AUVPlant, Actuator, SMController, Trajectory and Disturbance "
-                    "FMUs (FMI 2.0 co-simulation, pythonfmu) and check each with "
+                    "FMUs (pythonfmu), each as FMI 2.0 co-simulation (NAME.fmu) and as FMI 3.0 "
+                    "co-simulation (NAME-fmi3.fmu), and check each with "
                     "fmpy.validation.validate_fmu.")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default: $AUV_FMU_DIR, else build/fmus of the "
@@ -502,7 +521,8 @@ def main(argv: Sequence[str] | None = None, prog: str = "auv-cosim build-fmus") 
         print("fmus.build: --standalone builds Linux x86-64 FMUs; build them on Linux",
               file=sys.stderr)
         return 2
-    for fmu in build(args.out, args.only, force=args.force, standalone=args.standalone):
+    built = build(args.out, args.only, force=args.force, standalone=args.standalone)
+    for fmu in [f for p in built for f in (p, p.with_name(f"{fmi3.fmi3_name(p.stem)}.fmu"))]:
         problems = validate_fmu(str(fmu))
         failed += bool(problems)
         print(f"{fmu}: {'valid' if not problems else 'INVALID'}")

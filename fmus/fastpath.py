@@ -42,9 +42,12 @@ __all__ = ["DERIVATIVES", "DSTALE", "ENABLED", "N_CTX", "ORDER", "REFRESH", "STA
            "enabled"]
 
 #: layout version of :class:`FastTable` (the shim refuses another)
-VERSION = 1
+VERSION = 2
 #: bits of the per-variable flags
 REAL, SETTABLE, DER_IN, DER_OUT = 1, 2, 4, 8
+#: more bits: the variable's type where it is not Real (the FMI 3.0 front checks the
+#: type of each value reference before it reaches the slave)
+INTEGER, STRING, BOOLEAN = 16, 32, 64
 #: :attr:`FastTable.lazy`: outputs computed on read, and also held across a step
 LAZY_READ, LAZY_HOLD = 1, 2
 #: the highest derivative order the project's FMUs serve or accept
@@ -73,6 +76,8 @@ LAYOUT = [
     ("out_order", "int64_t", ctypes.c_int64, "output derivatives served up to this order"),
     ("din", "double *", ctypes.c_void_p, "din[(k-1)*n + vr]"),
     ("dout", "double *", ctypes.c_void_p, "dout[(k-1)*n + vr]"),
+    ("sizes", "const uint32_t *", ctypes.c_void_p,
+     "elements of the port that starts at each value reference, 0 inside one (FMI 3.0)"),
 ]
 
 
@@ -89,6 +94,7 @@ def c_constants() -> dict[str, int]:
         "CTX_TIME": TIME, "CTX_STALE": STALE, "CTX_ENABLED": ENABLED, "CTX_ORDER": ORDER,
         "CTX_DSTALE": DSTALE, "N_CTX": N_CTX,
         "F_REAL": REAL, "F_SETTABLE": SETTABLE, "F_DER_IN": DER_IN, "F_DER_OUT": DER_OUT,
+        "F_INTEGER": INTEGER, "F_STRING": STRING, "F_BOOLEAN": BOOLEAN,
         "LAZY_READ": LAZY_READ, "LAZY_HOLD": LAZY_HOLD, "MAX_ORDER": MAX_ORDER,
     }
 

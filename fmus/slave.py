@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import ctypes
 import json
-from typing import Any, Dict, List, Optional
+from typing import Any, Dict, List, NamedTuple, Optional
 
 import numpy as np
 from numpy.typing import NDArray
@@ -47,7 +47,8 @@ from pythonfmu import (Boolean, Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Varia
 from pythonfmu.enums import Fmi2Status
 
 from fmus import fastpath
-from fmus.fastpath import DER_IN, DER_OUT, DSTALE, ENABLED, MAX_ORDER, ORDER, REAL, SETTABLE
+from fmus.fastpath import (BOOLEAN, DER_IN, DER_OUT, DSTALE, ENABLED, INTEGER, MAX_ORDER, ORDER,
+                           REAL, SETTABLE, STRING)
 from plant.jit import kernel_notes
 
 Vec = NDArray[np.float64]
@@ -57,6 +58,25 @@ PARAMETER, INPUT, OUTPUT = "parameter", "input", "output"
 INTERNAL, INTERRUPT = "internal", "interrupt"
 #: the keys of a state saved by ``fmi2GetFMUstate`` besides ``STATE``
 STATE_KEYS = ("v", "others", "time", "error", "initialized", "stale", "din")
+
+
+class ArrayPort(NamedTuple):
+    """A port whose elements are registered one by one (FMI 2.0 ``tau[1]``
+    ... ``tau[6]``, ``M[1,1]`` ... ``M[6,6]``) and that FMI 3.0 declares as
+    one array variable: its first value reference, its shape (row-major, as
+    the elements are registered), its description without the element
+    labels, and those labels (or None)."""
+
+    first: int
+    shape: tuple[int, ...]
+    description: str
+    labels: Optional[List[str]]
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+
 _CAUSALITY = {
     PARAMETER: Fmi2Causality.parameter,
     INPUT: Fmi2Causality.input,
@@ -112,6 +132,7 @@ class PortSlave(Fmi2Slave):
         self.depends_on: Dict[str, List[str]] = {}
         self.limits: Dict[str, tuple[Optional[float], Optional[float]]] = {}
         self.vr: Dict[str, int] = {}
+        self.arrays: Dict[str, ArrayPort] = {}  # the ports FMI 3.0 declares as arrays
         self.derivative_outputs: List[int] = []  # value references
         self._fast: Optional[fastpath.FastTable] = None
         self._announced = False
@@ -183,7 +204,14 @@ class PortSlave(Fmi2Slave):
             label = f" ({labels[i]})" if labels else ""
             self.real(f"{name}[{i + 1}]", causality, units[i], f"{description}{label}",
                       float(starts[i]), initial, min, max)
+        self.array(name, first, (n,), description, labels)
         return slice(first, first + n)
+
+    def array(self, name: str, first: int, shape: tuple[int, ...], description: str,
+              labels: Optional[List[str]] = None) -> None:
+        """Declare the Real variables registered from ``first`` on, in
+        row-major order, as the FMI 3.0 array ``name`` of ``shape``."""
+        self.arrays[name] = ArrayPort(first, tuple(shape), description, labels)
 
     def integer(self, name: str, start: int, description: str, min: Optional[int] = None,
                 max: Optional[int] = None) -> int:
@@ -230,10 +258,17 @@ class PortSlave(Fmi2Slave):
             self._flags[vr] |= SETTABLE | (DER_IN if self.INPUT_DERIVATIVES else 0)
         for vr in self.derivative_outputs:
             self._flags[vr] |= DER_OUT
+        for vr, kind in self._kinds.items():
+            self._flags[vr] |= {Integer: INTEGER, String: STRING, Boolean: BOOLEAN}.get(kind, 0)
+        self._sizes = np.ones(n, dtype=np.uint32)  # a scalar is a port of one element
+        for port in self.arrays.values():
+            self._sizes[port.first:port.first + port.size] = 0
+            self._sizes[port.first] = port.size
         f = fastpath.FastTable()
         f.version, f.n = fastpath.VERSION, n
         f.v, f.ctx, f.flags = self.v.ctypes.data, self.ctx.ctypes.data, self._flags.ctypes.data
         f.din, f.dout = self.din.ctypes.data, self.dout.ctypes.data
+        f.sizes = self._sizes.ctypes.data
         f.lazy = (fastpath.LAZY_HOLD if self.HOLD else fastpath.LAZY_READ) if self.LAZY else 0
         f.in_order, f.out_order = self.INPUT_DERIVATIVES, self.OUTPUT_DERIVATIVES
         self._fast = f

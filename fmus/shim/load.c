@@ -92,7 +92,8 @@ int fmu_folder(char *path, size_t size) {
     return 0;
 }
 
-/* The GUID in this FMU's modelDescription.xml, or NULL if it cannot be read. */
+/* The GUID in this FMU's modelDescription.xml (FMI 3.0: its instantiationToken),
+ * or NULL if it cannot be read. */
 char *model_guid(void) {
     char path[4096], buf[4096];
     if (fmu_folder(path, sizeof(path) - 32)) return NULL;
@@ -103,8 +104,13 @@ char *model_guid(void) {
     fclose(f);
     buf[got] = '\0';
     char *start = strstr(buf, " guid=\"");
-    if (!start) return NULL;
-    start += 7;
+    if (start) {
+        start += 7;
+    } else if ((start = strstr(buf, " instantiationToken=\"")) != NULL) {
+        start += 21;
+    } else {
+        return NULL;
+    }
     char *end = strchr(start, '"');
     if (!end) return NULL;
     *end = '\0';

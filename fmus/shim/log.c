@@ -77,22 +77,28 @@ void shim_log(Shim *s, fmi2Status status, const char *fmt, ...) {
     forward(s, status, status >= fmi2Error ? "logStatusError" : "logAll", buf);
 }
 
-static const char *state_name(int state) {
+static const char *state_name(int state, const char *const names[N_STATES]) {
     for (int i = 0; i < N_STATES; i++)
-        if (state == (1 << i)) return STATE_NAMES[i];
+        if (state == (1 << i)) return names[i];
     return "unknown";
 }
 
 fmi2Status refuse(Shim *s, const char *call, int mask) {
+    return refuse_as(s, call, mask, "FMI 2.0 co-simulation", STATE_NAMES);
+}
+
+/* refuse() in the words of STANDARD, whose states are NAMES. */
+fmi2Status refuse_as(Shim *s, const char *call, int mask, const char *standard,
+                     const char *const names[N_STATES]) {
     char allowed[256] = "";
     for (int i = 0; i < N_STATES; i++) {
         if (!(mask & (1 << i))) continue;
         if (allowed[0]) strcat(allowed, ", ");
-        strcat(allowed, STATE_NAMES[i]);
+        strcat(allowed, names[i]);
     }
     shim_log(s, fmi2Error,
-             "%s: not allowed in state %s (FMI 2.0 co-simulation allows it in: %s); "
-             "the call was ignored", call, state_name(s->state), allowed);
+             "%s: not allowed in state %s (%s allows it in: %s); "
+             "the call was ignored", call, state_name(s->state, names), standard, allowed);
     return fmi2Error;
 }
 

@@ -1,6 +1,6 @@
 /*
  * The status shim: the front of a pythonfmu co-simulation binary for FMI 2.0
- * hosts.
+ * and FMI 3.0 hosts.
  *
  * pythonfmu's binary (<model>.pythonfmu.so, <model>.pythonfmu.dll on
  * Windows, shipped next to this one) runs the slave class in the host's
@@ -14,6 +14,7 @@
  *   load.c         loading pythonfmu's binary, releasing it at exit, the GUID
  *   log.c          the host's logger, the statuses the slaves log
  *   front.c        the state machine: every FMI call checked, then forwarded
+ *   fmi3.c         the FMI 3.0 front: its calls checked, then served by the FMI 2.0 ones
  *   instances.c    fmi2Instantiate, fmi2FreeInstance, reuse of freed instances
  *   fastpath.c     calls served from the slave's arrays without Python
  *   derivatives.c  fmi2SetRealInputDerivatives, fmi2GetRealOutputDerivatives
@@ -167,6 +168,8 @@ void shim_log(Shim *s, fmi2Status status, const char *fmt, ...)
 void log_direct(const fmi2CallbackFunctions *f, fmi2String name, const char *fmt, ...)
     SHIM_PRINTF(3, 4);
 fmi2Status refuse(Shim *s, const char *call, int mask);
+fmi2Status refuse_as(Shim *s, const char *call, int mask, const char *standard,
+                     const char *const names[N_STATES]);
 void begin(Shim *s);
 fmi2Status end(Shim *s, fmi2Status st);
 
