@@ -25,7 +25,9 @@ def test_every_algorithm_a_scenario_may_name_has_its_class():
 
 
 def test_the_project_fmus_are_one_list_with_a_slave_module_each():
-    assert resolver.PROJECT_FMUS == tuple(fmus.FMUS)
+    from fmus.fmi3 import fmi3_name
+
+    assert resolver.PROJECT_FMUS == tuple(fmus.FMUS) + tuple(fmi3_name(n) for n in fmus.FMUS)
     on_disk = {f.stem for f in Path(fmus.__file__).parent.glob("auv2sm_*.py")}
     assert set(fmus.FMUS.values()) == on_disk
 

@@ -15,6 +15,8 @@ from dataclasses import fields, replace
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from fmus.fmi3 import model_of
+
 from ..errors import CosimError, path_problem, short_path
 from ..ssp.format import SSPError
 from ..ssp.reader import ssp_document
@@ -450,12 +452,15 @@ def _merge(parent: dict[str, Any], child: Mapping[str, Any]) -> dict[str, Any]:
 
 def _fmu_key(ref: Any, base: Path, names: Sequence[str]) -> str | None:
     """What ``fmu = ref`` names, to compare two tables: a project FMU's
-    name, or the file's absolute path (``ref`` relative to ``base``, the
-    folder of the file that writes it); None for a value that is neither."""
+    model (its FMI 2.0 and FMI 3.0 versions, ``AUVPlant`` and
+    ``AUVPlant-fmi3``, have the same ports and parameters, so a table that
+    only changes the version is merged into the inherited one), or the
+    file's absolute path (``ref`` relative to ``base``, the folder of the
+    file that writes it); None for a value that is neither."""
     if not isinstance(ref, str):
         return None
     if ref in names:
-        return ref
+        return model_of(ref)
     return str((base / os.path.expandvars(ref)).resolve())
 
 

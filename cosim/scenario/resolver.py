@@ -1,7 +1,8 @@
 """Names a scenario may use instead of paths: the project's own FMUs
-(:data:`fmus.FMUS`), built on first use (into ``build/fmus`` of a checkout,
-else a user cache), and the paper's scenarios shipped with the package
-(``TEST3``).
+(:data:`fmus.FMUS`, FMI 2.0 co-simulation, and their FMI 3.0 versions,
+``AUVPlant-fmi3`` ...: :func:`fmus.fmi3.fmi3_name`), built on first use (into
+``build/fmus`` of a checkout, else a user cache), and the paper's scenarios
+shipped with the package (``TEST3``).
 
 A scenario reader asks a *resolver* (``name -> Path | None``) before it
 takes ``fmu = "..."`` as a path; this is the only place of the master that
@@ -15,10 +16,12 @@ from pathlib import Path
 from typing import Callable
 
 from fmus import FMUS
+from fmus.fmi3 import fmi3_name
 
 from ..errors import CosimError
 
-PROJECT_FMUS = tuple(FMUS)
+#: the FMI 2.0 versions first (the default), then the FMI 3.0 ones
+PROJECT_FMUS = tuple(FMUS) + tuple(fmi3_name(n) for n in FMUS)
 
 #: ``resolve(reference) -> path``, or None when the reference is not a name it knows
 Resolver = Callable[[str], "Path | None"]
@@ -85,16 +88,17 @@ def ensure_project_fmus(out_dir: Path | None = None) -> Path:
 
     d = Path(out_dir or project_fmu_dir())
     stale: dict[str, str] = {}
-    for name, digest in sources_digests(PROJECT_FMUS).items():
-        f = d / f"{name}.fmu"
-        key = _stat_key(f)
-        if key is not None and _VERIFIED.get(key) == digest:
-            continue
-        problems = fmu_problems(f, name, digest)
-        if problems:
-            stale[name] = problems[0]
-        elif key is not None:
-            _VERIFIED[key] = digest
+    for model, digest in sources_digests(tuple(FMUS)).items():
+        for name in (model, fmi3_name(model)):  # one build makes both versions
+            f = d / f"{name}.fmu"
+            key = _stat_key(f)
+            if key is not None and _VERIFIED.get(key) == digest:
+                continue
+            problems = fmu_problems(f, name, digest)
+            if problems:
+                stale.setdefault(model, problems[0])
+            elif key is not None:
+                _VERIFIED[key] = digest
     if stale:
         reasons = set(stale.values())
         why = ("first use" if reasons == {"missing"} else reasons.pop() if len(reasons) == 1
