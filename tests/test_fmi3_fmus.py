@@ -230,6 +230,7 @@ def test_bad_calls_are_fmi3_errors_with_a_message_and_change_nothing(fmu_dir):
         before = len(plant.messages)
         assert _get_float64(plant, refs, n) == FMI3_ERROR
         assert plant.messages[before:] and words in plant.messages[-1][1], (words, plant.messages)
+        assert plant.messages[-1][1].startswith("fmi3GetFloat64: ")
     values = (ctypes.c_double * 5)(*([7.0] * 5))
     assert plant.raw("fmi3SetFloat64", vrs(plant.vr["tau"]), ctypes.c_size_t(1), values,
                      ctypes.c_size_t(5)) == FMI3_ERROR

@@ -10,6 +10,11 @@ monolithic reference at the macro steps: the steady position error
 ``max |tau - tau_mono|`` and ``max |r - r_mono|`` over the run, and, for a
 tool that holds every output, ``max |r - r_hold|`` against this master with
 ``feedthrough = false``.
+
+With ``fmi3`` (``auv-cosim ssp tracking --fmi3``) the components are the
+FMI 3.0 versions of the project's FMUs (``<Model>-fmi3.fmu``, array ports),
+and the tools run are those that load FMI 3.0 (:data:`FMI3_TOOLS`); a tool
+that fails on them is reported with its error, not taken for a result.
 """
 from __future__ import annotations
 
@@ -21,7 +26,7 @@ import numpy as np
 
 from ..errors import CosimError
 from . import write_json
-from .side_by_side import SCENARIO, run_fresh, unavailable
+from .side_by_side import SCENARIO, BenchmarkError, run_fresh, unavailable
 from .ssp import PEERS, Job, Recording, prepared_job
 
 R = [f"plant.r[{i}]" for i in range(1, 4)]
@@ -30,6 +35,9 @@ TAU = [f"actuator.tau[{i}]" for i in range(1, 7)]
 SIGNALS = R + R_D + TAU
 #: the tools compared, besides this master and the monolithic model
 TOOLS = ("libcosim", "ecos", "simulate_ssp", "fmpy-container")
+#: the tools of :data:`TOOLS` that load FMI 3.0 FMUs (libcosim 0.0.6 and fmpy's SSP
+#: functions load FMI 2.0 only)
+FMI3_TOOLS = ("ecos",)
 #: what each run of :func:`run_tracking` is: (tool, feedthrough forced in this master)
 RUNS = {"master": ("master", None), "master, feedthrough = false": ("master", False),
         **{name: (name, None) for name in TOOLS}}
@@ -66,15 +74,22 @@ def figures(values: np.ndarray, mono: Any, steady_from: float, step: float,
 
 
 def run_tracking(stop: float = 20.0, fmu_dir: Path | None = None,
-                 tools: Sequence[str] = TOOLS) -> dict[str, Any]:
-    """Export TEST 3 with ``stop`` and run it in this master (both exchanges)
-    and in ``tools``; the figures of each run against the monolithic model."""
+                 tools: Sequence[str] = TOOLS, fmi3: bool = False) -> dict[str, Any]:
+    """Export TEST 3 with ``stop`` (with ``fmi3``, of the FMI 3.0 versions of
+    the FMUs) and run it in this master (both exchanges) and in ``tools``;
+    the figures of each run against the monolithic model."""
+    from fmus.fmi3 import fmi3_name
+
     from ..reference.monolithic import simulate
     from ..scenario import apply_overrides, ensure_project_fmus, load_scenario
     from ..ssp import export_ssp
 
     fmu_dir = ensure_project_fmus(fmu_dir)
     sc = apply_overrides(load_scenario(SCENARIO, fmu_dir=fmu_dir), {"experiment.stop": stop})
+    if fmi3:
+        tools = [t for t in tools if t in FMI3_TOOLS]
+        for spec in sc.components:
+            spec.fmu = str(Path(spec.fmu).with_name(f"{fmi3_name(Path(spec.fmu).stem)}.fmu"))
     step = sc.settings.step
     n = int(round(stop / step))
     mono = simulate("TEST3", t_end=stop)
@@ -101,8 +116,19 @@ def run_tracking(stop: float = 20.0, fmu_dir: Path | None = None,
                 continue
             job = prepared_job(peer, base, work) if peer is not None else \
                 Job(**{**base.as_dict(), "feedthrough": feedthrough})
-            rec, _ = run_fresh(name, job, work, timeout=3600)
-            values[label] = _by_step(rec, step, n)
+            try:
+                rec, _ = run_fresh(name, job, work, timeout=3600)
+            except BenchmarkError as exc:
+                if not fmi3 or peer is None:
+                    raise
+                skipped[label] = f"{label} failed on the FMI 3.0 FMUs: {exc}"
+                continue
+            v = _by_step(rec, step, n)
+            if np.isnan(v[:, 0]).all():  # a tool that cannot read the signals records none
+                skipped[label] = (f"{label} recorded none of the signals "
+                                  f"({', '.join(SIGNALS[:2])}, ...) at the macro steps")
+                continue
+            values[label] = v
     hold = values.get("master, feedthrough = false")
     for label, v in values.items():
         name, feedthrough = RUNS[label]
@@ -112,8 +138,10 @@ def run_tracking(stop: float = 20.0, fmu_dir: Path | None = None,
                                  else None),
                        "exchange": "every output held for a step" if holds
                        else "feedthrough honoured"}
-    return {"study": f"TEST 3 exported, {stop:g} s at {step:g} s: tracking in each tool "
-                     f"against the monolithic model (steady: t >= {steady_from:g} s)",
+    version = ", the FMI 3.0 FMUs" if fmi3 else ""
+    return {"study": f"TEST 3 exported{version}, {stop:g} s at {step:g} s: tracking in each "
+                     f"tool against the monolithic model (steady: t >= {steady_from:g} s)",
+            "fmi": "3.0" if fmi3 else "2.0",
             "stop_s": stop, "step_s": step, "steady_from_s": steady_from, "runs": rows,
             "skipped": skipped}
 
@@ -131,9 +159,10 @@ def print_figures(r: dict[str, Any]) -> None:
         print(f"  skipped {why}")
 
 
-def main(stop: float = 20.0, json_path: str | Path | None = None) -> dict[str, Any]:
+def main(stop: float = 20.0, json_path: str | Path | None = None,
+         fmi3: bool = False) -> dict[str, Any]:
     """Run, print the figures, write them as JSON."""
-    r = run_tracking(stop=stop)
+    r = run_tracking(stop=stop, fmi3=fmi3)
     print_figures(r)
     write_json(r, json_path)
     return r

@@ -95,6 +95,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--stop", type=float, default=20.0, help="simulated time (s), default 20")
     t.add_argument("--json", default="results/tracking.json",
                    help="JSON output file (default results/tracking.json)")
+    t.add_argument("--fmi3", action="store_true",
+                   help="export the FMI 3.0 versions of the FMUs (NAME-fmi3.fmu, array ports) "
+                        "and run the tools that load FMI 3.0 (Ecos)")
     return p
 
 
@@ -150,7 +153,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not (0 < args.stop < float("inf")):
                 raise CosimError(f"--stop {args.stop:g}: the simulated time must be > 0 s "
                                  f"(the paper's TEST 3 is 20 s)")
-            tracking(stop=args.stop, json_path=json_file(args.json))
+            tracking(stop=args.stop, json_path=json_file(args.json), fmi3=args.fmi3)
             return 0
         sets = parse_sets(args.set)
         flags = experiment_flags(args, sets)

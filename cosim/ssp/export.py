@@ -163,6 +163,37 @@ def dependency_order(specs: Sequence[ComponentSpec], comps: Mapping[str, Compone
     return sorted(conns, key=lambda c: rank.get(c.src, 0))
 
 
+def array_connections(conns: Sequence[Connection],
+                      comps: Mapping[str, Component]) -> list[Connection]:
+    """The element connections with every run that joins all of one FMI 3.0
+    array to all of another, element by element in order, written as one
+    connection of the two arrays (the connectors :func:`_component` writes),
+    at the place of its first element."""
+    def array_of(comp: str, var: str) -> tuple[str | None, int]:
+        v = comps[comp].variables[var]
+        return v.array, v.index
+
+    groups: dict[tuple[str, str, str, str], list[Connection]] = {}
+    for c in conns:
+        (a, i), (b, j) = array_of(c.src, c.src_var), array_of(c.dst, c.dst_var)
+        if a is not None and b is not None and i == j:
+            groups.setdefault((c.src, a, c.dst, b), []).append(c)
+    whole = {key for key, members in groups.items()
+             if len(members) == len(comps[key[0]].arrays[key[1]][1])
+             == len(comps[key[2]].arrays[key[3]][1])}
+    out: list[Connection] = []
+    for c in conns:
+        a, i = array_of(c.src, c.src_var)
+        b, _ = array_of(c.dst, c.dst_var)
+        key = (c.src, a, c.dst, b)
+        if key in whole:
+            if i == 0:
+                out.append(Connection(c.src, a, c.dst, b, c.text))
+        else:
+            out.append(c)
+    return out
+
+
 def _connector_units(comp: Component) -> dict[str, Any]:
     """The FMU's unit definitions that have SI base units, by name."""
     return {u.name: u.baseUnit for u in comp.md.unitDefinitions if u.baseUnit is not None}
@@ -177,9 +208,12 @@ def _component(elements: etree._Element, s: ComponentSpec, comp: Component, sour
     box = etree.SubElement(el, _q("ssd", "Connectors"))
     defs = _connector_units(comp)
     for v in comp.variables.values():
-        if v.causality not in ("input", "output"):
+        if v.causality not in ("input", "output") or v.index > 0:
             continue
-        c = etree.SubElement(box, _q("ssd", "Connector"), name=v.name, kind=v.causality)
+        # an FMI 3.0 array is one connector, named as the FMU names it, so that
+        # an FMI 3.0 tool finds it (its elements are no variables of the FMU)
+        c = etree.SubElement(box, _q("ssd", "Connector"), name=v.array or v.name,
+                             kind=v.causality)
         if v.description:
             c.set("description", v.description)
         _type_element(c, "ssc", v)
@@ -248,7 +282,7 @@ def system_structure(sc: Scenario, name: str = "system") -> SystemStructure:
         if values:
             ssvs[ssv_member(s.name)] = _parameter_set(values, _connector_units(comps[s.name]))
     box = etree.SubElement(system, _q("ssd", "Connections"))
-    for c in conns:
+    for c in array_connections(conns, comps):
         etree.SubElement(box, _q("ssd", "Connection"), startElement=c.src,
                          startConnector=c.src_var, endElement=c.dst, endConnector=c.dst_var)
     _units_element(root, units)

@@ -28,7 +28,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from lxml import etree
 
-from ..fmi import Component
+from ..fmi import Component, Variable
 from ..fmi.archive import ArchiveError, extract_checked, open_zip
 from ..system.description import Scenario
 from ..system.settings import Event, Settings
@@ -86,6 +86,14 @@ def safe_extract(archive: str | Path, dest: str | Path) -> list[Path]:
 
 
 # --------------------------------------------------------------------- import
+
+
+def _connector_variable(comp: Component, name: str | None) -> Variable | None:
+    """The variable a connector names: a scalar, an element, or an FMI 3.0
+    array as a whole (then its first element, which has its causality)."""
+    if name in comp.arrays:
+        return comp.variables[comp.arrays[name][1][0]]
+    return comp.variables.get(name)
 
 
 @dataclass
@@ -175,7 +183,7 @@ class _Reader:
             comps[name] = comp
             declared[name] = {}
             for c in el.findall("ssd:Connectors/ssd:Connector", NS):
-                var = comp.variables.get(c.get("name"))
+                var = _connector_variable(comp, c.get("name"))
                 if var is None:
                     raise SSPError(f"{_at(f, c)}: component {name}: "
                                    + comp.unknown_variable_message(c.get("name")))
@@ -263,10 +271,11 @@ class _Reader:
                 raise SSPError(f"{at}: dangling connection: no component {el!r} (components: "
                                f"{', '.join(comps)})")
             if conn not in declared[el]:
-                hint = ("it is not declared in its <ssd:Connectors>" if conn in comps[el].variables
+                hint = ("it is not declared in its <ssd:Connectors>"
+                        if _connector_variable(comps[el], conn) is not None
                         else comps[el].unknown_variable_message(conn))
                 raise SSPError(f"{at}: dangling connection: {el}.{conn}: {hint}")
-            ends.append((el, conn, comps[el].variables[conn].causality))
+            ends.append((el, conn, _connector_variable(comps[el], conn).causality))
         (a, x, ka), (b, y, kb) = ends
         if ka == "input" and kb == "output":  # SSP: start and end do not imply direction
             (a, x, ka), (b, y, kb) = (b, y, kb), (a, x, ka)

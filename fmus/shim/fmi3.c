@@ -356,19 +356,20 @@ static int elements(Shim *s, const char *call, const fmi3ValueReference vr[], si
     return 0;
 }
 
-/* fmi3 VERB TYPE (Get or Set) served by FN2, the FMI 2.0 call of the elements. */
-#define TRANSFER(NAME, MASK, BITS, CONST, T, FN2)                                   \
+/* CALL (fmi3Get or fmi3Set of a type) as the function NAME, served by FN2, the
+ * FMI 2.0 call of the elements. */
+#define TRANSFER(NAME, CALL, MASK, BITS, CONST, T, FN2)                             \
     fmi3Status NAME(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, \
                     CONST T values[], size_t nValues) {                             \
-        ENTER3(#NAME, MASK)                                                         \
+        ENTER3(CALL, MASK)                                                          \
         Elements e;                                                                 \
-        if (elements(s, #NAME, vr, nvr, values, nValues, BITS, &e)) return fmi3Error; \
+        if (elements(s, CALL, vr, nvr, values, nValues, BITS, &e)) return fmi3Error; \
         fmi2Status st = e.n ? FN2(s, e.vr, e.n, values) : fmi2OK;                   \
         release(&e);                                                                \
         return (fmi3Status)st;                                                      \
     }
 
-TRANSFER(get_float64, MASK3_Get, F_REAL, , fmi3Float64, fmi2GetReal)
+static TRANSFER(get_float64, "fmi3GetFloat64", MASK3_Get, F_REAL, , fmi3Float64, fmi2GetReal)
 
 /* The independent variable, time, has the value reference after the slave's
  * last (fmus/fmi3.py); fmi3GetFloat64 serves it from the front's time. */
@@ -406,11 +407,11 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     }
     return worst;
 }
-TRANSFER(fmi3SetFloat64, MASK3_Set, F_REAL, const, fmi3Float64, fmi2SetReal)
-TRANSFER(fmi3GetInt32, MASK3_Get, F_INTEGER, , fmi3Int32, fmi2GetInteger)
-TRANSFER(fmi3SetInt32, MASK3_Set, F_INTEGER, const, fmi3Int32, fmi2SetInteger)
-TRANSFER(fmi3GetString, MASK3_Get, F_STRING, , fmi3String, fmi2GetString)
-TRANSFER(fmi3SetString, MASK3_Set, F_STRING, const, fmi3String, fmi2SetString)
+TRANSFER(fmi3SetFloat64, "fmi3SetFloat64", MASK3_Set, F_REAL, const, fmi3Float64, fmi2SetReal)
+TRANSFER(fmi3GetInt32, "fmi3GetInt32", MASK3_Get, F_INTEGER, , fmi3Int32, fmi2GetInteger)
+TRANSFER(fmi3SetInt32, "fmi3SetInt32", MASK3_Set, F_INTEGER, const, fmi3Int32, fmi2SetInteger)
+TRANSFER(fmi3GetString, "fmi3GetString", MASK3_Get, F_STRING, , fmi3String, fmi2GetString)
+TRANSFER(fmi3SetString, "fmi3SetString", MASK3_Set, F_STRING, const, fmi3String, fmi2SetString)
 
 /* Booleans: fmi3Boolean is a bool, fmi2Boolean an int. */
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
