@@ -274,3 +274,50 @@ def test_instantiation_refuses_event_mode_and_a_wrong_token_with_a_message(fmu_d
     ok = Instance3(fmu)
     ok.init()
     ok.slave.freeInstance()
+
+
+def test_the_ssp_export_writes_fmi3_arrays_as_one_connector_and_reads_them_back(fmu_dir,
+                                                                                tmp_path):
+    import zipfile
+
+    from lxml import etree
+
+    from conftest import scenario
+    from cosim.master import Execution
+    from cosim.scenario import apply_overrides
+    from cosim.ssp import export_ssp, load_ssp
+    from cosim.ssp.format import NS, SSD_NAME
+
+    sc = scenario(fmu_dir, FMI3_VERSIONS, stop=0.05)
+    ssp = export_ssp(sc, tmp_path / "TEST3-fmi3.ssp")
+    ssd = etree.fromstring(zipfile.ZipFile(ssp).read(SSD_NAME))
+    plant = ssd.find(".//ssd:Component[@name='plant']", NS)
+    connectors = [c.get("name") for c in plant.findall("ssd:Connectors/ssd:Connector", NS)]
+    assert connectors == ["tau", "delta", "r", "quat", "nu"]
+    connections = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"),
+                    c.get("endConnector")) for c in ssd.findall(".//ssd:Connection", NS)}
+    assert len(connections) == 10  # TEST 3's ten port connections, one each
+    assert ("plant", "r", "controller", "r") in connections
+    back = load_ssp(ssp)
+    ran = Execution(back.components, back.connections, back.settings, back.events).run()
+    fmi2 = run(fmu_dir, stop=0.05)
+    assert ran.names == fmi2.names and np.array_equal(ran.data, fmi2.data)
+
+
+def test_the_linux_shim_exports_every_fmi3_function(fmu_dir, tmp_path):
+    import re
+    import shutil
+    import subprocess
+    import zipfile
+
+    import fmpy
+
+    if shutil.which("nm") is None:
+        pytest.skip("needs nm")
+    text = (Path(fmpy.__file__).parent / "c-code" / "fmi3FunctionTypes.h").read_text()
+    declared = set(re.findall(r"\b(fmi3\w+)TYPE\b", text))
+    with zipfile.ZipFile(fmu_dir / "AUVPlant-fmi3.fmu") as zf:
+        (tmp_path / "AUVPlant.so").write_bytes(zf.read("binaries/x86_64-linux/AUVPlant.so"))
+    out = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / "AUVPlant.so")],
+                         capture_output=True, text=True, check=True).stdout
+    assert declared <= set(re.findall(r" T (fmi3\w+)", out))

@@ -16,6 +16,7 @@ Needs ``x86_64-w64-mingw32-gcc`` (Debian ``gcc-mingw-w64-x86-64``) and wine
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import zipfile
@@ -266,3 +267,19 @@ def test_without_mingw_no_win64_binary_is_shipped_and_the_build_says_so(tmp_path
     import html
     assert build.NO_WIN64 in html.unescape(page)
     assert build.fmu_problems(fmu, "Trajectory") == []
+
+
+def fmi3_functions() -> set[str]:
+    """Every function the FMI 3.0 headers declare."""
+    text = (HEADERS / "fmi3FunctionTypes.h").read_text()
+    return set(re.findall(r"\b(fmi3\w+)TYPE\b", text))
+
+
+@pytest.mark.skipif(build.win64_compiler() is None or shutil.which("objdump") is None,
+                    reason=f"needs {build.MINGW} and objdump")
+def test_the_win64_shim_exports_every_fmi3_function(standin):
+    out = subprocess.run(["objdump", "-p", str(standin["shim"])], capture_output=True,
+                         text=True, check=True).stdout
+    exported = set(re.findall(r"\b(fmi3\w+)\b", out))
+    assert fmi3_functions() <= exported
+    assert {"fmi3InstantiateCoSimulation", "fmi3GetFloat64", "fmi3DoStep"} <= exported
