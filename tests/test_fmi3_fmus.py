@@ -321,3 +321,152 @@ def test_the_linux_shim_exports_every_fmi3_function(fmu_dir, tmp_path):
     out = subprocess.run(["nm", "-D", "--defined-only", str(tmp_path / "AUVPlant.so")],
                          capture_output=True, text=True, check=True).stdout
     assert declared <= set(re.findall(r" T (fmi3\w+)", out))
+
+
+# -- the FMI 3.0 call sequence, function by function and state by state ------------------
+
+STATES3 = ("instantiated", "initializationMode", "stepMode", "terminated", "error")
+ALIVE3 = set(STATES3)
+GET3 = {"initializationMode", "stepMode", "terminated", "error"}
+SET3 = {"instantiated", "initializationMode", "stepMode"}
+#: where FMI 3.0 co-simulation without Event Mode allows each function (these states)
+ALLOWED3 = {
+    "fmi3SetDebugLogging": ALIVE3, "fmi3EnterInitializationMode": {"instantiated"},
+    "fmi3ExitInitializationMode": {"initializationMode"}, "fmi3Terminate": {"stepMode"},
+    "fmi3Reset": ALIVE3, "fmi3GetFloat64": GET3, "fmi3SetFloat64": SET3, "fmi3GetInt32": GET3,
+    "fmi3SetInt32": SET3, "fmi3GetString": GET3, "fmi3SetString": SET3,
+    "fmi3GetFMUState": ALIVE3, "fmi3GetOutputDerivatives": {"stepMode", "terminated", "error"},
+    "fmi3DoStep": {"stepMode"},
+    # what these FMUs do not have (hasEventMode = false, no clocks, no Configuration Mode,
+    # co-simulation only): refused in every state
+    "fmi3EnterEventMode": set(), "fmi3EnterStepMode": set(), "fmi3EnterConfigurationMode": set(),
+    "fmi3UpdateDiscreteStates": set(), "fmi3GetDirectionalDerivative": set(),
+    "fmi3SetTime": set(), "fmi3GetNumberOfContinuousStates": set(),
+}
+
+
+class Raw3:
+    """An FMI 3.0 FMU's binary called through ctypes with the raw statuses."""
+
+    def __init__(self, fmu: Path) -> None:
+        self.md = read_model_description(str(fmu))
+        folder = Path(extract(str(fmu)))
+        self.resources = str(folder / "resources") + "/"
+        self.lib = ctypes.CDLL(str(folder / "binaries" / "x86_64-linux" /
+                                   f"{self.md.coSimulation.modelIdentifier}.so"))
+        self.messages: list[str] = []
+        self._log = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_int, ctypes.c_char_p,
+                                     ctypes.c_char_p)(
+            lambda env, st, cat, msg: self.messages.append(msg.decode()))
+        f = self.lib.fmi3InstantiateCoSimulation
+        f.restype = ctypes.c_void_p
+        f.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_char_p, ctypes.c_bool,
+                      ctypes.c_bool, ctypes.c_bool, ctypes.c_bool, ctypes.c_void_p,
+                      ctypes.c_size_t, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        self.lib.fmi3EnterInitializationMode.argtypes = [
+            ctypes.c_void_p, ctypes.c_bool, ctypes.c_double, ctypes.c_double, ctypes.c_bool,
+            ctypes.c_double]
+        self.lib.fmi3DoStep.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double,
+                                        ctypes.c_bool] + [ctypes.c_void_p] * 4
+        self.lib.fmi3SetTime.argtypes = [ctypes.c_void_p, ctypes.c_double]
+        self.lib.fmi3FreeInstance.argtypes = [ctypes.c_void_p]
+        vars_ = self.md.modelVariables
+        self.out = next(v for v in vars_ if v.causality == "output")
+        self.inp = next((v for v in vars_ if v.causality == "input"), None)
+        self.bad = next(v for v in vars_ if v.causality == "parameter" and v.type == "Float64")
+
+    def size(self, v) -> int:
+        return int(np.prod([int(d.start) for d in v.dimensions]))
+
+    def instance(self, state: str) -> int:
+        c = self.lib.fmi3InstantiateCoSimulation(b"seq", self.md.guid.encode(),
+                                                 self.resources.encode(), False, False, False,
+                                                 False, None, 0, None, self._log, None)
+        assert c, self.messages
+        if state == "error":  # a parameter refused at initialization (NaN is never valid)
+            self.set_float64(c, self.bad, float("nan"))
+        if state != "instantiated":
+            assert self.lib.fmi3EnterInitializationMode(c, False, 0.0, 0.0, False, 0.0) == 0
+        if state in ("stepMode", "terminated", "error"):
+            st = self.lib.fmi3ExitInitializationMode(ctypes.c_void_p(c))
+            assert st == (FMI3_ERROR if state == "error" else FMI3_OK), self.messages[-3:]
+        if state == "terminated":
+            assert self.lib.fmi3Terminate(ctypes.c_void_p(c)) == FMI3_OK
+        return c
+
+    def set_float64(self, c: int, v, x: float) -> int:
+        n = self.size(v)
+        return self.lib.fmi3SetFloat64(ctypes.c_void_p(c), vrs(v.valueReference),
+                                       ctypes.c_size_t(1), (ctypes.c_double * n)(*[x] * n),
+                                       ctypes.c_size_t(n))
+
+    def call(self, c: int, function: str) -> int:
+        inst = ctypes.c_void_p(c)
+        f = getattr(self.lib, function)
+        zero = ctypes.c_size_t(0)
+        none = vrs(0)
+        buf = (ctypes.c_double * 64)()
+        if function in ("fmi3ExitInitializationMode", "fmi3Terminate", "fmi3Reset",
+                        "fmi3EnterEventMode", "fmi3EnterStepMode", "fmi3EnterConfigurationMode"):
+            return f(inst)
+        if function == "fmi3SetDebugLogging":
+            return f(inst, ctypes.c_bool(False), zero, None)
+        if function == "fmi3EnterInitializationMode":
+            return f(inst, False, 0.0, 0.0, False, 0.0)
+        if function == "fmi3GetFloat64":
+            return f(inst, vrs(self.out.valueReference), ctypes.c_size_t(1), buf,
+                     ctypes.c_size_t(self.size(self.out)))
+        if function == "fmi3SetFloat64":
+            target = self.inp or self.bad
+            return f(inst, vrs(target.valueReference), ctypes.c_size_t(1), buf,
+                     ctypes.c_size_t(self.size(target)))
+        if function in ("fmi3GetInt32", "fmi3SetInt32", "fmi3GetString", "fmi3SetString"):
+            return f(inst, none, zero, buf, zero)
+        if function == "fmi3GetFMUState":
+            state = ctypes.c_void_p()
+            st = f(inst, ctypes.byref(state))
+            if st == FMI3_OK:
+                assert self.lib.fmi3FreeFMUState(inst, ctypes.byref(state)) == FMI3_OK
+            return st
+        if function == "fmi3GetOutputDerivatives":
+            return f(inst, none, zero, (ctypes.c_int32 * 1)(1), buf, zero)
+        if function == "fmi3DoStep":
+            flags = [ctypes.c_bool() for _ in range(3)]
+            last = ctypes.c_double()
+            return f(inst, 0.0, TS, True, *(ctypes.addressof(x) for x in flags),
+                     ctypes.addressof(last))
+        if function == "fmi3UpdateDiscreteStates":
+            flags = [ctypes.c_bool() for _ in range(5)]
+            return f(inst, *(ctypes.byref(x) for x in flags), ctypes.byref(ctypes.c_double()))
+        if function == "fmi3GetDirectionalDerivative":
+            return f(inst, none, zero, none, zero, buf, zero, buf, zero)
+        if function == "fmi3SetTime":
+            return f(inst, 0.0)
+        if function == "fmi3GetNumberOfContinuousStates":
+            return f(inst, ctypes.byref(ctypes.c_size_t()))
+        raise AssertionError(function)
+
+
+#: an FMU without output derivatives (maxOutputDerivativeOrder = 0) refuses the call
+SERVES_DERIVATIVES = {"Actuator", "Disturbance"}
+
+
+@pytest.mark.parametrize("model", ["Actuator", "SMController"])
+def test_every_fmi3_function_in_every_state_returns_what_fmi3_allows(fmu_dir, model):
+    raw = Raw3(fmu_dir / f"{fmi3_name(model)}.fmu")
+    wrong = []
+    for function, allowed in ALLOWED3.items():
+        for state in STATES3:
+            c = raw.instance(state)
+            before = len(raw.messages)
+            got = raw.call(c, function)
+            want = FMI3_OK if state in allowed else FMI3_ERROR
+            if function == "fmi3GetOutputDerivatives" and model not in SERVES_DERIVATIVES:
+                want = FMI3_ERROR
+            if got != want:
+                wrong.append((function, state, got, raw.messages[before:]))
+            elif want == FMI3_ERROR and not any(function in m for m in raw.messages[before:]):
+                wrong.append((function, state, "no message naming the call",
+                              raw.messages[before:]))
+            raw.lib.fmi3FreeInstance(ctypes.c_void_p(c))
+    assert wrong == []

@@ -506,8 +506,8 @@ fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueRefere
     size_t j = 0;
     for (size_t i = 0; o && i < nvr; i++)
         for (uint32_t k = 0; k < e.fast->sizes[vr[i]]; k++) o[j++] = orders[i];
-    fmi2Status st = !o ? fmi2Error : e.n ? fmi2GetRealOutputDerivatives(s, e.vr, e.n, o, values)
-                                         : fmi2OK;
+    /* called when empty too: an FMU that serves none says so */
+    fmi2Status st = o ? fmi2GetRealOutputDerivatives(s, e.vr, e.n, o, values) : fmi2Error;
     free(o);
     release(&e);
     return (fmi3Status)st;
