@@ -169,7 +169,12 @@ def test_a_state_saved_mid_run_and_restored_repeats_the_run_bit_for_bit(fmu_dir)
     assert all(np.array_equal(a, b) for a, b in zip(first, again))
     assert all(np.array_equal(a, b) for a, b in zip(first, from_bytes))
     plant.slave.freeFMUState(state)
-    plant.slave.freeFMUState(restored)
+    # a host that passes the state itself instead of its variable's address (fmusim
+    # 0.0.39) gets it freed: then it is no state of the instance any more
+    itself = ctypes.cast(restored, ctypes.POINTER(ctypes.c_void_p))
+    assert plant.raw("fmi3FreeFMUState", itself) == FMI3_OK
+    assert plant.raw("fmi3SetFMUState", restored) == FMI3_ERROR
+    assert "is not a state of this instance" in plant.messages[-1][1]
     plant.slave.terminate()
     plant.slave.freeInstance()
 

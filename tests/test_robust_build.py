@@ -121,7 +121,8 @@ def test_two_concurrent_builds_into_a_fresh_folder_give_one_whole_fmu(tmp_path, 
     assert len({json.loads(stdout)["inode"] for stdout, _ in results}) == 1
     assert sum("waiting for the build in progress" in stderr for _, stderr in results) == 1
     fmu = out / "AUVPlant.fmu"
-    assert sorted(p.name for p in out.iterdir()) == [".build.lock", "AUVPlant.fmu"]
+    assert sorted(p.name for p in out.iterdir()) == [".build.lock", "AUVPlant-fmi3.fmu",
+                                                     "AUVPlant.fmu"]
     with zipfile.ZipFile(fmu) as zf:
         assert max(Counter(zf.namelist()).values()) == 1
         assert zf.testzip() is None
@@ -148,19 +149,23 @@ def _other_sources(fmu: Path, dst: Path) -> None:
 @pytest.mark.parametrize("breakage", [_duplicate_binary, _other_sources],
                          ids=["member-twice", "built-from-other-sources"])
 def test_a_broken_or_stale_project_fmu_is_rebuilt_and_only_it(tmp_path, built, breakage):
+    from fmus.fmi3 import fmi3_name
+
     d = tmp_path / "fmus"
     d.mkdir()
-    for name in FMUS:
+    files = [v for name in FMUS for v in (name, fmi3_name(name))]  # one build makes both
+    for name in files:
         shutil.copy2(built / f"{name}.fmu", d / f"{name}.fmu")
     breakage(built / "AUVPlant.fmu", d / "AUVPlant.fmu")
     digest = sources_digests(["AUVPlant"])["AUVPlant"]
     assert fmu_problems(d / "AUVPlant.fmu", "AUVPlant", digest) != []
-    inodes = {name: os.stat(d / f"{name}.fmu").st_ino for name in FMUS}
+    inodes = {name: os.stat(d / f"{name}.fmu").st_ino for name in files}
     ensure_project_fmus(d)
     assert fmu_problems(d / "AUVPlant.fmu", "AUVPlant", digest) == []
     assert os.stat(d / "AUVPlant.fmu").st_ino != inodes["AUVPlant"]
-    assert {n: os.stat(d / f"{n}.fmu").st_ino for n in FMUS if n != "AUVPlant"} == \
-        {n: i for n, i in inodes.items() if n != "AUVPlant"}
+    rebuilt = ("AUVPlant", fmi3_name("AUVPlant"))
+    assert {n: os.stat(d / f"{n}.fmu").st_ino for n in files if n not in rebuilt} == \
+        {n: i for n, i in inodes.items() if n not in rebuilt}
 
 
 # ------------------------------------------------------------------ extraction

@@ -525,6 +525,18 @@ fmi3Status fmi3SetFMUState(fmi3Instance instance, fmi3FMUState state) {
 
 fmi3Status fmi3FreeFMUState(fmi3Instance instance, fmi3FMUState *state) {
     ENTER3("fmi3FreeFMUState", MASK_FMUstate)
+    /* fmusim 0.0.39 passes the state itself, not the address of its variable;
+     * that is told apart for sure (no host variable lies inside a state this
+     * front allocated) and the state is freed */
+    for (State *w = s->states; state && w; w = w->next) {
+        if ((void *)w == (void *)state) {
+            fmi2FMUstate own = w;
+            if (s->logging)
+                shim_log(s, fmi2OK, "fmi3FreeFMUState: given the state %p itself instead of "
+                         "the address of its variable; it was freed", (void *)w);
+            return (fmi3Status)fmi2FreeFMUstate(s, &own);
+        }
+    }
     return (fmi3Status)fmi2FreeFMUstate(s, (fmi2FMUstate *)state);
 }
 
