@@ -1,4 +1,5 @@
-"""The loop's components as FMI 2.0 co-simulation FMUs (pythonfmu).
+"""The loop's components as FMI 2.0 co-simulation FMUs (pythonfmu), and the
+FMI 3.0 co-simulation versions of the same FMUs (:mod:`fmus.fmi3`).
 
 One slave module per FMU (``auv2sm_plant``, ``auv2sm_actuator``,
 ``auv2sm_controller``, ``auv2sm_trajectory``, ``auv2sm_disturbance``): each is
