@@ -116,13 +116,19 @@ int model_exchange_declared(void) {
     return strstr(buf, "<ModelExchange") != NULL;
 }
 
-/* The GUID in this FMU's modelDescription.xml, or NULL if it cannot be read. */
+/* The GUID in this FMU's modelDescription.xml (FMI 3.0: its instantiationToken),
+ * or NULL if it cannot be read. */
 char *model_guid(void) {
     char buf[4096];
     if (description_head(buf, sizeof(buf))) return NULL;
     char *start = strstr(buf, " guid=\"");
-    if (!start) return NULL;
-    start += 7;
+    if (start) {
+        start += 7;
+    } else if ((start = strstr(buf, " instantiationToken=\"")) != NULL) {
+        start += 21;
+    } else {
+        return NULL;
+    }
     char *end = strchr(start, '"');
     if (!end) return NULL;
     *end = '\0';
