@@ -95,8 +95,9 @@ def test_the_installed_command_runs_a_shipped_scenario_by_name_from_an_empty_fol
         t = z["data"][:, 0]
     assert t[-1] == pytest.approx(STOP)
     built = w["home"] / ".cache" / "auv2sm" / "fmus"
+    names = ("AUVPlant", "Actuator", "SMController", "Trajectory", "Disturbance")
     assert sorted(p.name for p in built.glob("*.fmu")) == sorted(
-        f"{n}.fmu" for n in ("AUVPlant", "Actuator", "SMController", "Trajectory", "Disturbance"))
+        [f"{n}.fmu" for n in names] + [f"{n}-fmi3.fmu" for n in names])  # one build, both FMIs
     assert not list(w["venv"].rglob("*.fmu"))  # nothing built into site-packages
 
 
