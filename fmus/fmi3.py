@@ -40,7 +40,7 @@ SUFFIX = "-fmi3"
 #: FMI 2.0 platform folders and the FMI 3.0 ones
 PLATFORMS = {"linux64": "x86_64-linux", "win64": "x86_64-windows"}
 #: children of fmiModelDescription in the order of the FMI 3.0 schema
-SCHEMA_ORDER = ["CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
+SCHEMA_ORDER = ["ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
                 "DefaultExperiment", "ModelVariables", "ModelStructure"]
 _TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 
@@ -85,9 +85,9 @@ def model_description(fmi2_xml: bytes, slave) -> bytes:
             port_of[first + k] = first
     for vr in by_vr:
         port_of.setdefault(vr, vr)
-    # the state derivatives der(x) of FMI 2.0 model exchange: not variables of
-    # an FMI 3.0 co-simulation FMU
-    derivatives = {vr for vr, sv in by_vr.items() if next(iter(sv)).get("derivative")}
+    # model exchange: der(x) -> the FMI 3.0 variable of its state x
+    derivative_of = {vr: port_of[index_vr[int(next(iter(sv)).get("derivative"))]]
+                     for vr, sv in by_vr.items() if next(iter(sv)).get("derivative")}
 
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "3.0", "modelName": src.get("modelName"),
@@ -104,6 +104,14 @@ def model_description(fmi2_xml: bytes, slave) -> bytes:
         "hasEventMode": "false"})
     if cs2.get("maxOutputDerivativeOrder"):
         cs.set("maxOutputDerivativeOrder", cs2.get("maxOutputDerivativeOrder"))
+    me2 = src.find("ModelExchange")
+    if me2 is not None:  # the same binary serves both (fmus/shim/fmi3.c over me.c)
+        ET.SubElement(root, "ModelExchange", {
+            "modelIdentifier": me2.get("modelIdentifier"),
+            "needsExecutionTool": me2.get("needsExecutionTool", "false"),
+            "canGetAndSetFMUState": me2.get("canGetAndSetFMUstate", "false"),
+            "canSerializeFMUState": me2.get("canSerializeFMUstate", "false"),
+            "needsCompletedIntegratorStep": "false"})
     for tag in ("UnitDefinitions", "DefaultExperiment"):
         if src.find(tag) is not None:
             root.append(src.find(tag))
@@ -120,7 +128,7 @@ def model_description(fmi2_xml: bytes, slave) -> bytes:
                                          "variability": "continuous",
                                          "description": "simulation time"})
     for vr in sorted(by_vr):
-        if port_of[vr] != vr or vr in derivatives:
+        if port_of[vr] != vr:
             continue  # an element inside an array, declared with its first
         sv = by_vr[vr]
         typed = next(iter(sv))
@@ -145,7 +153,7 @@ def model_description(fmi2_xml: bytes, slave) -> bytes:
                 description += f"; units: {_runs(units)}"
             starts = [e.get("start") for e in elements]
             start = " ".join(starts) if all(s is not None for s in starts) else None
-            for attr in ("unit", "min", "max"):
+            for attr in ("unit", "min", "max", "nominal"):
                 shared = _same([e.get(attr) for e in elements])
                 if shared is None:
                     typed.attrib.pop(attr, None)
@@ -155,9 +163,11 @@ def model_description(fmi2_xml: bytes, slave) -> bytes:
             attrs["description"] = description
         if sv.get("initial"):
             attrs["initial"] = sv.get("initial")
-        for attr in ("unit", "min", "max"):
+        for attr in ("unit", "min", "max", "nominal"):
             if typed.get(attr) is not None:
                 attrs[attr] = typed.get(attr)
+        if vr in derivative_of:
+            attrs["derivative"] = str(derivative_of[vr])
         if start is not None and kind != "String":
             attrs["start"] = "true" if kind == "Boolean" and start == "true" else start
         var = ET.SubElement(variables, kind, attrs)
@@ -167,15 +177,14 @@ def model_description(fmi2_xml: bytes, slave) -> bytes:
             ET.SubElement(var, "Dimension", start=str(n))
 
     structure = ET.SubElement(root, "ModelStructure")
-    for tag, tag3 in (("Outputs", "Output"), ("InitialUnknowns", "InitialUnknown")):
+    for tag, tag3 in (("Outputs", "Output"), ("Derivatives", "ContinuousStateDerivative"),
+                      ("InitialUnknowns", "InitialUnknown")):
         listed = src.find(f"ModelStructure/{tag}")
         if listed is None:
             continue
         deps: dict[int, set[int] | None] = {}
         for u in listed.findall("Unknown"):
             port = port_of[index_vr[int(u.get("index"))]]
-            if port in derivatives:
-                continue
             text = u.get("dependencies")
             if text is None or deps.get(port, set()) is None:
                 deps[port] = None

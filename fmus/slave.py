@@ -272,6 +272,10 @@ class PortSlave(Fmi2Slave):
             self.real(f"der({name})", LOCAL, units[k], f"time derivative of {name}")
             self.derivative_of[f"der({name})"] = name
             self.nominals[name] = float(nominals[k])
+        for name, port in list(self.arrays.items()):  # der(r) beside r in FMI 3.0
+            if states.start <= port.first and port.first + port.size <= states.stop:
+                self.array(f"der({name})", first + port.first - states.start, port.shape,
+                           f"time derivative of {name}")
         self.states, self.state_derivatives = states, slice(first, first + n)
         self._nominal = np.array(nominals, dtype=float)
         return self.state_derivatives

@@ -1,7 +1,7 @@
 /*
- * The FMI 3.0 co-simulation front: the fmi3* functions, each checked against
- * the FMI 3.0 state machine and then served by the FMI 2.0 front of this
- * binary (front.c, instances.c, derivatives.c, fmustate.c), so that the fast
+ * The FMI 3.0 front: the fmi3* functions, each checked against the FMI 3.0
+ * state machine and then served by the FMI 2.0 front of this binary
+ * (front.c, instances.c, derivatives.c, fmustate.c, me.c), so that the fast
  * path, the inner pythonfmu binary and every check of the FMI 2.0 calls are
  * the same for both versions.
  *
@@ -20,8 +20,17 @@
  * early return or intermediate update: instantiated, initializationMode,
  * stepMode, stepDiscarded, terminated, error, fatal; the bits of shim.h, with
  * stepMode for stepComplete.  Configuration Mode is refused (this FMU has no
- * structural parameters), as are model exchange, scheduled execution, clocks
- * and the directional derivatives the model description does not declare.
+ * structural parameters), as are scheduled execution, clocks and the
+ * directional derivatives the model description does not declare.
+ *
+ * Model exchange, for an FMU whose model description declares it (AUVPlant,
+ * Actuator; the others refuse fmi3InstantiateModelExchange with a message):
+ * the instance is an FMI 2.0 model-exchange one (me.c), in the states of FMI
+ * 3.0 model exchange (section 3.2: instantiated, initializationMode,
+ * eventMode, continuousTimeMode, terminated, error, fatal) with the masks of
+ * the Reference FMUs' fmi3Functions.c.  No events: no event indicators, no
+ * discrete states, fmi3UpdateDiscreteStates ends the iteration at once.  A
+ * call of one interface on an instance of the other is refused.
  *
  * Logging.  The FMI 2.0 front logs through fmi2CallbackFunctions: here they
  * are an adapter to the host's fmi3LogMessageCallback that also names the
@@ -39,22 +48,46 @@
 static const char *const STATE_NAMES3[N_STATES] = {
     "instantiated", "initializationMode", "stepMode", "stepInProgress",
     "stepDiscarded", "stepCanceled", "terminated", "error", "fatal",
-    "eventMode", "continuousTimeMode", /* model exchange: not an FMI 3.0 instance's states */
+    "eventMode", "continuousTimeMode", /* model exchange */
 };
 
 /* The states of FMI 3.0 co-simulation in which each call may be made (FMI
  * 3.0 section 4.3.1 without Event Mode), as bits of shim.h. */
-#define MASK3_Get (INITIALIZATION_MODE | STEP_COMPLETE | STEP_FAILED | TERMINATED | ERROR)
-#define MASK3_Set (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE)
+#define MASK3_Get (INITIALIZATION_MODE | STEP_COMPLETE | STEP_FAILED | TERMINATED | ERROR | MODES)
+#define MASK3_Set (INSTANTIATED | INITIALIZATION_MODE | STEP_COMPLETE | EVENT_MODE)
+#define MASK3_SetFloat64 (MASK3_Set | CONTINUOUS_TIME_MODE)  /* continuous inputs */
 #define MASK3_GetOutputDerivatives (STEP_COMPLETE | STEP_FAILED | TERMINATED | ERROR)
 #define MASK3_Any (ALIVE | FATAL)
+/* ... and of FMI 3.0 model exchange (section 3.2.1, as fmi3Functions.c) */
+#define MASK3_EnterEventMode CONTINUOUS_TIME_MODE
+#define MASK3_UpdateDiscreteStates EVENT_MODE
+#define MASK3_EnterContinuousTimeMode EVENT_MODE
+#define MASK3_CompletedIntegratorStep CONTINUOUS_TIME_MODE
+#define MASK3_SetTime MODES
+#define MASK3_SetContinuousStates CONTINUOUS_TIME_MODE
+#define MASK3_Evaluate (INITIALIZATION_MODE | MODES | TERMINATED)
+
+#define STANDARD3(S) ((S)->me ? "FMI 3.0 model exchange" : "FMI 3.0 co-simulation")
 
 /* The FMI 3.0 instance INSTANCE (declared SHIM S), refused unless it is live and in MASK. */
 #define ENTER3(CALL, MASK)                                                        \
     Shim *s = find((fmi2Component)instance);                                     \
     if (!s) return fmi3Error;                                                    \
     if (!(s->state & (MASK)))                                                    \
-        return (fmi3Status)refuse_as(s, CALL, MASK, "FMI 3.0 co-simulation", STATE_NAMES3);
+        return (fmi3Status)refuse_as(s, CALL, MASK, STANDARD3(s), STATE_NAMES3);
+
+/* ENTER3 for a call of model exchange: a co-simulation instance refuses it,
+ * saying CS_WHY (NULL: that it is not a call of co-simulation). */
+#define ENTER3_ME(CALL, MASK, CS_WHY)                                             \
+    Shim *s = find((fmi2Component)instance);                                     \
+    if (!s) return fmi3Error;                                                    \
+    if (!s->me) return not_model_exchange(s, CALL, CS_WHY);                      \
+    if (!(s->state & (MASK)))                                                    \
+        return (fmi3Status)refuse_as(s, CALL, MASK, STANDARD3(s), STATE_NAMES3);
+
+#define NO_EVENT_MODE "this FMU has no Event Mode in co-simulation (hasEventMode = false)"
+#define CO_SIMULATION_ONLY "this FMU is for co-simulation only (no model exchange)"
+#define NO_CLOCKS "this FMU has no clocks"
 
 /* -- logging ------------------------------------------------------------------------ */
 
@@ -62,6 +95,7 @@ static const char *const STATE_NAMES3[N_STATES] = {
 typedef struct {
     fmi3InstanceEnvironment env;
     fmi3LogMessageCallback log;
+    const char *instantiate;  /* the fmi3Instantiate<TYPE> that made the instance */
 } Host3;
 
 /* The FMI 3.0 name of each FMI 2.0 call a message may name. */
@@ -73,7 +107,17 @@ static const char *const RENAMED[][2] = {
     {"fmi2ExitInitializationMode", "fmi3ExitInitializationMode"},
     {"fmi2EnterInitializationMode", "fmi3EnterInitializationMode"},
     {"fmi2SetupExperiment", "fmi3EnterInitializationMode"},
-    {"fmi2Instantiate", "fmi3InstantiateCoSimulation"},
+    {"fmi2Instantiate", "fmi3InstantiateCoSimulation"},  /* or ...ModelExchange: log3 */
+    {"fmi2GetNominalsOfContinuousStates", "fmi3GetNominalsOfContinuousStates"},
+    {"fmi2GetContinuousStates", "fmi3GetContinuousStates"},
+    {"fmi2SetContinuousStates", "fmi3SetContinuousStates"},
+    {"fmi2GetDerivatives", "fmi3GetContinuousStateDerivatives"},
+    {"fmi2GetEventIndicators", "fmi3GetEventIndicators"},
+    {"fmi2EnterEventMode", "fmi3EnterEventMode"},
+    {"fmi2NewDiscreteStates", "fmi3UpdateDiscreteStates"},
+    {"fmi2EnterContinuousTimeMode", "fmi3EnterContinuousTimeMode"},
+    {"fmi2CompletedIntegratorStep", "fmi3CompletedIntegratorStep"},
+    {"fmi2SetTime", "fmi3SetTime"},
     {"fmi2GetFMUstate", "fmi3GetFMUState"},
     {"fmi2SetFMUstate", "fmi3SetFMUState"},
     {"fmi2FreeFMUstate", "fmi3FreeFMUState"},
@@ -90,8 +134,9 @@ static const char *const RENAMED[][2] = {
     {"fmi2Reset", "fmi3Reset"},
 };
 
-/* TEXT with every FMI 2.0 call of RENAMED named as in FMI 3.0, into OUT. */
-static void rename_calls(const char *text, char *out, size_t size) {
+/* TEXT with every FMI 2.0 call of RENAMED named as in FMI 3.0, into OUT;
+ * fmi2Instantiate as INSTANTIATE. */
+static void rename_calls(const char *text, char *out, size_t size, const char *instantiate) {
     size_t j = 0;
     while (*text && j + 1 < size) {
         size_t k, n = 0;
@@ -100,9 +145,11 @@ static void rename_calls(const char *text, char *out, size_t size) {
             if (strncmp(text, RENAMED[k][0], n) == 0) break;
         }
         if (k < sizeof(RENAMED) / sizeof(RENAMED[0])) {
-            size_t m = strlen(RENAMED[k][1]);
+            const char *as = instantiate && strcmp(RENAMED[k][0], "fmi2Instantiate") == 0
+                             ? instantiate : RENAMED[k][1];
+            size_t m = strlen(as);
             if (j + m + 1 >= size) break;
-            memcpy(out + j, RENAMED[k][1], m);
+            memcpy(out + j, as, m);
             j += m;
             text += n;
         } else {
@@ -123,7 +170,7 @@ static void log3(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status s
     va_start(ap, message);
     vsnprintf(text, sizeof(text), message ? message : "", ap);
     va_end(ap);
-    rename_calls(text, out, sizeof(out));
+    rename_calls(text, out, sizeof(out), h->instantiate);
     h->log(h->env, (fmi3Status)status, category, out);
 }
 
@@ -147,28 +194,13 @@ static void *allocate(size_t n, size_t size) { return calloc(n, size); }
 
 const char *fmi3GetVersion(void) { return fmi3Version; }
 
-fmi3Instance fmi3InstantiateCoSimulation(
-    fmi3String name, fmi3String token, fmi3String resourcePath, fmi3Boolean visible,
-    fmi3Boolean loggingOn, fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
-    const fmi3ValueReference requiredIntermediateVariables[],
-    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment env,
-    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
-    const char *call = "fmi3InstantiateCoSimulation";
+/* An instance for fmi3Instantiate<TYPE> CALL: the FMI 2.0 one of TYPE, its
+ * logger the host's; NULL, logged, if it cannot be made. */
+static fmi3Instance instantiate3(const char *call, fmi2Type type, fmi3String name,
+                                 fmi3String token, fmi3String resourcePath, fmi3Boolean visible,
+                                 fmi3Boolean loggingOn, fmi3InstanceEnvironment env,
+                                 fmi3LogMessageCallback logMessage) {
     char resources[4200], folder[4096];
-    (void)earlyReturnAllowed;  /* this FMU never returns early */
-    (void)requiredIntermediateVariables;
-    (void)intermediateUpdate;
-    if (eventModeUsed) {
-        log_host(logMessage, env, "%s: this FMU has no Event Mode (hasEventMode = false); "
-                 "instantiate it with eventModeUsed = false", call);
-        return NULL;
-    }
-    if (nRequiredIntermediateVariables > 0) {
-        log_host(logMessage, env, "%s: this FMU provides no intermediate update "
-                 "(providesIntermediateUpdate = false); instantiate it with no required "
-                 "intermediate variables", call);
-        return NULL;
-    }
     char *expected = model_guid();
     if (expected && (!token || strcmp(token, expected) != 0)) {
         log_host(logMessage, env, "%s: instantiationToken '%s' is not this FMU's ('%s', "
@@ -206,11 +238,53 @@ fmi3Instance fmi3InstantiateCoSimulation(
     if (!h) return NULL;
     h->env = env;
     h->log = logMessage;
+    h->instantiate = call;
     fmi2CallbackFunctions functions = {log3, allocate, free, NULL, h};
-    Shim *s = (Shim *)fmi2Instantiate(name, fmi2CoSimulation, token, resources, &functions,
-                                      visible, loggingOn);
+    Shim *s = (Shim *)fmi2Instantiate(name, type, token, resources, &functions, visible,
+                                      loggingOn);
     if (!s) free(h);
     return s;
+}
+
+fmi3Instance fmi3InstantiateCoSimulation(
+    fmi3String name, fmi3String token, fmi3String resourcePath, fmi3Boolean visible,
+    fmi3Boolean loggingOn, fmi3Boolean eventModeUsed, fmi3Boolean earlyReturnAllowed,
+    const fmi3ValueReference requiredIntermediateVariables[],
+    size_t nRequiredIntermediateVariables, fmi3InstanceEnvironment env,
+    fmi3LogMessageCallback logMessage, fmi3IntermediateUpdateCallback intermediateUpdate) {
+    const char *call = "fmi3InstantiateCoSimulation";
+    (void)earlyReturnAllowed;  /* this FMU never returns early */
+    (void)requiredIntermediateVariables;
+    (void)intermediateUpdate;
+    if (eventModeUsed) {
+        log_host(logMessage, env, "%s: this FMU has no Event Mode (hasEventMode = false); "
+                 "instantiate it with eventModeUsed = false", call);
+        return NULL;
+    }
+    if (nRequiredIntermediateVariables > 0) {
+        log_host(logMessage, env, "%s: this FMU provides no intermediate update "
+                 "(providesIntermediateUpdate = false); instantiate it with no required "
+                 "intermediate variables", call);
+        return NULL;
+    }
+    return instantiate3(call, fmi2CoSimulation, name, token, resourcePath, visible, loggingOn,
+                        env, logMessage);
+}
+
+fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token,
+                                          fmi3String resourcePath, fmi3Boolean visible,
+                                          fmi3Boolean loggingOn, fmi3InstanceEnvironment env,
+                                          fmi3LogMessageCallback logMessage) {
+    const char *call = "fmi3InstantiateModelExchange";
+    /* where the description cannot be read, fmi2Instantiate asks the slave */
+    if (model_exchange_declared() == 0) {
+        log_host(logMessage, env, "%s: this FMU is for co-simulation only (its model "
+                 "description declares no ModelExchange: the model has no continuous states); "
+                 "instantiate it with fmi3InstantiateCoSimulation", call);
+        return NULL;
+    }
+    return instantiate3(call, fmi2ModelExchange, name, token, resourcePath, visible, loggingOn,
+                        env, logMessage);
 }
 
 void fmi3FreeInstance(fmi3Instance instance) {
@@ -226,12 +300,11 @@ void fmi3FreeInstance(fmi3Instance instance) {
                     fmi3Boolean visible, fmi3Boolean loggingOn,                     \
                     fmi3InstanceEnvironment env, fmi3LogMessageCallback logMessage,  \
                     ##__VA_ARGS__) {                                                \
-        log_host(logMessage, env, "%s: this FMU is for co-simulation only; "        \
+        log_host(logMessage, env, "%s: this FMU has no scheduled execution; "       \
                  "instantiate it with fmi3InstantiateCoSimulation", #FN);           \
         return NULL;                                                                \
     }
 
-REFUSED_AT_INSTANTIATION(fmi3InstantiateModelExchange)
 REFUSED_AT_INSTANTIATION(fmi3InstantiateScheduledExecution, fmi3ClockUpdateCallback clockUpdate,
                          fmi3LockPreemptionCallback lockPreemption,
                          fmi3UnlockPreemptionCallback unlockPreemption)
@@ -305,6 +378,13 @@ static const char *type_of(int bits) {
     }
 }
 
+/* The type bit of a variable of FLAGS: a Real without F_REAL (der(x), computed
+ * by the slave on read) is a Float64 too. */
+static int type_bits(uint8_t flags) {
+    int kind = flags & (F_INTEGER | F_STRING | F_BOOLEAN);
+    return kind ? kind : F_REAL;
+}
+
 /* The elements of VR[0..NVR-1], each a variable with the flag BITS; 0 if they
  * hold NVALUES values (VALUES not NULL where there are any), else 1, logged. */
 static int elements(Shim *s, const char *call, const fmi3ValueReference vr[], size_t nvr,
@@ -325,7 +405,7 @@ static int elements(Shim *s, const char *call, const fmi3ValueReference vr[], si
     }
     for (i = 0; i < nvr; i++) {
         uint32_t size = vr[i] < (fmi3ValueReference)e->fast->n ? e->fast->sizes[vr[i]] : 0;
-        if (size == 0 || !(e->fast->flags[vr[i]] & bits)) {
+        if (size == 0 || !(type_bits(e->fast->flags[vr[i]]) & bits)) {
             shim_log(s, fmi2Error, "%s: value reference %u is not a %s variable of this FMU "
                      "(modelDescription.xml lists them); nothing was done", call,
                      (unsigned)vr[i], type_of(bits));
@@ -382,8 +462,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     for (i = 0; f && vr && i < nvr && vr[i] != (fmi3ValueReference)f->n; i++) {}
     if (!f || !vr || i == nvr) return get_float64(instance, vr, nvr, values, nValues);
     if (!(s->state & MASK3_Get))
-        return (fmi3Status)refuse_as(s, "fmi3GetFloat64", MASK3_Get, "FMI 3.0 co-simulation",
-                                     STATE_NAMES3);
+        return (fmi3Status)refuse_as(s, "fmi3GetFloat64", MASK3_Get, STANDARD3(s), STATE_NAMES3);
     fmi3Status worst = fmi3OK;
     for (i = 0; i < nvr; i++) {  /* one call a variable, time among them */
         size_t size = vr[i] == (fmi3ValueReference)f->n ? 1
@@ -408,7 +487,7 @@ fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference vr[], 
     }
     return worst;
 }
-TRANSFER(fmi3SetFloat64, "fmi3SetFloat64", MASK3_Set, F_REAL, const, fmi3Float64, fmi2SetReal)
+TRANSFER(fmi3SetFloat64, "fmi3SetFloat64", MASK3_SetFloat64, F_REAL, const, fmi3Float64, fmi2SetReal)
 TRANSFER(fmi3GetInt32, "fmi3GetInt32", MASK3_Get, F_INTEGER, , fmi3Int32, fmi2GetInteger)
 TRANSFER(fmi3SetInt32, "fmi3SetInt32", MASK3_Set, F_INTEGER, const, fmi3Int32, fmi2SetInteger)
 TRANSFER(fmi3GetString, "fmi3GetString", MASK3_Get, F_STRING, , fmi3String, fmi2GetString)
@@ -559,6 +638,125 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[]
                                                (fmi2FMUstate *)state);
 }
 
+/* -- model exchange ----------------------------------------------------------------- */
+
+/* CALL, of model exchange, refused by the co-simulation instance S: WHY, or
+ * that it is not a call of co-simulation, or that this FMU has none. */
+static fmi3Status not_model_exchange(Shim *s, const char *call, const char *why) {
+    if (why)
+        shim_log(s, fmi2Error, "%s: %s; the call was ignored", call, why);
+    else if (model_exchange_declared() > 0)
+        refuse_as(s, call, 0, STANDARD3(s), STATE_NAMES3);
+    else
+        shim_log(s, fmi2Error, "%s: " CO_SIMULATION_ONLY "; the call was ignored", call);
+    return fmi3Error;
+}
+
+fmi3Status fmi3EnterEventMode(fmi3Instance instance) {
+    ENTER3_ME("fmi3EnterEventMode", MASK3_EnterEventMode, NO_EVENT_MODE)
+    return (fmi3Status)fmi2EnterEventMode(s);
+}
+
+fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discreteStatesNeedUpdate,
+                                    fmi3Boolean *terminateSimulation,
+                                    fmi3Boolean *nominalsOfContinuousStatesChanged,
+                                    fmi3Boolean *valuesOfContinuousStatesChanged,
+                                    fmi3Boolean *nextEventTimeDefined,
+                                    fmi3Float64 *nextEventTime) {
+    ENTER3_ME("fmi3UpdateDiscreteStates", MASK3_UpdateDiscreteStates, NO_EVENT_MODE)
+    fmi2EventInfo info;
+    fmi2Status st = fmi2NewDiscreteStates(s, &info);
+    if (st > fmi2Warning) return (fmi3Status)st;
+    /* FMI 3.0 lets the host pass NULL for what it does not want */
+    if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = info.newDiscreteStatesNeeded;
+    if (terminateSimulation) *terminateSimulation = info.terminateSimulation;
+    if (nominalsOfContinuousStatesChanged)
+        *nominalsOfContinuousStatesChanged = info.nominalsOfContinuousStatesChanged;
+    if (valuesOfContinuousStatesChanged)
+        *valuesOfContinuousStatesChanged = info.valuesOfContinuousStatesChanged;
+    if (nextEventTimeDefined) *nextEventTimeDefined = info.nextEventTimeDefined;
+    if (nextEventTime) *nextEventTime = info.nextEventTime;
+    return (fmi3Status)st;
+}
+
+fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
+    ENTER3_ME("fmi3EnterContinuousTimeMode", MASK3_EnterContinuousTimeMode, NULL)
+    return (fmi3Status)fmi2EnterContinuousTimeMode(s);
+}
+
+fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance,
+                                       fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi3Boolean *enterEventMode,
+                                       fmi3Boolean *terminateSimulation) {
+    ENTER3_ME("fmi3CompletedIntegratorStep", MASK3_CompletedIntegratorStep, NULL)
+    fmi2Boolean event = fmi2False, stop = fmi2False;
+    fmi2Status st = fmi2CompletedIntegratorStep(s, noSetFMUStatePriorToCurrentPoint,
+                                                enterEventMode ? &event : NULL,
+                                                terminateSimulation ? &stop : NULL);
+    if (st <= fmi2Warning) {
+        *enterEventMode = event != fmi2False;
+        *terminateSimulation = stop != fmi2False;
+    }
+    return (fmi3Status)st;
+}
+
+fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
+    ENTER3_ME("fmi3SetTime", MASK3_SetTime, NULL)
+    return (fmi3Status)fmi2SetTime(s, time);
+}
+
+fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 x[], size_t nx) {
+    ENTER3_ME("fmi3SetContinuousStates", MASK3_SetContinuousStates, NULL)
+    return (fmi3Status)fmi2SetContinuousStates(s, x, nx);
+}
+
+fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 x[], size_t nx) {
+    ENTER3_ME("fmi3GetContinuousStates", MASK3_Evaluate, NULL)
+    return (fmi3Status)fmi2GetContinuousStates(s, x, nx);
+}
+
+/* FMI 3.0 allows the next two in initializationMode, FMI 2.0 does not: me.c's
+ * functions without the FMI 2.0 check */
+fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 dx[],
+                                             size_t nx) {
+    ENTER3_ME("fmi3GetContinuousStateDerivatives", MASK3_Evaluate, NULL)
+    return (fmi3Status)me_derivatives(s, "fmi3GetContinuousStateDerivatives", dx, nx);
+}
+
+fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[],
+                                             size_t nx) {
+    ENTER3_ME("fmi3GetNominalsOfContinuousStates", MASK3_Evaluate, NULL)
+    return (fmi3Status)me_nominals(s, "fmi3GetNominalsOfContinuousStates", nominals, nx);
+}
+
+fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 z[], size_t nz) {
+    ENTER3_ME("fmi3GetEventIndicators", MASK3_Evaluate, NULL)
+    return (fmi3Status)fmi2GetEventIndicators(s, z, nz);
+}
+
+fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nx) {
+    ENTER3_ME("fmi3GetNumberOfContinuousStates", MASK3_Any, NULL)
+    Fast *f = fast_table(s);
+    if (!nx || !f) {
+        shim_log(s, fmi2Error, "fmi3GetNumberOfContinuousStates: %s; the call was ignored",
+                 nx ? "the slave did not announce its value table" : "nContinuousStates is NULL");
+        return fmi3Error;
+    }
+    *nx = (size_t)f->nx;
+    return fmi3OK;
+}
+
+fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nz) {
+    ENTER3_ME("fmi3GetNumberOfEventIndicators", MASK3_Any, NULL)
+    if (!nz) {
+        shim_log(s, fmi2Error, "fmi3GetNumberOfEventIndicators: nEventIndicators is NULL; the "
+                 "call was ignored");
+        return fmi3Error;
+    }
+    *nz = 0;
+    return fmi3OK;
+}
+
 /* -- what this FMU does not do ------------------------------------------------------ */
 
 /* FN(instance, ...) refused in every state with WHY. */
@@ -569,17 +767,16 @@ fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte bytes[]
         return fmi3Error;                                                           \
     }
 
-#define NO_EVENT_MODE "this FMU has no Event Mode (hasEventMode = false)"
-#define CO_SIMULATION_ONLY "this FMU is for co-simulation only (no model exchange)"
-#define NO_CLOCKS "this FMU has no clocks"
+fmi3Status fmi3EnterStepMode(fmi3Instance instance) {
+    ENTER3("fmi3EnterStepMode", MASK3_Any)
+    if (s->me) return (fmi3Status)refuse_as(s, "fmi3EnterStepMode", 0, STANDARD3(s), STATE_NAMES3);
+    shim_log(s, fmi2Error, "fmi3EnterStepMode: " NO_EVENT_MODE " and is in Step Mode after "
+             "initialization; the call was ignored");
+    return fmi3Error;
+}
 
-REFUSED(fmi3EnterEventMode, NO_EVENT_MODE)
-REFUSED(fmi3EnterStepMode, NO_EVENT_MODE " and is in Step Mode after initialization")
-REFUSED(fmi3EvaluateDiscreteStates, NO_EVENT_MODE)
-REFUSED(fmi3UpdateDiscreteStates, NO_EVENT_MODE, fmi3Boolean *discreteStatesNeedUpdate,
-        fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
-        fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
-        fmi3Float64 *nextEventTime)
+REFUSED(fmi3EvaluateDiscreteStates, "this FMU has no discrete states "
+        "(providesEvaluateDiscreteStates = false)")
 REFUSED(fmi3EnterConfigurationMode, "this FMU has no structural parameters to configure")
 REFUSED(fmi3ExitConfigurationMode, "this FMU has no structural parameters to configure")
 REFUSED(fmi3GetNumberOfVariableDependencies, "this FMU does not provide per-element "
@@ -619,16 +816,3 @@ REFUSED(fmi3SetShiftFraction, NO_CLOCKS, const fmi3ValueReference vr[], size_t n
         const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
 REFUSED(fmi3ActivateModelPartition, NO_CLOCKS, fmi3ValueReference clockReference,
         fmi3Float64 activationTime)
-REFUSED(fmi3EnterContinuousTimeMode, CO_SIMULATION_ONLY)
-REFUSED(fmi3CompletedIntegratorStep, CO_SIMULATION_ONLY,
-        fmi3Boolean noSetFMUStatePriorToCurrentPoint, fmi3Boolean *enterEventMode,
-        fmi3Boolean *terminateSimulation)
-REFUSED(fmi3SetTime, CO_SIMULATION_ONLY, fmi3Float64 time)
-REFUSED(fmi3SetContinuousStates, CO_SIMULATION_ONLY, const fmi3Float64 x[], size_t nx)
-REFUSED(fmi3GetContinuousStateDerivatives, CO_SIMULATION_ONLY, fmi3Float64 dx[], size_t nx)
-REFUSED(fmi3GetEventIndicators, CO_SIMULATION_ONLY, fmi3Float64 z[], size_t nz)
-REFUSED(fmi3GetContinuousStates, CO_SIMULATION_ONLY, fmi3Float64 x[], size_t nx)
-REFUSED(fmi3GetNominalsOfContinuousStates, CO_SIMULATION_ONLY, fmi3Float64 nominals[],
-        size_t nx)
-REFUSED(fmi3GetNumberOfEventIndicators, CO_SIMULATION_ONLY, size_t *nz)
-REFUSED(fmi3GetNumberOfContinuousStates, CO_SIMULATION_ONLY, size_t *nx)

@@ -95,9 +95,9 @@ fmi2Status refuse_as(Shim *s, const char *call, int mask, const char *standard,
     char allowed[256] = "";
     const char *interface = s->me ? "model exchange" : "co-simulation";
     mask &= s->me ? ME_STATES : CS_STATES;
-    if (!mask) {
-        shim_log(s, fmi2Error, "%s: not a call of FMI 2.0 %s (this instance was instantiated "
-                 "for %s); the call was ignored", call, interface, interface);
+    if (!mask) {  /* STANDARD names the version and the instance's interface */
+        shim_log(s, fmi2Error, "%s: not a call of %s (this instance was instantiated "
+                 "for %s); the call was ignored", call, standard, interface);
         return fmi2Error;
     }
     for (int i = 0; i < N_STATES; i++) {

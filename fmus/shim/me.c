@@ -15,6 +15,10 @@
  * events: no event indicators, no time events, no need of
  * fmi2CompletedIntegratorStep (numberOfEventIndicators = 0,
  * completedIntegratorStepNotNeeded = true); Event Mode only passes.
+ *
+ * The FMI 3.0 front (fmi3.c) serves its model-exchange calls through these:
+ * the fmi2 functions where FMI 3.0 allows a call in fewer states, me_nominals
+ * and me_derivatives (no check of the state) where it allows it in others.
  */
 #include "shim.h"  /* first: it defines _GNU_SOURCE */
 
@@ -82,17 +86,25 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     return fmi2OK;
 }
 
-fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
-    ENTER_ONLY("fmi2GetNominalsOfContinuousStates", MASK_GetNominalsOfContinuousStates, 1)
-    Fast *f = states_table(s, "fmi2GetNominalsOfContinuousStates", x, nx);
+fmi2Status me_nominals(Shim *s, const char *call, double x[], size_t nx) {
+    Fast *f = states_table(s, call, x, nx);
     if (!f) return fmi2Error;
     if (nx) memcpy(x, f->nominal, nx * sizeof(double));
     return fmi2OK;
 }
 
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    ENTER_ONLY("fmi2GetNominalsOfContinuousStates", MASK_GetNominalsOfContinuousStates, 1)
+    return me_nominals(s, "fmi2GetNominalsOfContinuousStates", x, nx);
+}
+
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t nx) {
     ENTER_ONLY("fmi2GetDerivatives", MASK_GetDerivatives, 1)
-    Fast *f = states_table(s, "fmi2GetDerivatives", dx, nx);
+    return me_derivatives(s, "fmi2GetDerivatives", dx, nx);
+}
+
+fmi2Status me_derivatives(Shim *s, const char *call, double dx[], size_t nx) {
+    Fast *f = states_table(s, call, dx, nx);
     if (!f) return fmi2Error;
     if (!nx) return fmi2OK;
     Fast *fast = serving(s);

@@ -1,7 +1,7 @@
 /*
  * The status shim: the front of a pythonfmu co-simulation binary for FMI 2.0
- * and FMI 3.0 hosts, co-simulation and (FMI 2.0, for the FMUs with continuous
- * states) model exchange.
+ * and FMI 3.0 hosts, co-simulation and (for the FMUs with continuous states)
+ * model exchange.
  *
  * pythonfmu's binary (<model>.pythonfmu.so, <model>.pythonfmu.dll on
  * Windows, shipped next to this one) runs the slave class in the host's
@@ -20,6 +20,7 @@
  *   fastpath.c     calls served from the slave's arrays without Python
  *   derivatives.c  fmi2SetRealInputDerivatives, fmi2GetRealOutputDerivatives
  *   me.c           model exchange: time, continuous states, their derivatives
+ *                  (for both versions: fmi3.c serves FMI 3.0's through it)
  *   fmustate.c     FMU states, their registry and their serialized form
  *   platform_posix.c, platform_win32.c
  *                  loading libraries, this binary's path, locks: one of the
@@ -211,6 +212,10 @@ void forget_fast(Shim *s);
 int fast_get_real(Shim *s, const fmi2ValueReference vr[], size_t n, fmi2Real v[]);
 int fast_set_real(Shim *s, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]);
 int fast_do_step(Shim *s, fmi2Real t, fmi2Real h);
+
+/* me.c: the nominals and the derivatives of the continuous states, in any state */
+fmi2Status me_nominals(Shim *s, const char *call, double x[], size_t nx);
+fmi2Status me_derivatives(Shim *s, const char *call, double dx[], size_t nx);
 
 /* fmustate.c */
 void free_states(Shim *s);
