@@ -41,6 +41,8 @@ def test_each_fmi3_array_is_the_fmi2_elements_with_their_starts_and_units(fmu_di
         shape = [int(d.start) for d in v.dimensions]
         if not shape:
             names = [v.name]
+        elif v.derivative is not None:  # der(r): the FMI 2.0 der(r[1]), der(r[2]), ...
+            names = [f"der({v.derivative.name}[{i + 1}])" for i in range(shape[0])]
         elif len(shape) == 1:
             names = [f"{v.name}[{i + 1}]" for i in range(shape[0])]
         else:
@@ -56,9 +58,8 @@ def test_each_fmi3_array_is_the_fmi2_elements_with_their_starts_and_units(fmu_di
             assert [float(s) for s in starts] == [float(m.start) for m in members], v.name
         units = {m.unit for m in members}
         assert v.unit == (units.pop() if len(units) == 1 else None), v.name
-    # every FMI 2.0 variable but the state derivatives of model exchange,
-    # which the FMI 3.0 co-simulation FMU does not have
-    assert covered == len([v for v in md2.modelVariables if v.derivative is None])
+    # every FMI 2.0 variable, the state derivatives of model exchange too
+    assert covered == len(md2.modelVariables)
 
 
 def test_the_plant_declares_its_arrays_and_the_controller_its_dependencies(fmu_dir):
@@ -344,8 +345,9 @@ ALLOWED3 = {
     "fmi3SetInt32": SET3, "fmi3GetString": GET3, "fmi3SetString": SET3,
     "fmi3GetFMUState": ALIVE3, "fmi3GetOutputDerivatives": {"stepMode", "terminated", "error"},
     "fmi3DoStep": {"stepMode"},
-    # what these FMUs do not have (hasEventMode = false, no clocks, no Configuration Mode,
-    # co-simulation only): refused in every state
+    # what these FMUs do not have in co-simulation (hasEventMode = false, no clocks, no
+    # Configuration Mode, model exchange only in a model-exchange instance: the Actuator's
+    # in tests/test_fmi3_model_exchange.py): refused in every state
     "fmi3EnterEventMode": set(), "fmi3EnterStepMode": set(), "fmi3EnterConfigurationMode": set(),
     "fmi3UpdateDiscreteStates": set(), "fmi3GetDirectionalDerivative": set(),
     "fmi3SetTime": set(), "fmi3GetNumberOfContinuousStates": set(),
