@@ -516,8 +516,8 @@ def build_parser(prog: str = "auv-cosim build-fmus") -> argparse.ArgumentParser:
         prog=prog,
         description="Build the AUVPlant, Actuator, SMController, Trajectory and Disturbance "
                     "FMUs (pythonfmu), each as FMI 2.0 co-simulation (NAME.fmu) and as FMI 3.0 "
-                    "co-simulation (NAME-fmi3.fmu), and check each with "
-                    "fmpy.validation.validate_fmu.")
+                    "co-simulation (NAME-fmi3.fmu), AUVPlant and Actuator in both versions as "
+                    "model exchange too, and check each with fmpy.validation.validate_fmu.")
     parser.add_argument("--out", type=Path, default=None,
                         help="output folder (default: $AUV_FMU_DIR, else build/fmus of the "
                         "checkout, else ~/.cache/auv2sm/fmus for an installed package)")

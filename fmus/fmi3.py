@@ -1,4 +1,4 @@
-"""The FMI 3.0 co-simulation version of each FMU, made from its FMI 2.0 one.
+"""The FMI 3.0 version of each FMU, made from its FMI 2.0 one.
 
 One build makes both (:func:`fmus.build.build`): ``<Model>.fmu`` (FMI 2.0,
 the name every scenario, SSP file and host has used) and
@@ -21,6 +21,14 @@ an array one unit: where the elements have different ones (``tau``: N on
 the forces, N.m on the torques) the array declares none and its
 description says which element has which.  Dependencies are those of the
 elements, by array.
+
+Model exchange.  Where the FMI 2.0 description declares ``ModelExchange``
+(AUVPlant, Actuator), so does the FMI 3.0 one, served by the same binary:
+the states are the arrays (``r``, ``quat``, ``nu``; ``tau``) with their
+``nominal``; each ``der(x)`` array (``PortSlave.continuous_states``
+declares it beside its state array) has ``derivative=`` the state's value
+reference and is a ``ContinuousStateDerivative`` and an ``InitialUnknown``
+with the dependencies of its elements; the model has no event indicators.
 
 Not in FMI 3.0: input derivatives (FMI 2.0 ``canInterpolateInputs``; FMI
 3.0 replaced them by intermediate update, which these FMUs do not
