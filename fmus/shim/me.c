@@ -36,7 +36,7 @@ static Fast *states_table(Shim *s, const char *call, const void *x, size_t nx) {
     }
     if (nx != (size_t)f->nx) {
         shim_log(s, fmi2Error, "%s: nx = %zu, but this FMU has %lld continuous states "
-                 "(numberOfContinuousStates of its model description); the call was ignored",
+                 "(the states its model description declares); the call was ignored",
                  call, nx, (long long)f->nx);
         return NULL;
     }
