@@ -123,6 +123,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print(f"error: {refused}", file=sys.stderr)
             return 2
         failed, res = str(exc), exc.result
+    _report_run(res, st)
+    if not args.no_plots and len(res.t) > 1:
+        plots_failed = _plot_run(res, sc.plot, out, name)  # a run that failed is drawn too
+        failed = failed or plots_failed
+    if failed:
+        print(f"error: {failed}", file=sys.stderr)
+        print(f"  the results up to the failure are in {out}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _report_run(res: Any, st: Any) -> None:
+    """The run's lines: its stepping time, files, early end and the TESTs'
+    steady-state figures."""
     steps = res.stats.get("steps", 0)
     loop = res.stats.get("loop_s") or res.wall_time
     rtf = steps * st.step / loop if loop > 0 else float("nan")
@@ -140,23 +154,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
         eta = np.max(1.0 - np.abs(res["controller.eta_tilde"][steady]))
         print(f"  steady state (t >= {st.start + 10.0:g} s): max |r - r_d| = {pos:.3g} m, "
               f"max 1 - |eta~| = {eta:.3g}")
-    if not args.no_plots and len(res.t) > 1:
-        from ..studies.plots import PaperSignals, plot_result
 
-        signals = PaperSignals.from_result(res, sc.plot)
-        if signals.missing:
-            print(f"  no paper panels: not recorded: {', '.join(signals.missing)}")
-        else:
-            try:
-                pngs = plot_result(signals, out, title=name)
-                print(f"  plots: {', '.join(str(p) for p in pngs)}")
-            except OSError as exc:  # a full disk or a folder gone: the results stand
-                failed = failed or f"cannot write the plots into {out}: {exc.strerror or exc}"
-    if failed:
-        print(f"error: {failed}", file=sys.stderr)
-        print(f"  the results up to the failure are in {out}", file=sys.stderr)
-        return 1
-    return 0
+
+def _plot_run(res: Any, plot: Any, out: Path, name: str) -> str | None:
+    """Draw the paper's panels of a run into ``out``; what failed, or None."""
+    from ..studies.plots import PaperSignals, plot_result
+
+    signals = PaperSignals.from_result(res, plot)
+    if signals.missing:
+        print(f"  no paper panels: not recorded: {', '.join(signals.missing)}")
+        return None
+    try:
+        pngs = plot_result(signals, out, title=name)
+    except OSError as exc:  # a full disk or a folder gone: the results stand
+        return f"cannot write the plots into {out}: {exc.strerror or exc}"
+    print(f"  plots: {', '.join(str(p) for p in pngs)}")
+    return None
 
 
 def plant_parameters_toml(seed: int, buoyancy: str = "joint") -> str:

@@ -111,79 +111,98 @@ def _scalar_connections(ssp: Path) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input, 1 for a failed run)."""
-    from ..master import Execution, SimulationError
-    from ..scenario import apply_overrides, load_scenario, parse_sets
-    from ..scenario.files import located
-
     try:
         args = build_parser().parse_args(argv)
-        if args.command == "export":
-            sets = parse_sets(args.set)
-            sc = apply_overrides(load_scenario(args.scenario), sets)
-            output_folder(Path(args.ssp).parent, "the .ssp's folder")
-            try:
-                out = export_ssp(sc, args.ssp)
-            except SSPError as exc:
-                # the export's own check of the system, with the key of what is wrong
-                if isinstance(exc.__context__, SystemStructureError):
-                    raise located(exc.__context__, sc.path, sets) from None
-                raise
-            print(f"{out}: {len(sc.components)} components, {len(sc.connections)} port "
-                  f"connections, {_scalar_connections(out)} scalar connections in the .ssd")
-            return 0
-        if args.command == "validate":
-            bad = {k: v for k, v in validate_ssp(args.path).items() if v}
-            for member, errors in bad.items():
-                for e in errors:
-                    print(f"{args.path}: {member}: {e}", file=sys.stderr)
-            if bad:
-                return 2
-            if not args.path.endswith(".ssv"):
-                load_ssp(args.path)
-            print(f"{args.path}: valid SSP 1.0, consistent with its FMUs")
-            return 0
-        if args.command == "benchmark":
-            from ..bench.side_by_side import main as bench
-
-            bench(stop=args.stop, repeat=args.repeat, json_path=json_file(args.json))
-            return 0
-        if args.command == "tracking":
-            from ..bench.exchange import main as tracking
-
-            if not (0 < args.stop < float("inf")):
-                raise CosimError(f"--stop {args.stop:g}: the simulated time must be > 0 s "
-                                 f"(the paper's TEST 3 is 20 s)")
-            tracking(stop=args.stop, json_path=json_file(args.json), fmi3=args.fmi3)
-            return 0
-        sets = parse_sets(args.set)
-        flags = experiment_flags(args, sets)
-        out = output_folder(args.out or f"results/{Path(args.path).stem}")
-        sc = load_ssp(args.path)
-        sc = apply_overrides(sc, sets, flags)
-        sc = with_progress(sc, args.progress)
-        try:
-            ex = Execution.from_scenario(sc, out_dir=out,
-                                         metadata={"ssp": str(args.path), "set": sets})
-        except SystemStructureError as exc:
-            raise located(exc, None, sets, flags) from None
-        say_if_kernels_compile()
-        try:
-            res = ex.run()
-        except SimulationError as exc:
-            refused = refused_at_start(exc, str(args.path), sets, out)
-            if refused:
-                print(f"error: {refused}", file=sys.stderr)
-                return 2
-            print(f"error: {exc}", file=sys.stderr)
-            print(f"  the results up to the failure are in {out}", file=sys.stderr)
-            return 1
-        print(f"{args.path}: {res.stats['steps']} steps of {sc.settings.step:g} s in "
-              f"{res.wall_time:.2f} s; results in {out}")
-        return 0
+        return _COMMANDS[args.command](args)
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
 
+
+def _export(args: argparse.Namespace) -> int:
+    from ..scenario import apply_overrides, load_scenario, parse_sets
+    from ..scenario.files import located
+
+    sets = parse_sets(args.set)
+    sc = apply_overrides(load_scenario(args.scenario), sets)
+    output_folder(Path(args.ssp).parent, "the .ssp's folder")
+    try:
+        out = export_ssp(sc, args.ssp)
+    except SSPError as exc:
+        # the export's own check of the system, with the key of what is wrong
+        if isinstance(exc.__context__, SystemStructureError):
+            raise located(exc.__context__, sc.path, sets) from None
+        raise
+    print(f"{out}: {len(sc.components)} components, {len(sc.connections)} port "
+          f"connections, {_scalar_connections(out)} scalar connections in the .ssd")
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    bad = {k: v for k, v in validate_ssp(args.path).items() if v}
+    for member, errors in bad.items():
+        for e in errors:
+            print(f"{args.path}: {member}: {e}", file=sys.stderr)
+    if bad:
+        return 2
+    if not args.path.endswith(".ssv"):
+        load_ssp(args.path)
+    print(f"{args.path}: valid SSP 1.0, consistent with its FMUs")
+    return 0
+
+
+def _benchmark(args: argparse.Namespace) -> int:
+    from ..bench.side_by_side import main as bench
+
+    bench(stop=args.stop, repeat=args.repeat, json_path=json_file(args.json))
+    return 0
+
+
+def _tracking(args: argparse.Namespace) -> int:
+    from ..bench.exchange import main as tracking
+
+    if not (0 < args.stop < float("inf")):
+        raise CosimError(f"--stop {args.stop:g}: the simulated time must be > 0 s "
+                         f"(the paper's TEST 3 is 20 s)")
+    tracking(stop=args.stop, json_path=json_file(args.json), fmi3=args.fmi3)
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    from ..master import Execution, SimulationError
+    from ..scenario import apply_overrides, parse_sets
+    from ..scenario.files import located
+
+    sets = parse_sets(args.set)
+    flags = experiment_flags(args, sets)
+    out = output_folder(args.out or f"results/{Path(args.path).stem}")
+    sc = load_ssp(args.path)
+    sc = apply_overrides(sc, sets, flags)
+    sc = with_progress(sc, args.progress)
+    try:
+        ex = Execution.from_scenario(sc, out_dir=out,
+                                     metadata={"ssp": str(args.path), "set": sets})
+    except SystemStructureError as exc:
+        raise located(exc, None, sets, flags) from None
+    say_if_kernels_compile()
+    try:
+        res = ex.run()
+    except SimulationError as exc:
+        refused = refused_at_start(exc, str(args.path), sets, out)
+        if refused:
+            print(f"error: {refused}", file=sys.stderr)
+            return 2
+        print(f"error: {exc}", file=sys.stderr)
+        print(f"  the results up to the failure are in {out}", file=sys.stderr)
+        return 1
+    print(f"{args.path}: {res.stats['steps']} steps of {sc.settings.step:g} s in "
+          f"{res.wall_time:.2f} s; results in {out}")
+    return 0
+
+
+#: ``auv-cosim ssp COMMAND`` -> its function
+_COMMANDS = {"export": _export, "validate": _validate, "run": _run, "benchmark": _benchmark,
+             "tracking": _tracking}
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -49,6 +49,21 @@ def forced_rhs(t: float, y: Arr, u: Arr, p: Arr, out: Arr) -> None:
 
 
 @njit
+def _law_output(law, k, sigma, sigma_prev, c, gains, phi):
+    """The law's output at sample ``k`` (the 2-SM law keeps ``sigma_prev``,
+    with ``sigma_{-1} := sigma_0``)."""
+    if law == TWISTING:
+        if k == 0:
+            sigma_prev[:] = sigma
+        u = twisting_law(sigma, sigma_prev, c[_A], c[_B])
+        sigma_prev[:] = sigma
+        return u
+    if law == FIRST_ORDER:
+        return first_order_smc(sigma, gains)
+    return boundary_layer_smc(sigma, gains, phi)
+
+
+@njit
 def _loop(y, t0, Ts, n_steps, n_sub, law, gains, phi, adaptive, rtol, atol, A, B, C, E,
           err_exp, p, c, traj, rec_every, T, Y, U, SIG, ER, ETA, RD, QD):
     """Run ``n_steps`` controller samples from state ``y`` (modified in place),
@@ -75,24 +90,10 @@ def _loop(y, t0, Ts, n_steps, n_sub, law, gains, phi, adaptive, rtol, atol, A, B
         sigma, e_r, eta_t = sliding_vector(
             y[0:3], y[3:7], y[7:13], r_d, r_d_dot, q_d, omega_d, c
         )
-        if law == TWISTING:
-            if k == 0:
-                sigma_prev[:] = sigma  # sigma_{-1} := sigma_0
-            u = twisting_law(sigma, sigma_prev, c[_A], c[_B])
-            sigma_prev[:] = sigma
-        elif law == FIRST_ORDER:
-            u = first_order_smc(sigma, gains)
-        else:
-            u = boundary_layer_smc(sigma, gains, phi)
+        u = _law_output(law, k, sigma, sigma_prev, c, gains, phi)
         if k % rec_every == 0 or k == n_steps:
-            T[j] = t
-            Y[j] = y
-            U[j] = u
-            SIG[j] = sigma
-            ER[j] = e_r
-            ETA[j] = eta_t
-            RD[j] = r_d
-            QD[j] = q_d
+            T[j], Y[j], U[j], SIG[j], ER[j], ETA[j], RD[j], QD[j] = (t, y, u, sigma, e_r, eta_t,
+                                                                     r_d, q_d)
             j += 1
         if k == n_steps:
             break

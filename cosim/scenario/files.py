@@ -289,30 +289,7 @@ def _scenario(doc: Mapping[str, Any], p: Path | None) -> Scenario:
                        "tables [components.NAME]")
     if not comps_doc:
         raise SystemStructureError("no [components.NAME] tables", ("components",))
-    comps = []
-    for name, c in comps_doc.items():
-        c = _table(c, ("components", name), f"a table [components.{name}] with fmu = ...")
-        for k in c:
-            if k not in _COMPONENT_KEYS:
-                raise SystemStructureError(f"components.{name}.{k} is unknown "
-                                           f"(keys: {', '.join(sorted(_COMPONENT_KEYS))})",
-                                           ("components", name))
-        if "fmu" not in c:
-            raise SystemStructureError(f"components.{name} needs fmu = \"path.fmu\" (or the "
-                                       f"name of a project FMU)", ("components", name))
-        if not isinstance(c.get("replace", False), bool):
-            raise SystemStructureError(
-                f"components.{name}.replace: must be true (this table replaces the inherited "
-                f"component whole) or false (it is merged into it key by key), "
-                f"{got(c['replace'])}", ("components", name, "replace"))
-        spec = ComponentSpec(
-            name=name, fmu=c["fmu"],
-            parameters=c.get("parameters", {}), start=c.get("start", {}),
-            rate=c.get("rate", 1), interface=c.get("interface"),
-            integrator=c.get("integrator", "rk4"), substeps=c.get("substeps", 1),
-            feedthrough=c.get("feedthrough"))
-        spec.parameters, spec.start = dict(spec.parameters), dict(spec.start)
-        comps.append(spec)
+    comps = [_component(name, c) for name, c in comps_doc.items()]
     conns = doc.get("connections", [])
     if not isinstance(conns, list):
         raise SystemStructureError(f"connections: must be a list of 'a.x -> b.y' strings, "
@@ -331,6 +308,32 @@ def _scenario(doc: Mapping[str, Any], p: Path | None) -> Scenario:
                                        f"(\"plant.r\"), {got(signal)}", ("plot", panel))
     return Scenario(path=p, components=comps, connections=list(conns), settings=settings,
                     events=events, plot=dict(plot), description=description)
+
+
+def _component(name: str, c: Any) -> ComponentSpec:
+    """The ``[components.NAME]`` table ``c``, its keys checked."""
+    c = _table(c, ("components", name), f"a table [components.{name}] with fmu = ...")
+    for k in c:
+        if k not in _COMPONENT_KEYS:
+            raise SystemStructureError(f"components.{name}.{k} is unknown "
+                                       f"(keys: {', '.join(sorted(_COMPONENT_KEYS))})",
+                                       ("components", name))
+    if "fmu" not in c:
+        raise SystemStructureError(f"components.{name} needs fmu = \"path.fmu\" (or the "
+                                   f"name of a project FMU)", ("components", name))
+    if not isinstance(c.get("replace", False), bool):
+        raise SystemStructureError(
+            f"components.{name}.replace: must be true (this table replaces the inherited "
+            f"component whole) or false (it is merged into it key by key), "
+            f"{got(c['replace'])}", ("components", name, "replace"))
+    spec = ComponentSpec(
+        name=name, fmu=c["fmu"],
+        parameters=c.get("parameters", {}), start=c.get("start", {}),
+        rate=c.get("rate", 1), interface=c.get("interface"),
+        integrator=c.get("integrator", "rk4"), substeps=c.get("substeps", 1),
+        feedthrough=c.get("feedthrough"))
+    spec.parameters, spec.start = dict(spec.parameters), dict(spec.start)
+    return spec
 
 
 def _events(doc_events: Any) -> list[Event]:
@@ -719,16 +722,23 @@ def apply_overrides(sc: Scenario, sets: Mapping[str, Any],
             raise ScenarioError(f"{given}: {exc}") from None
         sc.components[sc.components.index(names[name])] = names[name] = new
     if exp_changes:
-        cur = {f.name: getattr(sc.settings, f.name) for f in fields(Settings)}
-        cur.update(exp_changes)
-        try:
-            sc.settings = Settings(**cur)
-        except SystemStructureError as exc:
-            changed = {f"experiment.{k}": v for k, v in exp_changes.items()}
-            where = where_from(sc.path, exc.key, changed, flags)
-            if exc.key is not None and _dotted(exc.key) in changed:
-                raise ScenarioError(f"{where}: {exc}") from None
-            # a setting of the file that no longer fits those given on the command line
-            given = [(flags or {}).get(k) or f"--set {k}={shown(v)}" for k, v in changed.items()]
-            raise ScenarioError(f"{where}: {exc} (with {', '.join(given)})") from None
+        sc.settings = _changed_settings(sc, exp_changes, flags)
     return sc
+
+
+def _changed_settings(sc: Scenario, changes: Mapping[str, Any],
+                      flags: Mapping[str, str] | None) -> Settings:
+    """The scenario's settings with ``changes`` (``experiment.NAME`` values),
+    checked as a whole: a refusal names the file's line or the option."""
+    cur = {f.name: getattr(sc.settings, f.name) for f in fields(Settings)}
+    cur.update(changes)
+    try:
+        return Settings(**cur)
+    except SystemStructureError as exc:
+        changed = {f"experiment.{k}": v for k, v in changes.items()}
+        where = where_from(sc.path, exc.key, changed, flags)
+        if exc.key is not None and _dotted(exc.key) in changed:
+            raise ScenarioError(f"{where}: {exc}") from None
+        # a setting of the file that no longer fits those given on the command line
+        given = [(flags or {}).get(k) or f"--set {k}={shown(v)}" for k, v in changed.items()]
+        raise ScenarioError(f"{where}: {exc} (with {', '.join(given)})") from None

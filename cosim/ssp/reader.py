@@ -164,42 +164,9 @@ class _Reader:
         declared: dict[str, dict[str, etree._Element]] = {}
         bindings: list[_Binding] = self._bindings(system, "")
         for el in system.findall("ssd:Elements/ssd:Component", NS):
-            name = el.get("name")
-            if not _COMPONENT_NAME.match(name):
-                raise SSPError(f"{_at(f, el)}: component name {name!r} is not usable by this "
-                               f"master (letters, digits and _, not starting with a digit)")
-            if name in comps:
-                raise SSPError(f"{_at(f, el)}: a second component named {name!r}; names must "
-                               f"be unique in the system")
-            mime = el.get("type", FMU_MIME)
-            if mime != FMU_MIME:
-                raise SSPError(f"{_at(f, el)}: component type {mime!r} is not supported "
-                               f"(only FMUs, {FMU_MIME})")
-            fmu = self._file(el.get("source"), el, "source")
-            try:
-                comp = _declarations(name, fmu)
-            except Exception as exc:  # noqa: BLE001 - any unreadable FMU is reported the same way
-                raise SSPError(f"{_at(f, el)}: {exc}") from None
-            comps[name] = comp
-            declared[name] = {}
-            for c in el.findall("ssd:Connectors/ssd:Connector", NS):
-                var = _connector_variable(comp, c.get("name"))
-                if var is None:
-                    raise SSPError(f"{_at(f, c)}: component {name}: "
-                                   + comp.unknown_variable_message(c.get("name")))
-                kind = c.get("kind")
-                if kind in ("input", "output") and var.causality != kind:
-                    raise SSPError(f"{_at(f, c)}: declared {kind}, but {name}.{var.name} is "
-                                   f"{var.causality} in {fmu.name}")
-                declared[name][c.get("name")] = c
-            bindings += self._bindings(el, name + ".")
-            opts = self._component_options(el)
-            impl = el.get("implementation", "any")
-            specs.append(ComponentSpec(
-                name=name, fmu=str(fmu), interface=_INTERFACE_FROM_SSP[impl],
-                rate=opts.get("rate", 1), integrator=opts.get("integrator", "rk4"),
-                substeps=opts.get("substeps", 1), feedthrough=opts.get("feedthrough"),
-                line=el.sourceline))
+            spec, comps[el.get("name")], declared[el.get("name")] = self._component(el, comps)
+            specs.append(spec)
+            bindings += self._bindings(el, spec.name + ".")
         if not specs:
             raise SSPError(f"{_at(f, system)}: the system has no components")
         connections = [self._connection(c, comps, declared)
@@ -210,6 +177,46 @@ class _Reader:
                         events=events, plot=plot, description=system.get("description", ""))
 
     # -- pieces -------------------------------------------------------------
+
+    def _component(self, el: etree._Element, comps: Mapping[str, Component]
+                   ) -> tuple[ComponentSpec, Component, dict[str, etree._Element]]:
+        """An ``ssd:Component``: its spec, its FMU's declarations and its
+        connectors by name, each checked against the FMU."""
+        f, name = self.ssd_file, el.get("name")
+        if not _COMPONENT_NAME.match(name):
+            raise SSPError(f"{_at(f, el)}: component name {name!r} is not usable by this "
+                           f"master (letters, digits and _, not starting with a digit)")
+        if name in comps:
+            raise SSPError(f"{_at(f, el)}: a second component named {name!r}; names must "
+                           f"be unique in the system")
+        mime = el.get("type", FMU_MIME)
+        if mime != FMU_MIME:
+            raise SSPError(f"{_at(f, el)}: component type {mime!r} is not supported "
+                           f"(only FMUs, {FMU_MIME})")
+        fmu = self._file(el.get("source"), el, "source")
+        try:
+            comp = _declarations(name, fmu)
+        except Exception as exc:  # noqa: BLE001 - any unreadable FMU is reported the same way
+            raise SSPError(f"{_at(f, el)}: {exc}") from None
+        declared: dict[str, etree._Element] = {}
+        for c in el.findall("ssd:Connectors/ssd:Connector", NS):
+            var = _connector_variable(comp, c.get("name"))
+            if var is None:
+                raise SSPError(f"{_at(f, c)}: component {name}: "
+                               + comp.unknown_variable_message(c.get("name")))
+            kind = c.get("kind")
+            if kind in ("input", "output") and var.causality != kind:
+                raise SSPError(f"{_at(f, c)}: declared {kind}, but {name}.{var.name} is "
+                               f"{var.causality} in {fmu.name}")
+            declared[c.get("name")] = c
+        opts = self._component_options(el)
+        impl = el.get("implementation", "any")
+        spec = ComponentSpec(
+            name=name, fmu=str(fmu), interface=_INTERFACE_FROM_SSP[impl],
+            rate=opts.get("rate", 1), integrator=opts.get("integrator", "rk4"),
+            substeps=opts.get("substeps", 1), feedthrough=opts.get("feedthrough"),
+            line=el.sourceline)
+        return spec, comp, declared
 
     def _bindings(self, el: etree._Element, prefix: str) -> list[_Binding]:
         out = []
