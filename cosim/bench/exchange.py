@@ -82,7 +82,6 @@ def run_tracking(stop: float = 20.0, fmu_dir: Path | None = None,
 
     from ..reference.monolithic import simulate
     from ..scenario import apply_overrides, ensure_project_fmus, load_scenario
-    from ..ssp import export_ssp
 
     fmu_dir = ensure_project_fmus(fmu_dir)
     sc = apply_overrides(load_scenario(SCENARIO, fmu_dir=fmu_dir), {"experiment.stop": stop})
@@ -101,6 +100,32 @@ def run_tracking(stop: float = 20.0, fmu_dir: Path | None = None,
         "max_abs_tau_minus_tau_mono": 0.0, "max_abs_r_minus_r_mono_m": 0.0,
         "exchange": "one model"}}
     skipped: dict[str, str] = {}
+    values = _tool_runs(sc, stop, n, fmu_dir, tools, fmi3, skipped)
+    hold = values.get("master, feedthrough = false")
+    for label, v in values.items():
+        name, feedthrough = RUNS[label]
+        holds = feedthrough is False or (name in PEERS and not PEERS[name].feedthrough)
+        rows[label] = {**figures(v, mono, steady_from, step,
+                                 hold if holds and label != "master, feedthrough = false"
+                                 else None),
+                       "exchange": "every output held for a step" if holds
+                       else "feedthrough honoured"}
+    version = ", the FMI 3.0 FMUs" if fmi3 else ""
+    return {"study": f"TEST 3 exported{version}, {stop:g} s at {step:g} s: tracking in each "
+                     f"tool against the monolithic model (steady: t >= {steady_from:g} s)",
+            "fmi": "3.0" if fmi3 else "2.0",
+            "stop_s": stop, "step_s": step, "steady_from_s": steady_from, "runs": rows,
+            "skipped": skipped}
+
+
+def _tool_runs(sc: Any, stop: float, n: int, fmu_dir: Path, tools: Sequence[str], fmi3: bool,
+               skipped: dict[str, str]) -> dict[str, np.ndarray]:
+    """The signals at the macro steps of each run of :data:`RUNS` that
+    ``tools`` names, the scenario exported once; a tool that cannot run (or,
+    on the FMI 3.0 FMUs, fails or records nothing) is said in ``skipped``."""
+    from ..ssp import export_ssp
+
+    step = sc.settings.step
     with tempfile.TemporaryDirectory(prefix="tracking-") as tmp:
         work = Path(tmp)
         ssp = export_ssp(sc, work / "TEST3.ssp")
@@ -129,21 +154,7 @@ def run_tracking(stop: float = 20.0, fmu_dir: Path | None = None,
                                   f"({', '.join(SIGNALS[:2])}, ...) at the macro steps")
                 continue
             values[label] = v
-    hold = values.get("master, feedthrough = false")
-    for label, v in values.items():
-        name, feedthrough = RUNS[label]
-        holds = feedthrough is False or (name in PEERS and not PEERS[name].feedthrough)
-        rows[label] = {**figures(v, mono, steady_from, step,
-                                 hold if holds and label != "master, feedthrough = false"
-                                 else None),
-                       "exchange": "every output held for a step" if holds
-                       else "feedthrough honoured"}
-    version = ", the FMI 3.0 FMUs" if fmi3 else ""
-    return {"study": f"TEST 3 exported{version}, {stop:g} s at {step:g} s: tracking in each "
-                     f"tool against the monolithic model (steady: t >= {steady_from:g} s)",
-            "fmi": "3.0" if fmi3 else "2.0",
-            "stop_s": stop, "step_s": step, "steady_from_s": steady_from, "runs": rows,
-            "skipped": skipped}
+    return values
 
 
 def print_figures(r: dict[str, Any]) -> None:
