@@ -385,6 +385,21 @@ class FunctionTable(NamedTuple):
     set_input_derivatives: Any | None
 
 
+class Transfer(NamedTuple):
+    """One Real (FMI 3.0: Float64) get or set call that moves values of a
+    buffer, as a loop that calls the FMU itself makes it: value references
+    ``vrs`` and ``n_values`` values (FMI 3.0's nValues: an array counts all
+    its elements).  ``staging`` None: the values are the buffer's, in
+    place and in order; otherwise the call moves the ctypes array
+    ``staging``, in which buffer place ``slots[i]`` is element ``at[i]``."""
+
+    vrs: list[int]
+    n_values: int
+    staging: Any = None
+    slots: list[int] = []
+    at: list[int] = []
+
+
 class Component:
     """One instance of an FMU.  Subclasses implement the FMI-specific calls."""
 
@@ -571,11 +586,20 @@ class Component:
 
     def scalar_exchange(self, names: Sequence[str]) -> bool:
         """Whether the values of ``names`` move in one call of the FMU's Real
-        (Float64) getter or setter, one value reference for each (as a
-        compiled loop calls them); FMI 3.0 arrays and other types need the
-        calls of :meth:`raw_reader` and :meth:`raw_writer`."""
+        (Float64) getter or setter, one value reference for each; FMI 3.0
+        arrays and other types need the calls of :meth:`raw_reader` and
+        :meth:`raw_writer` (:meth:`float64_transfers`)."""
         return all(self.variables[n].array is None and self.variables[n].fmi_type in
                    ("Real", "Float64") for n in names)
+
+    def float64_transfers(self, names: Sequence[str], verb: str) -> list[Transfer] | None:
+        """The calls of :meth:`raw_reader` (``verb`` "Get") or :meth:`raw_writer`
+        ("Set") for the values of ``names``, when every one is a Real call
+        (FMI 2.0: one, a value reference for each value); None when some
+        value needs a call of another type."""
+        if not self.scalar_exchange(names):
+            return None
+        return [Transfer([self.variables[n].vr for n in names], len(names))]
 
     def converted(self, name: str, value: Any) -> Any:
         """``value`` as the FMU's variable ``name`` holds it (an int for an

@@ -17,7 +17,7 @@ import numpy as np
 
 from .component import (
     EXACT_IN_FLOAT64, EXCHANGE_TYPES, Component, ComponentError, DerivativeBuffer, FunctionTable,
-    RealBuffer, ValueType, Variable,
+    RealBuffer, Transfer, ValueType, Variable,
     value_type,
 )
 from .events import TerminationRequested
@@ -104,6 +104,22 @@ class _FMI3Mixin:
                 i += 1
             vrs.append(v.vr)
         return (ctypes.c_uint32 * max(len(vrs), 1))(*vrs)
+
+    def float64_transfers(self, names: list[str], verb: str) -> list[Transfer] | None:
+        """The fmi3<verb>Float64 calls of :meth:`raw_reader` and
+        :meth:`raw_writer` when every value of ``names`` is a Float64: the
+        one call in place of :meth:`_float64_call`, or those of
+        :meth:`_planned` through their own arrays (an array's: the one
+        every call on it goes through); None for other types."""
+        if any(self.variables[n].fmi_type != "Float64" for n in names):
+            return None
+        if not names:
+            return []
+        vrs = self._float64_call(names)
+        if vrs is not None:
+            return [Transfer(list(vrs), len(names))]
+        return [Transfer(list(x.c_vr), x.n, x.c_values, x.slots.tolist(), x.at.tolist())
+                for x in self._transfers(names, verb)]
 
     def _planned(self, buf: RealBuffer, verb: str) -> Callable[[], int]:
         """``verb`` (Get or Set) of ``buf`` as one call per type of scalars

@@ -19,7 +19,19 @@
  *   OP_FMI2_DO_STEP  fn, inst, c       fmi2DoStep(inst, t_k, constants[c], 1); for a
  *                                      model-exchange FMU me_do_step (me.c, the master's
  *                                      integrator) in its place, its stepper for inst
- *   OP_FMI3_SET_FLOAT64, OP_FMI3_GET_FLOAT64, OP_FMI3_DO_STEP: the same in FMI 3.0
+ *   OP_FMI3_SET_FLOAT64 fn, inst, vr, n, a, nv   fmi3SetFloat64(inst, vrs + vr, n, arrays[a], nv)
+ *   OP_FMI3_GET_FLOAT64 fn, inst, vr, n, a, nv   fmi3GetFloat64(...)
+ *                                      nv values for n value references (an array counts
+ *                                      all its elements), at arrays[a]: in the system's
+ *                                      values, or in a staging array
+ *   OP_STAGE         a, m              arrays[a][arrays[a + 2][i]] = values[arrays[a + 1][i]]
+ *   OP_UNSTAGE       a, m              values[arrays[a + 1][i]] = arrays[a][arrays[a + 2][i]]
+ *                                      for i < m: the values of a part of an FMI 3.0 array,
+ *                                      or of values not in array order, into and out of the
+ *                                      staging array the call moves (which keeps the other
+ *                                      elements as last set or read), as
+ *                                      cosim/fmi/fmi3.py places them
+ *   OP_FMI3_DO_STEP  fn, inst, c       fmi3DoStep
  * `fn` and `inst` index the tables of function pointers and instances.
  *
  * The input derivatives of a target from one source (a derivative link,
@@ -87,9 +99,9 @@ enum op_kind {
     OP_FMI2_SET_REAL, OP_FMI2_GET_REAL, OP_FMI2_DO_STEP,
     OP_FMI3_SET_FLOAT64, OP_FMI3_GET_FLOAT64, OP_FMI3_DO_STEP,
     OP_SHIFT, OP_FMI2_GET_DERIVATIVES, OP_FMI3_GET_DERIVATIVES, OP_LINK_SET_REAL,
-    OP_FMI2_SET_DERIVATIVES,
+    OP_FMI2_SET_DERIVATIVES, OP_STAGE, OP_UNSTAGE,
 };
-#define OP_WIDTH 6
+#define OP_WIDTH 7
 
 /* why run_steps() returned */
 enum end_reason {
@@ -154,11 +166,11 @@ static int call(const loop_t *L, const int32_t *op, double t, bool *terminate) {
     case OP_FMI2_DO_STEP:
         return FN(fmi2DoStepTYPE)(INST, t, L->constants[op[3]], 1);
     case OP_FMI3_SET_FLOAT64:
-        return FN(fmi3SetFloat64TYPE)(INST, L->vrs + op[3], (size_t)op[4], v + op[5],
-                                      (size_t)op[4]);
+        return FN(fmi3SetFloat64TYPE)(INST, L->vrs + op[3], (size_t)op[4], L->arrays[op[5]],
+                                      (size_t)op[6]);
     case OP_FMI3_GET_FLOAT64:
-        return FN(fmi3GetFloat64TYPE)(INST, L->vrs + op[3], (size_t)op[4], v + op[5],
-                                      (size_t)op[4]);
+        return FN(fmi3GetFloat64TYPE)(INST, L->vrs + op[3], (size_t)op[4], L->arrays[op[5]],
+                                      (size_t)op[6]);
     case OP_FMI3_DO_STEP: {
         bool event = false, early = false;
         double last_time = 0.0;
@@ -209,6 +221,20 @@ static void shift(const loop_t *L, const int32_t *op) {
     }
 }
 
+/* OP_STAGE, OP_UNSTAGE: element by element between the system's values
+   and a staging array. */
+static void stage(const loop_t *L, const int32_t *op) {
+    void *const *a = L->arrays + op[1];
+    double *staging = a[0], *v = L->values;
+    const int32_t *from = a[1], *to = a[2];
+    if (op[0] == OP_STAGE)
+        for (int32_t i = 0; i < op[2]; i++)
+            staging[to[i]] = v[from[i]];
+    else
+        for (int32_t i = 0; i < op[2]; i++)
+            v[from[i]] = staging[to[i]];
+}
+
 /* Runs ops [first, last) at t_k = t; returns END_DONE, or why it stopped
    (failed_op and status set). */
 static int run_ops(loop_t *L, const int32_t *first, const int32_t *last, double t) {
@@ -227,6 +253,10 @@ static int run_ops(loop_t *L, const int32_t *first, const int32_t *last, double 
             continue;
         case OP_SHIFT:
             shift(L, op);
+            continue;
+        case OP_STAGE:
+        case OP_UNSTAGE:
+            stage(L, op);
             continue;
         case OP_FMI2_GET_DERIVATIVES:
         case OP_FMI3_GET_DERIVATIVES:

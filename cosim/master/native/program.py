@@ -3,11 +3,15 @@
 :class:`NativeLoop` reads the actions the algorithm lists for each phase
 of the period ``lcm(rates)`` (:meth:`~cosim.master.algorithm.Algorithm.actions`,
 the same list the Python loop runs) and writes them as the ops of
-``loop.c``: six ints each, the kind first; connections and events are copies
+``loop.c``: seven ints each, the kind first; connections and events are copies
 and assignments between offsets of the system's value array, FMI calls name
 a function pointer (from the component's public function table,
 :meth:`~cosim.fmi.Component.function_table`), an instance, a range of value
-references and an offset.  So the
+references and where the values are.  An FMI 3.0 component's values move in
+the calls its Python side makes (:meth:`~cosim.fmi.Component.float64_transfers`),
+each with its own nValues: whole arrays in order straight from the value
+array, a part of an array or values out of order copied element by element
+through the array the Python side keeps for them.  So the
 FMUs see the same calls in the same order with the same values as from the
 Python loop, without the interpreter between them.
 
@@ -41,10 +45,10 @@ from .me import MEStepper
 #: setting ``AUV_NATIVE_LOOP=0`` runs every co-simulation in the Python loop
 ENV = "AUV_NATIVE_LOOP"
 
-OP_WIDTH = 6
+OP_WIDTH = 7
 (COPY, SET_VALUE, ADD_VALUE, FMI2_SET_REAL, FMI2_GET_REAL, FMI2_DO_STEP,
  FMI3_SET_FLOAT64, FMI3_GET_FLOAT64, FMI3_DO_STEP, SHIFT, FMI2_GET_DERIVATIVES,
- FMI3_GET_DERIVATIVES, LINK_SET_REAL, FMI2_SET_DERIVATIVES) = range(14)
+ FMI3_GET_DERIVATIVES, LINK_SET_REAL, FMI2_SET_DERIVATIVES, STAGE, UNSTAGE) = range(16)
 #: why a chunk ended (``enum end_reason`` of loop.c)
 (DONE, STOPPED, ROWS_FULL, BUDGET, FAILED, NON_FINITE, TERMINATE) = range(7)
 #: the op kinds of ``write``, ``read`` and ``step`` by FMI version
@@ -100,8 +104,9 @@ def python_loop_reason(slots: Sequence[Slot], algorithm: Algorithm,
         if fmi_version(s.comp) is None:
             return (f"component {s.name} is a {type(s.comp).__name__}, which the compiled loop "
                     f"does not call")
-        if not s.comp.scalar_exchange(s.in_names + s.out_names):
-            return f"component {s.name} exchanges FMI 3.0 arrays or values other than Float64"
+        if s.comp.float64_transfers(s.in_names, "Set") is None \
+                or s.comp.float64_transfers(s.out_names, "Get") is None:
+            return f"component {s.name} exchanges values other than Float64 (FMI 2.0: Real)"
     return build.unavailable()
 
 
@@ -114,11 +119,26 @@ class _LinkCall(NamedTuple):
     delta: float
 
 
+class _Call(NamedTuple):
+    """One set or get call of a slot: where its value references start in
+    the loop's table, how many, how many values (FMI 3.0's nValues), and
+    for a staged call its staging array with the value array's offsets and
+    the staging array's places, element by element (None: in place at
+    ``offset``)."""
+
+    vr: int
+    nvr: int
+    n_values: int
+    offset: int
+    staging: tuple[Any, np.ndarray, np.ndarray] | None
+
+
 class _Entry(NamedTuple):
     """A slot's FMI ops: their kinds, the indices of its functions and its
     instance in the loop's tables (the step's own: a model-exchange
-    component's step calls its stepper, :mod:`.me`), and where its value
-    references start."""
+    component's step calls its stepper, :mod:`.me`), where its value
+    references start (``vr_in``: the one call of an FMI 2.0 slot's inputs)
+    and the calls that write its inputs and read its outputs."""
 
     set_kind: int
     get_kind: int
@@ -129,9 +149,10 @@ class _Entry(NamedTuple):
     instance: int
     step_instance: int
     vr_in: int
-    vr_out: int
     f_get_der: int
     f_set_der: int
+    writes: tuple[_Call, ...]
+    reads: tuple[_Call, ...]
 
 
 def _address(fn: Any) -> int:
@@ -179,7 +200,7 @@ class NativeLoop:
         self.settings = settings
         self._functions: list[int] = []  # addresses of FMI functions
         self._instances: list[int] = []
-        vrs: list[int] = []
+        self._vrs: list[int] = []
         self._entries: dict[str, _Entry] = {}
         #: the C integrators of the model-exchange components, by slot
         self.steppers: dict[str, MEStepper] = {}
@@ -191,16 +212,14 @@ class NativeLoop:
             stepper = None
             if table.do_step is None:
                 stepper = self.steppers[s.name] = MEStepper(s.comp, lib)
-            self._entries[s.name] = self._entry(table, stepper, len(vrs),
-                                                len(vrs) + len(s.in_names))
-            vrs += [s.comp.variables[v].vr for v in s.in_names + s.out_names]
+            self._entries[s.name] = self._entry(table, stepper, s)
         self._tables = (_array(self._functions, np.uintp), _array(self._instances, np.uintp),
-                        _array(vrs or [0], np.uint32),
+                        _array(self._vrs or [0], np.uint32),
                         _array(recording.index if len(recording.index) else [0], np.int64))
         L = self._loop = _Loop()
         L.functions, L.instances, L.vrs, L.record_index = (a.ctypes.data for a in self._tables)
         L.n_record = len(recording.index)
-        L.values = ctypes.addressof(values)
+        L.values = self._values = ctypes.addressof(values)
         L.n_outputs = n_outputs
         L.t0, L.h = settings.start, settings.step
         L.n_steps, L.record_every = settings.n_steps, recording.every
@@ -215,10 +234,12 @@ class NativeLoop:
             L.calls = ctypes.addressof(self._calls)
         self.translate()
 
-    def _entry(self, table: FunctionTable, stepper: MEStepper | None, vr_in: int,
-               vr_out: int) -> _Entry:
-        """A slot's entry: its functions and instances added to the tables
-        (a model-exchange component's step: its stepper's)."""
+    def _entry(self, table: FunctionTable, stepper: MEStepper | None, s: Slot) -> _Entry:
+        """A slot's entry: its functions, instances and value references
+        added to the tables (a model-exchange component's step: its
+        stepper's)."""
+        writes = self._calls(s, s.in_names, "Set", s.in_offset)
+        reads = self._calls(s, s.out_names, "Get", s.out_offset)
         self._instances.append(table.instance)
         instance = len(self._instances) - 1
         set_kind, get_kind, step_kind = FMI_KINDS[table.version]
@@ -229,9 +250,23 @@ class NativeLoop:
             self._instances.append(stepper.address)
         return _Entry(set_kind, get_kind, step_kind, self._function(table.set_real),
                       self._function(table.get_real), f_step, instance,
-                      len(self._instances) - 1, vr_in, vr_out,
+                      len(self._instances) - 1, writes[0].vr if writes else 0,
                       *(self._function(f) if f is not None else -1
-                        for f in (table.get_output_derivatives, table.set_input_derivatives)))
+                        for f in (table.get_output_derivatives, table.set_input_derivatives)),
+                      writes, reads)
+
+    def _calls(self, s: Slot, names: list[str], verb: str, offset: int) -> tuple[_Call, ...]:
+        """The calls that move ``names`` (at ``offset`` in the value array),
+        their value references added to the table."""
+        calls = []
+        for x in s.comp.float64_transfers(names, verb):
+            staging = None
+            if x.staging is not None:
+                staging = (x.staging, _array(np.add(x.slots, offset), np.int32),
+                           _array(x.at, np.int32))
+            calls.append(_Call(len(self._vrs), len(x.vrs), x.n_values, offset, staging))
+            self._vrs += x.vrs
+        return tuple(calls)
 
     def _function(self, fn: Any) -> int:
         """The index of ``fn`` (a ctypes function or an address) in the
@@ -251,6 +286,7 @@ class NativeLoop:
         self._constants: list[float] = []
         self._arrays: list[int] = []  # addresses of the derivative links' arrays
         self._kept: list[Any] = []  # the arrays made here, alive while the program is
+        self._uncounted: set[int] = set()  # FMI ops after the first of one action
         starts = [0]
         for p in range(min(self.algorithm.period, self.settings.n_steps)):
             for op in self.algorithm.actions(p):
@@ -278,8 +314,9 @@ class NativeLoop:
 
     def _pointers(self, *arrays: Any) -> int:
         """The index in the table ``arrays`` of the first of ``arrays``
-        (ctypes or numpy arrays), added in order."""
-        self._arrays += [a.ctypes.data if isinstance(a, np.ndarray) else ctypes.addressof(a)
+        (ctypes or numpy arrays, or addresses), added in order."""
+        self._arrays += [a if isinstance(a, int) else
+                         a.ctypes.data if isinstance(a, np.ndarray) else ctypes.addressof(a)
                          for a in arrays]
         self._kept += arrays
         return len(self._arrays) - len(arrays)
@@ -299,15 +336,35 @@ class NativeLoop:
             for i, v in s.override_add.items():
                 self._add(out, None, ADD_VALUE, s.in_offset + i, self._constant(v))
         elif op.kind == "write":
-            self._add(out, op, e.set_kind, e.f_set, e.instance, e.vr_in, len(s.in_names),
-                      s.in_offset)
+            self._emit_calls(op, e.set_kind, e.f_set, e.instance, e.writes, out)
         elif op.kind == "read":
-            self._add(out, op, e.get_kind, e.f_get, e.instance, e.vr_out, len(s.out_names),
-                      s.out_offset)
+            self._emit_calls(op, e.get_kind, e.f_get, e.instance, e.reads, out)
         elif op.kind == "step":
             self._add(out, op, e.step_kind, e.f_step, e.step_instance, self._constant(op.h))
         else:
             raise ValueError(f"action {op.kind!r} of {s.name} has no op in the compiled loop")
+
+    def _emit_calls(self, op: Op, kind: int, f: int, instance: int, calls: Sequence[_Call],
+                    out: list[tuple[int, ...]]) -> None:
+        """The ops of a write or read: each call, a staged one between the
+        copies into and out of its staging array.  The action is one call to
+        the observers that count calls, as the Python loop's wrapper sees it."""
+        for i, x in enumerate(calls):
+            if kind in (FMI2_SET_REAL, FMI2_GET_REAL):
+                fields = (kind, f, instance, x.vr, x.nvr, x.offset)
+            elif x.staging is None:
+                fields = (kind, f, instance, x.vr, x.nvr, self._pointers(
+                    self._values + ctypes.sizeof(ctypes.c_double) * x.offset), x.n_values)
+            else:
+                fields = (kind, f, instance, x.vr, x.nvr, self._pointers(*x.staging), x.n_values)
+            staged = x.staging is not None
+            if staged and kind == FMI3_SET_FLOAT64:
+                self._add(out, None, STAGE, fields[5], len(x.staging[1]))
+            if i:
+                self._uncounted.add(len(out))
+            self._add(out, op, *fields)
+            if staged and kind == FMI3_GET_FLOAT64:
+                self._add(out, None, UNSTAGE, fields[5], len(x.staging[1]))
 
     def _emit_derive(self, link: DerivativeLink, delta: float,
                      out: list[tuple[int, ...]]) -> None:
@@ -371,6 +428,8 @@ class NativeLoop:
         counted: the Python loop makes them outside the wrappers too)."""
         out: dict[str, int] = {}
         for i in np.flatnonzero(self._op_calls).tolist():
+            if i in self._uncounted:
+                continue
             op = self._where[i]
             function = op.slot.comp.call_name(CALLED[op.kind])
             out[function] = out.get(function, 0) + int(self._op_calls[i])
