@@ -16,9 +16,12 @@
  *   OP_ADD_VALUE     dst, c            values[dst] += constants[c]        (an event's add)
  *   OP_FMI2_SET_REAL fn, inst, vr, n, v   fmi2SetReal(inst, vrs + vr, n, values + v)
  *   OP_FMI2_GET_REAL fn, inst, vr, n, v   fmi2GetReal(...)
- *   OP_FMI2_DO_STEP  fn, inst, c       fmi2DoStep(inst, t_k, constants[c], 1); for a
- *                                      model-exchange FMU me_do_step (me.c, the master's
- *                                      integrator) in its place, its stepper for inst
+ *   OP_FMI2_DO_STEP  fn, inst, c       fmi2DoStep(inst, t_k, constants[c], 1), and
+ *                                      times[inst] = t_k + constants[c] once it
+ *                                      succeeded (the component's time, as the Python
+ *                                      loop keeps it); for a model-exchange FMU
+ *                                      me_do_step (me.c, the master's integrator) in
+ *                                      its place, its stepper for inst
  *   OP_FMI3_SET_FLOAT64 fn, inst, vr, n, a, nv   fmi3SetFloat64(inst, vrs + vr, n, arrays[a], nv)
  *   OP_FMI3_GET_FLOAT64 fn, inst, vr, n, a, nv   fmi3GetFloat64(...)
  *                                      nv values for n value references (an array counts
@@ -125,6 +128,7 @@ typedef struct {
     void *const *arrays;  /* the derivative links' arrays */
     const double *constants;
     double *values;
+    double *times;   /* by instance: where each step ends */
     int64_t n_outputs;
     double t0, h;
     int64_t k;       /* in: the first step to make; out: steps completed */
@@ -288,6 +292,8 @@ static int run_ops(loop_t *L, const int32_t *first, const int32_t *last, double 
             L->status = st;
             return st > FMI_WARNING ? END_FAILED : END_TERMINATE;
         }
+        if (op[0] == OP_FMI2_DO_STEP || op[0] == OP_FMI3_DO_STEP)
+            L->times[op[2]] = t + L->constants[op[3]];
     }
     return END_DONE;
 }

@@ -65,6 +65,7 @@ class _Loop(ctypes.Structure):
         ("record_index", ctypes.c_void_p), ("n_record", ctypes.c_int64),
         ("functions", ctypes.c_void_p), ("instances", ctypes.c_void_p),
         ("vrs", ctypes.c_void_p), ("arrays", ctypes.c_void_p), ("constants", ctypes.c_void_p), ("values", ctypes.c_void_p),
+        ("times", ctypes.c_void_p),
         ("n_outputs", ctypes.c_int64), ("t0", ctypes.c_double), ("h", ctypes.c_double),
         ("k", ctypes.c_int64), ("k_end", ctypes.c_int64), ("n_steps", ctypes.c_int64),
         ("record_every", ctypes.c_int64), ("rows", ctypes.c_void_p),
@@ -220,6 +221,10 @@ class NativeLoop:
         L.functions, L.instances, L.vrs, L.record_index = (a.ctypes.data for a in self._tables)
         L.n_record = len(recording.index)
         L.values = self._values = ctypes.addressof(values)
+        # the co-simulation components' times, kept as their step() keeps
+        # them: what a message of a call between chunks names
+        self._times = np.zeros(max(len(self._instances), 1))
+        L.times = self._times.ctypes.data
         L.n_outputs = n_outputs
         L.t0, L.h = settings.start, settings.step
         L.n_steps, L.record_every = settings.n_steps, recording.every
@@ -413,9 +418,15 @@ class NativeLoop:
         L.rows, L.rows_room = rows.ctypes.data, len(rows)
         for stepper in self.steppers.values():
             stepper.load()
+        stepping = [(s.comp, self._entries[s.name].instance) for s in self.slots
+                    if s.name not in self.steppers]
+        for comp, i in stepping:
+            self._times[i] = comp.time
         end = self._run(ctypes.byref(L))
         for stepper in self.steppers.values():
             stepper.store()
+        for comp, i in stepping:
+            comp.time = float(self._times[i])
         if self.watchers:
             by_function = self._calls_by_function()
             for ob in self.watchers:
