@@ -7,7 +7,7 @@
  *    0  time   Float64  independent
  *    1  n      UInt64   structuralParameter   size of K, u, y, x (1..3, start 3)
  *    2  K      Float64  parameter [n, n]      gain matrix, tunable, start identity
- *    3  u      Float64  input [n]
+ *    3  u      Float64  input [n]            a non-finite element is refused
  *    4  y      Float64  output [n]            y = K u (direct feedthrough)
  *    5  x      Float64  output [n]            x(t + h) = x(t) + h y unless hold
  *    6  v      Float32  input
@@ -325,12 +325,34 @@ static fmi3Status set_size(Instance *m, const char *function, fmi3UInt64 n)
     return fmi3OK;
 }
 
+/* A non-finite element of u is refused before anything is set, so that a
+ * master can be shown failing on a set in the middle of a run. */
+static fmi3Status refuse_non_finite_u(Instance *m, const char *function,
+                                      const fmi3ValueReference vrs[], size_t nvr,
+                                      const fmi3Float64 values[])
+{
+    for (size_t i = 0, at = 0; i < nvr && vrs[i] < N_VARIABLES; i++) {
+        const size_t n = size_of(&m->s, vrs[i]);
+        for (size_t j = 0; vrs[i] == VR_U && j < n; j++) {
+            if (!isfinite(values[at + j])) {
+                FAIL(m, "%s: u[%zu] = %g is not finite; nothing was set", function, j + 1,
+                     values[at + j]);
+            }
+        }
+        at += n;
+    }
+    return fmi3OK;
+}
+
 static fmi3Status set_values(Instance *m, const char *function, Type type,
                              const fmi3ValueReference vrs[], size_t nvr, const void *values,
                              size_t nValues)
 {
     REQUIRE_MODE(m, function, ANY_MODE & ~M(MODE_TERMINATED));
     if (check_count(m, function, vrs, nvr, nValues) != fmi3OK) {
+        return fmi3Error;
+    }
+    if (type == T_FLOAT64 && refuse_non_finite_u(m, function, vrs, nvr, values) != fmi3OK) {
         return fmi3Error;
     }
     const char *in = (const char *)values;
