@@ -4,8 +4,9 @@ All runs step the same five FMUs (TEST 3, Jacobi, the paper's macro step)
 through the same raw FMI calls with preallocated ctypes arrays.  The master
 runs in its compiled loop (the default), with TEST 3's recording (48
 signals every 1 ms, in memory), with that recording written to CSV and
-``.npz`` as ``auv-cosim run`` does, and without recording; and in its Python
-loop.  The hand loop has no recording, no checks and no generality.  One
+``.npz`` as ``auv-cosim run`` does, and without recording; with the FMI 3.0
+versions of the five FMUs (array ports, ``examples/TEST3-fmi3.toml``) in
+place of the FMI 2.0 ones; and in its Python loop.  The hand loop has no recording, no checks and no generality.  One
 more compiled run with a timer around every FMU call (taken inside the
 compiled loop) gives the share of wall time spent inside the FMUs, and so
 the master's own cost a step.
@@ -94,30 +95,40 @@ def hand_loop(fmu_dir: Path, stop: float, h: float = 2e-4) -> float:
     return wall
 
 
-#: the master's runs: name -> (compiled loop, recording, writing files)
+#: the master's runs: name -> (compiled loop, recording, writing files, the
+#: FMI 3.0 versions of the FMUs)
 VARIANTS = {
-    "native": (True, True, False),
-    "native_files": (True, True, True),
-    "native_no_recording": (True, False, False),
-    "python": (False, True, False),
+    "native": (True, True, False, False),
+    "native_files": (True, True, True, False),
+    "native_no_recording": (True, False, False, False),
+    "native_fmi3": (True, True, False, True),
+    "python": (False, True, False, False),
 }
+
+#: TEST 3 with the FMI 3.0 versions swapped in, as examples/TEST3-fmi3.toml does
+FMI3_VERSIONS = "".join(f'[components.{c}]\nfmu = "{m}-fmi3"\n' for c, m in (
+    ("trajectory", "Trajectory"), ("disturbance", "Disturbance"), ("controller", "SMController"),
+    ("actuator", "Actuator"), ("plant", "AUVPlant")))
 
 
 def _execution(fmu_dir: Path, stop: float, native: bool = True, record: bool = True,
-               out_dir: Path | None = None) -> Execution:
+               out_dir: Path | None = None, fmi3: bool = False) -> Execution:
     sets: dict[str, Any] = {"experiment.stop": stop}
     if not record:
         sets["experiment.record"] = []
-    sc = apply_overrides(load_scenario(SCENARIO, fmu_dir=fmu_dir), sets)
-    return Execution.from_scenario(sc, out_dir=out_dir, native=native)
+    if fmi3:
+        sc = load_scenario(text=f"extends = {str(SCENARIO)!r}\n{FMI3_VERSIONS}", fmu_dir=fmu_dir)
+    else:
+        sc = load_scenario(SCENARIO, fmu_dir=fmu_dir)
+    return Execution.from_scenario(apply_overrides(sc, sets), out_dir=out_dir, native=native)
 
 
 def _master_run(fmu_dir: Path, stop: float, variant: str) -> CosimResult:
-    native, record, files = VARIANTS[variant]
+    native, record, files, fmi3 = VARIANTS[variant]
     if not files:
-        return _execution(fmu_dir, stop, native, record).run()
+        return _execution(fmu_dir, stop, native, record, fmi3=fmi3).run()
     with tempfile.TemporaryDirectory(prefix="auv2sm-bench-") as out:
-        return _execution(fmu_dir, stop, native, record, Path(out)).run()
+        return _execution(fmu_dir, stop, native, record, Path(out), fmi3).run()
 
 
 def _timed_master(fmu_dir: Path, stop: float) -> tuple[float, float, int]:
@@ -158,6 +169,9 @@ def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> d
         "repeat": repeat,
         "master_loop": master.stats["loop"],
         "python_loop_reason": master.stats["python_loop_reason"],
+        "fmi3_loop": best["native_fmi3"].stats["loop"],
+        "fmi3_python_loop_reason": best["native_fmi3"].stats["python_loop_reason"],
+        "fmi3_over_fmi2": loop["native_fmi3"] / loop["native"],
         "master_wall_s": master.wall_time,
         "master_real_time_factor": stop / master.wall_time,
         "master_us_per_step": master.wall_time / steps * 1e6,
@@ -183,6 +197,7 @@ def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> d
 #: how the report names the runs
 LABELS = {"native": "compiled loop, recording", "native_files": "compiled loop, to CSV + npz",
           "native_no_recording": "compiled loop, no recording",
+          "native_fmi3": "compiled loop, FMI 3.0 FMUs",
           "python": "Python loop, recording"}
 
 
@@ -199,6 +214,10 @@ def main(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> dict[str, Any]:
           f"{r['hand_loop_us_per_step']:7.1f} us/step")
     print(f"  recording costs {100 * (r['recording_over_no_recording'] - 1):+.1f} % of the "
           f"compiled loop's time")
+    if r["fmi3_python_loop_reason"]:
+        print(f"  (the FMI 3.0 FMUs ran in the Python loop: {r['fmi3_python_loop_reason']})")
+    print(f"  the FMI 3.0 versions (arrays) step in {r['fmi3_over_fmi2']:.2f} x the time of the "
+          f"FMI 2.0 ones (scalars)")
     print(f"  master (compiled)  {r['master_wall_s']:.2f} s with initialization, real-time "
           f"factor {r['master_real_time_factor']:.2f}")
     print(f"  inside FMUs  {100 * r['fmu_call_share']:.0f} % of the compiled loop's time "
@@ -213,7 +232,8 @@ def _cli(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m cosim.bench.master",
         description="Time TEST 3 through the five FMUs: the master's compiled loop (with and "
-                    "without recording, writing files) and Python loop against a hand-written "
+                    "without recording, writing files, with the FMI 3.0 versions of the FMUs) and "
+                    "Python loop against a hand-written "
                     "loop; prints the figures, writes them as JSON.")
     parser.add_argument("--stop", type=float, default=20.0, help="simulated time (s), default 20")
     parser.add_argument("--repeat", type=int, default=3, help="timed runs of each (best is kept)")
