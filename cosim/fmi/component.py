@@ -396,8 +396,8 @@ class Transfer(NamedTuple):
     vrs: list[int]
     n_values: int
     staging: Any = None
-    slots: list[int] = []
-    at: list[int] = []
+    slots: Sequence[int] = ()
+    at: Sequence[int] = ()
 
 
 class Component:

@@ -225,6 +225,8 @@ class NativeLoop:
         # them: what a message of a call between chunks names
         self._times = np.zeros(max(len(self._instances), 1))
         L.times = self._times.ctypes.data
+        self._stepping = [(s.comp, self._entries[s.name].instance) for s in self.slots
+                          if s.name not in self.steppers]
         L.n_outputs = n_outputs
         L.t0, L.h = settings.start, settings.step
         L.n_steps, L.record_every = settings.n_steps, recording.every
@@ -418,14 +420,12 @@ class NativeLoop:
         L.rows, L.rows_room = rows.ctypes.data, len(rows)
         for stepper in self.steppers.values():
             stepper.load()
-        stepping = [(s.comp, self._entries[s.name].instance) for s in self.slots
-                    if s.name not in self.steppers]
-        for comp, i in stepping:
+        for comp, i in self._stepping:
             self._times[i] = comp.time
         end = self._run(ctypes.byref(L))
         for stepper in self.steppers.values():
             stepper.store()
-        for comp, i in stepping:
+        for comp, i in self._stepping:
             comp.time = float(self._times[i])
         if self.watchers:
             by_function = self._calls_by_function()
