@@ -131,9 +131,9 @@ def _master_run(fmu_dir: Path, stop: float, variant: str) -> CosimResult:
         return _execution(fmu_dir, stop, native, record, Path(out), fmi3).run()
 
 
-def _timed_master(fmu_dir: Path, stop: float) -> tuple[float, float, int]:
+def _timed_master(fmu_dir: Path, stop: float, fmi3: bool = False) -> tuple[float, float, int]:
     """Master run with a timer around every FMU call: (loop wall, inside FMUs, calls)."""
-    ex = _execution(fmu_dir, stop)
+    ex = _execution(fmu_dir, stop, fmi3=fmi3)
     timer = ex.add_observer(CallTimer())
     res = ex.run()
     return res.stats["loop_s"], timer.seconds, timer.calls
@@ -160,6 +160,7 @@ def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> d
     hand = min(hands)
     master = best["native"]
     timed_wall, inside, calls = _timed_master(fmu_dir, stop)
+    timed3_wall, inside3, _ = _timed_master(fmu_dir, stop, fmi3=True)
     mono = simulate("TEST3", t_end=stop)
     steps = master.stats["steps"]
     return {
@@ -172,6 +173,9 @@ def run_cosim_benchmark(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> d
         "fmi3_loop": best["native_fmi3"].stats["loop"],
         "fmi3_python_loop_reason": best["native_fmi3"].stats["python_loop_reason"],
         "fmi3_over_fmi2": loop["native_fmi3"] / loop["native"],
+        "fmi3_master_own_us_per_step": (timed3_wall - inside3) / steps * 1e6,
+        "fmi3_inside_fmus_us_per_step": inside3 / steps * 1e6,
+        "inside_fmus_us_per_step": inside / steps * 1e6,
         "master_wall_s": master.wall_time,
         "master_real_time_factor": stop / master.wall_time,
         "master_us_per_step": master.wall_time / steps * 1e6,
@@ -217,7 +221,9 @@ def main(fmu_dir: Path, stop: float = 20.0, repeat: int = 3) -> dict[str, Any]:
     if r["fmi3_python_loop_reason"]:
         print(f"  (the FMI 3.0 FMUs ran in the Python loop: {r['fmi3_python_loop_reason']})")
     print(f"  the FMI 3.0 versions (arrays) step in {r['fmi3_over_fmi2']:.2f} x the time of the "
-          f"FMI 2.0 ones (scalars)")
+          f"FMI 2.0 ones (scalars); inside the FMUs {r['fmi3_inside_fmus_us_per_step']:.2f} "
+          f"against {r['inside_fmus_us_per_step']:.2f} us a step, the master's own work "
+          f"{r['fmi3_master_own_us_per_step']:.2f} against {r['master_own_us_per_step']:.2f} us")
     print(f"  master (compiled)  {r['master_wall_s']:.2f} s with initialization, real-time "
           f"factor {r['master_real_time_factor']:.2f}")
     print(f"  inside FMUs  {100 * r['fmu_call_share']:.0f} % of the compiled loop's time "
