@@ -34,7 +34,7 @@
  *                                      staging array the call moves (which keeps the other
  *                                      elements as last set or read), as
  *                                      cosim/fmi/fmi3.py places them
- *   OP_FMI3_DO_STEP  fn, inst, c       fmi3DoStep
+ *   OP_FMI3_DO_STEP  fn, inst, c       fmi3DoStep, times[inst] as for fmi2DoStep
  * `fn` and `inst` index the tables of function pointers and instances.
  *
  * The input derivatives of a target from one source (a derivative link,
@@ -125,7 +125,7 @@ typedef struct {
     void *const *functions;
     void *const *instances;
     const uint32_t *vrs;  /* value references (fmi2ValueReference is unsigned int) */
-    void *const *arrays;  /* the derivative links' arrays */
+    void *const *arrays;  /* the derivative links' arrays, where FMI 3.0 calls' values are */
     const double *constants;
     double *values;
     double *times;   /* by instance: where each step ends */
