@@ -155,3 +155,14 @@ def test_a_refused_set_gives_the_same_message_and_rows_in_either_loop(carray3, a
     assert fast.result.stats["steps"] == slow.result.stats["steps"] == 5
     assert len(fast.result.t) == 6
     assert np.array_equal(fast.result.data, slow.result.data)
+
+
+def test_values_of_other_types_keep_the_python_loop_and_say_so(carray3):
+    """An Int32 output into an Int32 input: the compiled loop moves Float64
+    only, so the run takes the Python loop and names the component."""
+    res = _arrays(carray3, "jacobi", True, connections=["src.count -> dst.k"],
+                  record=["dst.count"]).run()
+    assert res.stats["loop"] == "python"
+    assert res.stats["python_loop_reason"] == ("component src exchanges values other than "
+                                               "Float64 (FMI 2.0: Real)")
+    assert np.array_equal(res["dst.count"], 2 * np.arange(11))  # k = src's steps, + dst's
