@@ -90,6 +90,23 @@ def test_test3_with_the_fmi3_versions_is_the_fmi2_run_bit_for_bit(fmu_dir):
     assert np.array_equal(fmi3.data, fmi2.data)
 
 
+@pytest.mark.parametrize("native", ["1", "0"])
+def test_an_fmi3_actuators_output_derivatives_are_the_fmi2_ones(fmu_dir, monkeypatch, native):
+    """With derivative_order = 1 the FMI 2.0 plant takes the input
+    derivatives of tau from the actuator: the FMI 3.0 actuator serves them
+    with fmi3GetOutputDerivatives of its array tau (one value reference, six
+    values an order), in either loop, and the run is the FMI 2.0 actuator's
+    bit for bit, and not the run without derivatives."""
+    monkeypatch.setenv("AUV_NATIVE_LOOP", native)
+    swap = '[components.actuator]\nfmu = "Actuator-fmi3"\n'
+    fmi3 = run(fmu_dir, swap, stop=0.05, derivative_order=1)
+    fmi2 = run(fmu_dir, stop=0.05, derivative_order=1)
+    held = run(fmu_dir, swap, stop=0.05)
+    assert (fmi3.stats["python_loop_reason"] is None) == (native == "1")
+    assert np.array_equal(fmi3.data, fmi2.data)
+    assert not np.array_equal(fmi3.data, held.data)
+
+
 def test_a_version_swapped_in_keeps_the_parameters_the_parent_gave(fmu_dir):
     from conftest import scenario
 

@@ -192,18 +192,27 @@ class RealBuffer:
 class DerivativeBuffer:
     """The time derivatives of orders ``1..k`` of a batch of Real variables,
     read or written in one call: the value references repeat once per order
-    (``orders`` = ``1 .. 1, 2 .. 2, ...``) and ``values`` is ``(k, n)``."""
+    (``orders`` = ``1 .. 1, 2 .. 2, ...``) and ``values`` is ``(k, n)``, of
+    ``count`` values."""
 
     def __init__(self, vrs: Sequence[int], names: Sequence[str], k: int) -> None:
         n = len(vrs)
         self.n, self.k = n, k
         self.names = list(names)
         self.count = n * k
-        self.c_vr = (ctypes.c_uint32 * max(self.count, 1))(*(list(vrs) * k))
-        self.c_orders = (ctypes.c_int32 * max(self.count, 1))(
-            *[j for j in range(1, k + 1) for _ in range(n)])
         self.c_values = (ctypes.c_double * max(self.count, 1))()
         self.values = np.ctypeslib.as_array(self.c_values)[:self.count].reshape(k, n)
+        self.call_with(vrs)
+
+    def call_with(self, vrs: Sequence[int]) -> None:
+        """Make the call with the value references ``vrs``, each repeated per
+        order: one a value, or (FMI 3.0) one an array whose elements are the
+        buffer's names in their order.  ``nvr`` is their number."""
+        k = self.k
+        self.nvr = len(vrs) * k
+        self.c_vr = (ctypes.c_uint32 * max(self.nvr, 1))(*(list(vrs) * k))
+        self.c_orders = (ctypes.c_int32 * max(self.nvr, 1))(
+            *[j for j in range(1, k + 1) for _ in range(len(vrs))])
 
 
 #: FMUs extracted in this process, by (resolved path, size, mtime).  Every

@@ -318,7 +318,13 @@ class FMI3CoSimulation(_FMI3Mixin, Component):
         return int(self.md.coSimulation.maxOutputDerivativeOrder or 0)
 
     def raw_derivative_reader(self, buf: DerivativeBuffer) -> Callable[[], int]:
-        return functools.partial(self._f_get_der, self._c, buf.c_vr, buf.count, buf.c_orders,
+        """fmi3GetOutputDerivatives of the buffer's names: whole arrays in
+        their order are read by their one value reference each (the values
+        count stays one an element)."""
+        vrs = self._float64_call(buf.names)
+        if vrs is not None:
+            buf.call_with(list(vrs))
+        return functools.partial(self._f_get_der, self._c, buf.c_vr, buf.nvr, buf.c_orders,
                                  buf.c_values, buf.count)
 
     def function_table(self) -> FunctionTable:

@@ -43,7 +43,8 @@
  *   OP_FMI2_GET_DERIVATIVES fn, inst, a, n   fmi2GetRealOutputDerivatives(inst, arrays[a],
  *                                            n, arrays[a + 1], arrays[a + 2])
  *                                            (value references, orders, derivatives)
- *   OP_FMI3_GET_DERIVATIVES fn, inst, a, n   fmi3GetOutputDerivatives(..., n)
+ *   OP_FMI3_GET_DERIVATIVES fn, inst, a, n, m   fmi3GetOutputDerivatives(..., m): n value
+ *                                            references, m values
  *   OP_SHIFT         c, k, m, a        the source's m values (offsets arrays[a]) and
  *                                      their k derivatives (arrays[a + 2], k x m)
  *                                      re-centred by the upper triangular matrix at
@@ -193,7 +194,7 @@ static int link_call(const loop_t *L, const int32_t *op) {
     case OP_FMI2_GET_DERIVATIVES:
         return FN(fmi2GetRealOutputDerivativesTYPE)(INST, a[0], n, a[1], a[2]);
     case OP_FMI3_GET_DERIVATIVES:
-        return FN(fmi3GetOutputDerivativesTYPE)(INST, a[0], n, a[1], a[2], n);
+        return FN(fmi3GetOutputDerivativesTYPE)(INST, a[0], n, a[1], a[2], (size_t)op[5]);
     case OP_LINK_SET_REAL:
         return FN(fmi2SetRealTYPE)(INST, L->vrs + op[3], n, L->values + op[5]);
     case OP_FMI2_SET_DERIVATIVES:

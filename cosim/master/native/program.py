@@ -387,7 +387,7 @@ class NativeLoop:
         ob, ib = link.outbuf, link.inbuf
         get = FMI3_GET_DERIVATIVES if fmi_version(link.src.comp) == 3 else FMI2_GET_DERIVATIVES
         self._add(out, _LinkCall(link, "read", delta), get, src.f_get_der, src.instance,
-                  self._pointers(ob.c_vr, ob.c_orders, ob.c_values), ob.count)
+                  self._pointers(ob.c_vr, ob.c_orders, ob.c_values), ob.nvr, ob.count)
         derivatives = ob.c_values
         if delta != 0.0:
             c = len(self._constants)
