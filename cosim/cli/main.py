@@ -11,7 +11,7 @@ from typing import Any, Sequence
 from ..errors import CosimError
 from .options import (
     Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags,
-    import_ahead, json_file, output_folder, refused_at_start, say_if_kernels_compile, with_progress,
+    import_ahead, json_file, output_folder, run_execution, say_if_kernels_compile, with_progress,
 )
 
 
@@ -91,7 +91,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from ..master import Execution, SimulationError
+    from ..master import Execution
     from ..scenario import apply_overrides, load_scenario, parse_sets
     from ..scenario.files import located
     from ..system import SystemStructureError
@@ -114,15 +114,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     say_if_kernels_compile()
     print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
           f"{st.algorithm}")
-    failed = None
-    try:
-        res = ex.run()
-    except SimulationError as exc:
-        refused = refused_at_start(exc, str(args.scenario), sets, out)
-        if refused:
-            print(f"error: {refused}", file=sys.stderr)
-            return 2
-        failed, res = str(exc), exc.result
+    res, failed, refused = run_execution(ex, str(args.scenario), sets, out)
+    if refused:
+        return 2
     _report_run(res, st)
     if not args.no_plots and len(res.t) > 1:
         plots_failed = _plot_run(res, sc.plot, out, name)  # a run that failed is drawn too

@@ -155,6 +155,24 @@ def refused_at_start(exc: Exception, source: str, sets: dict[str, Any],
             f"{kept_note(out)}")
 
 
+def run_execution(ex: Any, source: str, sets: dict[str, Any],
+                  out: Path) -> tuple[Any, str | None, bool]:
+    """Run the execution ``ex`` of ``source``: ``(result, error, refused)``.
+    A failed run gives what it computed and its error; a run that an FMU
+    refused before its first row is bad input (exit code 2): its ``error:``
+    line is printed and ``refused`` is true."""
+    from ..master import SimulationError
+
+    try:
+        return ex.run(), None, False
+    except SimulationError as exc:
+        refused = refused_at_start(exc, source, sets, out)
+        if refused:
+            print(f"error: {refused}", file=sys.stderr)
+            return exc.result, str(exc), True
+        return exc.result, str(exc), False
+
+
 def kept_note(out: Any) -> str:
     """What a folder holds after a run that never started: whatever it held."""
     if out is None:

@@ -20,8 +20,7 @@ from ..ssp import NS, SSD_NAME, SSPError, export_ssp, load_ssp, validate_ssp
 from ..system import SystemStructureError
 from .options import (
     Parser, add_experiment_options, add_progress_option, experiment_flags, json_file, output_folder,
-    refused_at_start,
-    say_if_kernels_compile, with_progress,
+    run_execution, say_if_kernels_compile, with_progress,
 )
 
 
@@ -169,7 +168,7 @@ def _tracking(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from ..master import Execution, SimulationError
+    from ..master import Execution
     from ..scenario import apply_overrides, parse_sets
     from ..scenario.files import located
 
@@ -185,14 +184,11 @@ def _run(args: argparse.Namespace) -> int:
     except SystemStructureError as exc:
         raise located(exc, None, sets, flags) from None
     say_if_kernels_compile()
-    try:
-        res = ex.run()
-    except SimulationError as exc:
-        refused = refused_at_start(exc, str(args.path), sets, out)
-        if refused:
-            print(f"error: {refused}", file=sys.stderr)
-            return 2
-        print(f"error: {exc}", file=sys.stderr)
+    res, failed, refused = run_execution(ex, str(args.path), sets, out)
+    if refused:
+        return 2
+    if failed:
+        print(f"error: {failed}", file=sys.stderr)
         print(f"  the results up to the failure are in {out}", file=sys.stderr)
         return 1
     print(f"{args.path}: {res.stats['steps']} steps of {sc.settings.step:g} s in "
