@@ -339,11 +339,13 @@ def test_an_output_folder_that_is_a_file_is_refused_before_the_work(sandbox):
     (["controller.a=true"], "--set controller.a=true: controller.a: must be a number, got True"),
     (["output_interval=abc"], "output_interval: must be a number of seconds > 0"),
     (["Ts=1e-12"], "Ts: 1e-12 s over t_end = 20.0 s is 2e+13 steps, more than max_steps"),
-    (["substeps=1.5"], "substeps: must be a whole number >= 1, got 1.5"),
+    (["substeps=1.5"], "substeps: must be a whole number from 1 to 2**63 - 1, got 1.5"),
+    # a whole float beyond 64 bits once passed and then broke numpy's isfinite
+    (["seed=1e300"], "seed: must be a whole number from 0 to 2**63 - 1, got 1e+300"),
     (["trajectory.profile=3"], "trajectory.profile: must be a string, got 3"),
     (["vehicle=3"], "vehicle: is a parameter set; change its fields as vehicle.FIELD"),
 ], ids=["short vector", "ragged matrix", "true", "output interval", "tiny Ts", "substeps",
-        "number for a string", "a group replaced"])
+        "huge seed", "number for a string", "a group replaced"])
 def test_reference_overrides_are_checked_before_any_work(sandbox, sets, says):
     d = case_dir(sandbox)
     argv = ["reference", "TEST3", "--out", str(d / "out"), "--no-plots"]

@@ -33,6 +33,14 @@ def _is_number(v: Any) -> bool:
     return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
 
 
+def _whole(v: Any) -> bool:
+    """A whole number that fits a 64-bit integer (an ``int`` of any size is
+    not given to numpy, which cannot take one beyond it)."""
+    if isinstance(v, numbers.Integral):
+        return -2**63 <= v < 2**63
+    return bool(np.isfinite(v)) and float(v).is_integer() and abs(v) < 2**63
+
+
 @dataclass(frozen=True, eq=False)
 class Experiment:
     """One closed-loop run: parameters, sampling and integration settings.
@@ -79,8 +87,9 @@ class Experiment:
             v = getattr(self, name)
             if name == "seed" and v is None:
                 continue
-            if not (_is_number(v) and np.isfinite(v) and float(v).is_integer() and v >= low):
-                raise ParameterError(f"{name}: must be a whole number >= {low}, got {v!r}")
+            if not (_is_number(v) and _whole(v) and v >= low):
+                raise ParameterError(f"{name}: must be a whole number from {low} to 2**63 - 1, "
+                                     f"got {v!r}")
             object.__setattr__(self, name, int(v))
         if not (_is_number(self.spread) and 0 <= self.spread < 1):
             raise ParameterError(f"spread: must be a number in [0, 1) (factors in "
