@@ -68,6 +68,15 @@ void shim_logger(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status s
     forward(s, status, category, buf);
 }
 
+void appendf(char *buf, size_t size, const char *fmt, ...) {
+    size_t n = strlen(buf);
+    va_list ap;
+    if (n + 1 >= size) return;
+    va_start(ap, fmt);
+    vsnprintf(buf + n, size - n, fmt, ap);
+    va_end(ap);
+}
+
 void shim_log(Shim *s, fmi2Status status, const char *fmt, ...) {
     char buf[2048];
     va_list ap;

@@ -106,17 +106,6 @@ static int set_env = 0;
 static char *saved_home = NULL, *saved_path = NULL;
 static int had_home = 0, had_path = 0;
 
-static void appendf(char *buf, size_t size, const char *fmt, ...)
-    __attribute__((format(printf, 3, 4)));
-static void appendf(char *buf, size_t size, const char *fmt, ...) {
-    size_t n = strlen(buf);
-    va_list ap;
-    if (n + 1 >= size) return;
-    va_start(ap, fmt);
-    vsnprintf(buf + n, size - n, fmt, ap);
-    va_end(ap);
-}
-
 /* snprintf, cutting what does not fit (the messages are for people). */
 static void setf(char *buf, size_t size, const char *fmt, ...)
     __attribute__((format(printf, 3, 4)));

@@ -44,16 +44,6 @@ static plat_mutex lock = PLAT_MUTEX_INIT;
 static int ready = 0;
 static char chosen[8192] = "";
 
-static void appendf(char *buf, size_t size, const char *fmt, ...) SHIM_PRINTF(3, 4);
-static void appendf(char *buf, size_t size, const char *fmt, ...) {
-    size_t n = strlen(buf);
-    va_list ap;
-    if (n + 1 >= size) return;
-    va_start(ap, fmt);
-    vsnprintf(buf + n, size - n, fmt, ap);
-    va_end(ap);
-}
-
 /* The folder of PATH (without its last component) in DIR. */
 static void folder_of(const char *path, char *dir, size_t size) {
     snprintf(dir, size, "%s", path);

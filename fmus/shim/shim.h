@@ -195,6 +195,8 @@ void shim_log(Shim *s, fmi2Status status, const char *fmt, ...)
     SHIM_PRINTF(3, 4);
 void log_direct(const fmi2CallbackFunctions *f, fmi2String name, const char *fmt, ...)
     SHIM_PRINTF(3, 4);
+/* snprintf at the end of BUF (of SIZE), cutting what does not fit (the messages are for people). */
+void appendf(char *buf, size_t size, const char *fmt, ...) SHIM_PRINTF(3, 4);
 fmi2Status refuse(Shim *s, const char *call, int mask);
 fmi2Status refuse_as(Shim *s, const char *call, int mask, const char *standard,
                      const char *const names[N_STATES]);
