@@ -11,7 +11,7 @@ from typing import Any, Sequence
 from ..errors import CosimError
 from .options import (
     Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags,
-    import_ahead, json_file, output_folder, refused_at_start, say_if_kernels_compile, with_progress,
+    json_file, output_folder, refused_at_start, say_if_kernels_compile, with_progress,
 )
 
 
@@ -22,9 +22,8 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     from ..reference.experiments import experiment, recorded_as_the_scenarios
     from ..reference.monolithic import simulate
     from ..scenario import parse_sets
+    from ..studies.plots import Painters
 
-    if not args.no_plots:
-        import_ahead("cosim.studies.plots")
     overrides = parse_sets(args.set)
     try:
         ex = recorded_as_the_scenarios(experiment(args.test, overrides))  # validates first
@@ -32,22 +31,22 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         raise ParameterError(_set_that_gave(str(exc), overrides) + str(exc)) from None
     out = output_folder(args.out or f"results/{ex.name}-reference")
     say_if_kernels_compile()
-    res = simulate(ex)
-    paths = res.save(out, write_csv)
-    summary = res.summary()
-    print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
-          f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
-    if summary["steady_position_error_norm_max"] is not None:
-        print(f"  steady state (t >= 10 s): max |r - r_d| = "
-              f"{summary['steady_position_error_norm_max']:.3g} m, "
-              f"max 1 - |eta~| = {summary['steady_one_minus_abs_eta_max']:.3g}")
-    print(f"  final attitude error {summary['final_attitude_error_rad']:.3g} rad")
-    print(f"  results: {paths['npz']}, {paths['csv']}, {paths['summary']}")
-    if not args.no_plots:
-        from ..studies.plots import plot_result
-
-        pngs = plot_result(res, out, title=ex.name)
-        print(f"  plots: {', '.join(str(p) for p in pngs)}")
+    # the processes that draw the panels get ready while the reference runs
+    with Painters.start(enabled=not args.no_plots) as painters:
+        res = simulate(ex)
+        paths = res.save(out, write_csv)
+        summary = res.summary()
+        print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
+              f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
+        if summary["steady_position_error_norm_max"] is not None:
+            print(f"  steady state (t >= 10 s): max |r - r_d| = "
+                  f"{summary['steady_position_error_norm_max']:.3g} m, "
+                  f"max 1 - |eta~| = {summary['steady_one_minus_abs_eta_max']:.3g}")
+        print(f"  final attitude error {summary['final_attitude_error_rad']:.3g} rad")
+        print(f"  results: {paths['npz']}, {paths['csv']}, {paths['summary']}", flush=True)
+        if not args.no_plots:
+            pngs = painters.draw(res, out, title=ex.name, saved=paths["npz"])
+            print(f"  plots: {', '.join(str(p) for p in pngs)}")
     if res.failure:
         print(f"error: {ex.name}: {res.failure}", file=sys.stderr)
         return 1
@@ -90,10 +89,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ..master import Execution, SimulationError
     from ..scenario import apply_overrides, load_scenario, parse_sets
     from ..scenario.files import located
+    from ..studies.plots import Painters
     from ..system import SystemStructureError
 
-    if not args.no_plots:
-        import_ahead("cosim.studies.plots")
     sc = load_scenario(args.scenario)
     sets = parse_sets(args.set)
     flags = experiment_flags(args, sets)
@@ -102,57 +100,60 @@ def _cmd_run(args: argparse.Namespace) -> int:
     name = Path(args.scenario).stem
     out = output_folder(args.out or f"results/{name}")
     st = sc.settings
-    try:
-        ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
-                       metadata={"scenario": str(args.scenario), "set": sets})
-    except SystemStructureError as exc:
-        raise located(exc, sc.path, sets, flags) from None
-    say_if_kernels_compile()
-    print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
-          f"{st.algorithm}")
-    failed = None
-    try:
-        res = ex.run()
-    except SimulationError as exc:
-        refused = refused_at_start(exc, str(args.scenario), sets, out)
-        if refused:
-            print(f"error: {refused}", file=sys.stderr)
-            return 2
-        failed, res = str(exc), exc.result
-    steps = res.stats.get("steps", 0)
-    loop = res.stats.get("loop_s") or res.wall_time
-    rtf = steps * st.step / loop if loop > 0 else float("nan")
-    print(f"  {steps} steps in {loop:.2f} s of stepping (real-time factor {rtf:.1f}), "
-          f"{res.wall_time:.2f} s with loading and initialization")
-    if res.paths:
-        print(f"  results: {', '.join(str(p) for p in res.paths.values())}")
-    if res.stats.get("terminated"):
-        print(f"  ended before stop = {st.stop:g} s: {res.stats['terminated']}")
-    steady = res.t >= st.start + 10.0 - 1e-9  # the TESTs settle within 10 s of the start
-    if steady.any() and {"controller.e_r[1]", "controller.eta_tilde"} <= set(res.names):
-        import numpy as np
+    # the processes that draw the panels get ready while the FMUs load and step
+    with Painters.start(enabled=not args.no_plots) as painters:
+        try:
+            ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
+                           metadata={"scenario": str(args.scenario), "set": sets})
+        except SystemStructureError as exc:
+            raise located(exc, sc.path, sets, flags) from None
+        say_if_kernels_compile()
+        print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
+              f"{st.algorithm}")
+        failed = None
+        try:
+            res = ex.run()
+        except SimulationError as exc:
+            refused = refused_at_start(exc, str(args.scenario), sets, out)
+            if refused:
+                print(f"error: {refused}", file=sys.stderr)
+                return 2
+            failed, res = str(exc), exc.result
+        steps = res.stats.get("steps", 0)
+        loop = res.stats.get("loop_s") or res.wall_time
+        rtf = steps * st.step / loop if loop > 0 else float("nan")
+        print(f"  {steps} steps in {loop:.2f} s of stepping (real-time factor {rtf:.1f}), "
+              f"{res.wall_time:.2f} s with loading and initialization")
+        if res.paths:
+            print(f"  results: {', '.join(str(p) for p in res.paths.values())}")
+        if res.stats.get("terminated"):
+            print(f"  ended before stop = {st.stop:g} s: {res.stats['terminated']}")
+        steady = res.t >= st.start + 10.0 - 1e-9  # the TESTs settle within 10 s of the start
+        if steady.any() and {"controller.e_r[1]", "controller.eta_tilde"} <= set(res.names):
+            import numpy as np
 
-        pos = np.max(np.linalg.norm(res["controller.e_r"][steady], axis=1))
-        eta = np.max(1.0 - np.abs(res["controller.eta_tilde"][steady]))
-        print(f"  steady state (t >= {st.start + 10.0:g} s): max |r - r_d| = {pos:.3g} m, "
-              f"max 1 - |eta~| = {eta:.3g}")
-    if not args.no_plots and len(res.t) > 1:
-        from ..studies.plots import PaperSignals, plot_result
+            pos = np.max(np.linalg.norm(res["controller.e_r"][steady], axis=1))
+            eta = np.max(1.0 - np.abs(res["controller.eta_tilde"][steady]))
+            print(f"  steady state (t >= {st.start + 10.0:g} s): max |r - r_d| = {pos:.3g} m, "
+                  f"max 1 - |eta~| = {eta:.3g}")
+        if not args.no_plots and len(res.t) > 1:
+            from ..studies.plots import PaperSignals
 
-        signals = PaperSignals.from_result(res, sc.plot)
-        if signals.missing:
-            print(f"  no paper panels: not recorded: {', '.join(signals.missing)}")
-        else:
-            try:
-                pngs = plot_result(signals, out, title=name)
-                print(f"  plots: {', '.join(str(p) for p in pngs)}")
-            except OSError as exc:  # a full disk or a folder gone: the results stand
-                failed = failed or f"cannot write the plots into {out}: {exc.strerror or exc}"
-    if failed:
-        print(f"error: {failed}", file=sys.stderr)
-        print(f"  the results up to the failure are in {out}", file=sys.stderr)
-        return 1
-    return 0
+            signals = PaperSignals.from_result(res, sc.plot)
+            if signals.missing:
+                print(f"  no paper panels: not recorded: {', '.join(signals.missing)}")
+            else:
+                try:
+                    pngs = painters.draw(signals, out, title=name,
+                                         saved=res.paths.get("npz"), mapping=sc.plot)
+                    print(f"  plots: {', '.join(str(p) for p in pngs)}")
+                except OSError as exc:  # a full disk or a folder gone: the results stand
+                    failed = failed or f"cannot write the plots into {out}: {exc.strerror or exc}"
+        if failed:
+            print(f"error: {failed}", file=sys.stderr)
+            print(f"  the results up to the failure are in {out}", file=sys.stderr)
+            return 1
+        return 0
 
 
 def plant_parameters_toml(seed: int, buoyancy: str = "joint") -> str:

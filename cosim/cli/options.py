@@ -9,11 +9,8 @@ imported by the command when it runs."""
 from __future__ import annotations
 
 import argparse
-import contextlib
-import importlib
 import re
 import sys
-import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, NoReturn
 
@@ -94,19 +91,6 @@ def with_progress(sc: Scenario, flag: bool | None) -> Scenario:
     if progress != sc.settings.progress:
         sc = apply_overrides(sc, {"experiment.progress": progress})
     return sc
-
-
-def import_ahead(module: str) -> None:
-    """Start importing ``module`` in a thread, to be ready when the command
-    needs it: matplotlib loads while the FMUs start and the compiled loop
-    steps (a ctypes call lets other threads run).  The command's own import
-    of ``module`` waits for this one, if it is not done, and raises what
-    this one would have."""
-    def load() -> None:
-        with contextlib.suppress(Exception):
-            importlib.import_module(module)
-
-    threading.Thread(target=load, daemon=True, name=f"import {module}").start()
 
 
 def say_if_kernels_compile() -> None:

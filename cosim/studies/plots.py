@@ -6,29 +6,34 @@ eta_tilde, r_d, q_d`` and, if recorded, ``sigma``).  Each ``*_figure`` function
 builds a figure and returns it; :func:`plot_result` and :func:`plot_comparison`
 write them as PNG.  :func:`figure_summary` says what a figure shows (titles,
 labels, scales, limits, legends), for checks that a plot is the right one.
+
+Importing this module does not import matplotlib: a figure does, so that a
+command can fork the processes that draw (:class:`Painters`) before it
+pays for matplotlib, and they import it while the command computes.
 """
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
+import pickle
+import signal
 import zipfile
-from concurrent.futures import ProcessPoolExecutor
+from multiprocessing.connection import wait
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
+from controller.references import attitude_error_angle
+from plant.quaternion import euler_from_quat
 
-from controller.references import attitude_error_angle  # noqa: E402
-from plant.quaternion import euler_from_quat  # noqa: E402
+from ..errors import CosimError
+from .campaign import TOLERANCE as POSITION_BOUND
+from .metrics import COSIM_SIGNALS, SIGMA_TOL, reaching_time
 
-from ..errors import CosimError  # noqa: E402
-from .campaign import TOLERANCE as POSITION_BOUND  # noqa: E402
-from .metrics import COSIM_SIGNALS, SIGMA_TOL, reaching_time  # noqa: E402
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
 
 #: the TESTs' steady attitude bound, ``1 - |eta~| <= 1e-3``, as an angle (rad)
 ATTITUDE_BOUND = 2.0 * np.arccos(1.0 - 1e-3)
@@ -59,16 +64,17 @@ class PaperSignals:
         return self
 
 
-def load_run(path: str | Path) -> Any:
+def load_run(path: str | Path, mapping: dict[str, str] | None = None) -> Any:
     """The paper signals of a saved run: a co-simulation's or the monolithic
-    reference's ``result.npz`` (or the folder holding it)."""
+    reference's ``result.npz`` (or the folder holding it); ``mapping`` as
+    for :meth:`PaperSignals.from_result` (a co-simulation's)."""
     p = Path(path)
     if p.is_dir():
         p = p / "result.npz"
     if not p.exists():
         raise FileNotFoundError(f"{p}: no such result (give a result.npz or its folder)")
     try:
-        sig = _read_run(p)
+        sig = _read_run(p, mapping)
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
         raise CosimError(f"{p}: not a readable result ({type(exc).__name__}: "
                          f"{str(exc).splitlines()[0] if str(exc) else 'damaged'}); give a "
@@ -79,7 +85,7 @@ def load_run(path: str | Path) -> Any:
     return sig
 
 
-def _read_run(p: Path) -> Any:
+def _read_run(p: Path, mapping: dict[str, str] | None = None) -> Any:
     """The signals of the ``.npz`` at ``p`` (no pickled objects are read);
     raises ValueError for arrays that do not fit together."""
     if not zipfile.is_zipfile(p):
@@ -94,7 +100,7 @@ def _read_run(p: Path) -> Any:
                 raise ValueError(f"its data ({data.shape}, {data.dtype}) do not match its "
                                  f"{len(names)} names and {len(units)} units")
             res = CosimResult(names=names, units=units, data=np.asarray(data, float))
-            return PaperSignals.from_result(res)
+            return PaperSignals.from_result(res, mapping)
         sig = PaperSignals()
         sig.t = np.asarray(d["t"], float)
         for k in COSIM_SIGNALS:
@@ -185,10 +191,76 @@ def thin_lines(fig: Figure, columns: int = COLUMNS) -> None:
                 line.set_data(x[idx], np.asarray(line.get_ydata(orig=True))[idx])
 
 
+#: resolution of the PNGs (dots per inch); the figures are made at it, so
+#: that the layout is measured with the text as it is drawn
+DPI = 110
+
+#: space around the decorations of an axes (tick labels, axis labels,
+#: titles; inches): matplotlib's constrained-layout default, which laid the
+#: figures out before :func:`stack_layout`
+PAD = 3 / 72
+
+
+def new_figure(rows: int, height: float, sharex: bool = False) -> tuple[Figure, list[Any]]:
+    """A figure 8 in wide of ``rows`` axes stacked, for the Agg canvas
+    (no pyplot: nothing is registered, nothing needs closing), laid out
+    near where :func:`stack_layout` will put them."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    axes = list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
+    _place(fig, [(0.8, 0.05, 0.05 if sharex else 0.45, 0.25)] * rows)
+    return fig, axes
+
+
+def _ticks(fig: Figure) -> list[Any]:
+    return [(a.xaxis.get_majorticklocs().tolist(), a.yaxis.get_majorticklocs().tolist())
+            for a in fig.axes]
+
+
+def _place(fig: Figure, outside: Sequence[tuple[float, float, float, float]]) -> None:
+    """Stack the axes of ``fig``, each with room for the decorations
+    ``outside`` it (left, right, below, above; inches) and :data:`PAD`."""
+    axes = fig.axes
+    w, h = fig.get_size_inches()
+    left = max(o[0] for o in outside) + PAD
+    right = max(o[1] for o in outside) + PAD
+    gaps = [outside[i][2] + outside[i + 1][3] + 2 * PAD for i in range(len(axes) - 1)]
+    top, bottom = outside[0][3] + PAD, outside[-1][2] + PAD
+    height = (h - top - bottom - sum(gaps)) / len(axes)
+    y = h - top
+    for a, gap in zip(axes, gaps + [0.0]):
+        a.set_position([left / w, (y - height) / h, (w - left - right) / w, height / h])
+        y -= height + gap
+
+
+def stack_layout(fig: Figure) -> None:
+    """Place the stacked axes of ``fig`` so that their tick labels, axis
+    labels and titles fit, with :data:`PAD` around them and the axes of
+    equal height and aligned left edges: what matplotlib's constrained
+    layout gives a single column, from a measurement of the decorations
+    (again if the axes' new size changed their ticks) instead of its
+    passes at every draw, which were most of a figure's time."""
+    renderer = fig.canvas.get_renderer()
+    for _ in range(3):
+        ticks = _ticks(fig)
+        outside = []
+        for a in fig.axes:
+            box = a.get_window_extent(renderer)
+            tight = a.get_tightbbox(renderer, for_layout_only=True)
+            outside.append(((box.x0 - tight.x0) / fig.dpi, (tight.x1 - box.x1) / fig.dpi,
+                            (box.y0 - tight.y0) / fig.dpi, (tight.y1 - box.y1) / fig.dpi))
+        _place(fig, outside)
+        if _ticks(fig) == ticks:
+            return
+
+
 def _save(fig: Figure, path: Path) -> Path:
     thin_lines(fig)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    stack_layout(fig)
+    fig.savefig(path, dpi=DPI)
     return path
 
 
@@ -212,7 +284,7 @@ def _log_limits(ax: Any, values: Sequence[np.ndarray], bound: float | None = Non
 def _three_by_two(t: np.ndarray, x: np.ndarray, labels: Sequence[str],
                   ylabels: Sequence[str], title: str) -> Figure:
     """Columns 1-3 of ``x`` above, 4-6 below (linear / angular)."""
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+    fig, ax = new_figure(2, 6, sharex=True)
     for row in range(2):
         for i in range(3):
             ax[row].plot(t, x[:, 3 * row + i], label=labels[3 * row + i])
@@ -227,7 +299,7 @@ def _three_by_two(t: np.ndarray, x: np.ndarray, labels: Sequence[str],
 def attitude_figure(res: Any, title: str) -> Figure:
     """zyx Euler angles, actual and desired; the desired angles are drawn
     within 180 deg of the actual ones (:func:`desired_near_actual`)."""
-    fig, ax = plt.subplots(3, 1, figsize=(8, 7), sharex=True, layout="constrained")
+    fig, ax = new_figure(3, 7, sharex=True)
     t = res.t
     e = _euler_deg(res.quat)
     ed = desired_near_actual(e, _euler_deg(res.q_d))
@@ -243,7 +315,7 @@ def attitude_figure(res: Any, title: str) -> Figure:
 
 
 def quaternion_figure(res: Any, title: str) -> Figure:
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+    fig, ax = new_figure(2, 6, sharex=True)
     for i, n in enumerate(("$\\eta$", "$\\epsilon_1$", "$\\epsilon_2$", "$\\epsilon_3$")):
         ax[0].plot(res.t, res.quat[:, i], label=n)
     ax[0].set_ylabel("quaternion (1)")
@@ -262,7 +334,7 @@ def position_error_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     error angle ``2 acos|eta~|`` on log axes in the steady window, against the
     paper's position accuracy and the TESTs' attitude bound."""
     t = res.t
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8.5), layout="constrained")
+    fig, ax = new_figure(3, 8.5)
     for i, n in enumerate("xyz"):
         ax[0].plot(t, res.e_r[:, i], label=f"$e_{n}$")
     ax[0].set_ylabel("position error (m)")
@@ -301,7 +373,7 @@ def sliding_vector_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     components over the run with the reaching time, and their magnitudes on a
     log axis in the steady window (the 2-SM estimate: ``O(Ts^2)``)."""
     t, s = res.t, np.asarray(res.sigma, float)
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8.5), layout="constrained")
+    fig, ax = new_figure(3, 8.5)
     names = [f"$\\sigma_{i}$" for i in range(1, 7)]
     for row, unit in ((0, "m/s"), (1, "rad/s")):
         for i in range(3):
@@ -366,7 +438,8 @@ def draw_panel(name: str, res: Any, title: str, steady_from: float, path: Path) 
 
 def plot_workers(panels: int) -> int:
     """How many processes draw ``panels`` panels: ``$AUV_PLOT_WORKERS``, else
-    one per core up to one per panel; 1 where processes cannot be forked."""
+    one per core up to one per panel; 1 (this process) where processes
+    cannot be forked."""
     if "fork" not in multiprocessing.get_all_start_methods():
         return 1
     env = os.environ.get(WORKERS_ENV, "").strip()
@@ -379,25 +452,166 @@ def plot_workers(panels: int) -> int:
     return max(1, min(panels, os.cpu_count() or 1))
 
 
+class Painters:
+    """Processes that draw panels, forked from this one.
+
+    Forked before a command's work (:meth:`start`), each imports matplotlib
+    and draws a first figure while the command loads and steps, on a core
+    the command leaves idle; then it reads the run's ``result.npz`` and
+    draws the panels it is given, one at a time, the processes side by side.
+    Forked once the result is in memory (``res``), they share it with this
+    process instead (nothing is copied or sent).  The pictures are the
+    bytes this process would draw.  Panels no process can draw (none was
+    forked, or one ended) are drawn by this one."""
+
+    def __init__(self, workers: int, res: Any = None) -> None:
+        self._res = res
+        self._conns: list[Any] = []
+        self._procs: list[Any] = []
+        ctx = multiprocessing.get_context("fork") if workers > 0 else None
+        for _ in range(workers):
+            mine, theirs = ctx.Pipe()
+            # the ends this process keeps are closed in the painter, so that it
+            # sees the pipe close when this process ends, however it ends
+            proc = ctx.Process(target=_paint, args=(theirs, [mine, *self._conns], res),
+                               daemon=True, name="panel painter")
+            proc.start()
+            theirs.close()
+            self._conns.append(mine)
+            self._procs.append(proc)
+
+    @classmethod
+    def start(cls, enabled: bool = True) -> "Painters":
+        """Painters for a run still to come: :func:`plot_workers` of them,
+        none when ``enabled`` is false or the panels are drawn here."""
+        n = plot_workers(len(PANELS)) if enabled else 0
+        return cls(n if n > 1 else 0)
+
+    def draw(self, res: Any, out_dir: str | Path, title: str | None = None,
+             steady_from: float = 10.0, saved: Path | None = None,
+             mapping: dict[str, str] | None = None) -> list[Path]:
+        """Write the panels of ``res`` into ``out_dir``; returns the PNG
+        paths.  The painters draw from ``saved``, the run's ``result.npz``
+        (its signals named by ``mapping``), or from the result they were
+        forked with."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        title = title or getattr(getattr(res, "experiment", None), "name", "run")
+        names = panel_names(res)
+        source = (Path(saved), mapping) if saved is not None else None
+        todo = list(names)
+        idle = list(self._conns) if source is not None or self._res is not None else []
+        busy: dict[Any, str] = {}
+        while busy or (todo and idle):
+            while todo and idle:
+                conn, name = idle.pop(), todo.pop(0)
+                try:
+                    conn.send((name, title, steady_from, out / f"{name}.png", source))
+                    busy[conn] = name
+                except OSError:  # the painter has ended
+                    todo.insert(0, name)
+            for conn in wait(list(busy)):
+                name = busy.pop(conn)
+                try:
+                    status, value = conn.recv()
+                except (EOFError, OSError):  # the painter has ended
+                    todo.insert(0, name)
+                    continue
+                if status != "ok":
+                    raise value
+                idle.append(conn)
+        for name in todo:
+            draw_panel(name, res, title, steady_from, out / f"{name}.png")
+        return [out / f"{name}.png" for name in names]
+
+    def close(self) -> None:
+        """End the painters (they end when their pipe closes)."""
+        for conn in self._conns:
+            with contextlib.suppress(OSError):
+                conn.send(None)
+            conn.close()
+        for proc in self._procs:
+            proc.join(5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
+        self._conns, self._procs = [], []
+
+    def __enter__(self) -> "Painters":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _paint(conn: Any, kept: list[Any], res: Any) -> None:
+    """A painter's life: get ready, then draw each panel it is sent until
+    told to stop or the command's end of the pipe closes."""
+    for end in kept:
+        end.close()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
+    rehearse()
+    loaded: dict[Any, Any] = {}
+    while True:
+        try:
+            job = conn.recv()
+        except (EOFError, OSError):
+            return
+        if job is None:
+            return
+        name, title, steady_from, path, source = job
+        try:
+            if source is None:
+                sig = res
+            else:
+                key = (str(source[0]), tuple(sorted((source[1] or {}).items())))
+                if key not in loaded:
+                    loaded.clear()
+                    loaded[key] = load_run(*source)
+                sig = loaded[key]
+            draw_panel(name, sig, title, steady_from, path)
+            reply: tuple[str, Any] = ("ok", path)
+        except Exception as exc:  # noqa: BLE001 -- the command raises it
+            reply = ("error", exc)
+        try:
+            try:
+                conn.send(reply)
+            except (pickle.PicklingError, TypeError, AttributeError):  # it does not pickle
+                conn.send(("error", CosimError(f"drawing {path}: {type(reply[1]).__name__}: "
+                                               f"{reply[1]}")))
+        except OSError:  # the command has gone
+            return
+
+
+def rehearse() -> None:
+    """Import matplotlib and draw a figure with the panels' kinds of text
+    (plain, mathematical, log-axis tick labels), so that the fonts, the
+    parser of mathematical text and Agg are loaded before the first panel."""
+    import io
+
+    fig, ax = new_figure(2, 3)
+    ax[0].plot([0.0, 1.0], [1.0, 2.0], label="$\\sigma_1$")
+    ax[0].legend()
+    ax[0].set_title("$e_r = r - r_d$")
+    ax[1].semilogy([0.0, 1.0], [1e-6, 1e-3])
+    ax[1].grid(True, which="both")
+    stack_layout(fig)
+    fig.savefig(io.BytesIO(), format="png", dpi=DPI)
+
+
 def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
                 steady_from: float = 10.0, workers: int | None = None) -> list[Path]:
     """Write the panels of one run into ``out_dir``; returns the PNG paths.
 
-    ``workers`` processes (default :func:`plot_workers`) draw them side by
-    side, each a copy of this one (forked, so nothing is imported again):
-    matplotlib's cost is per figure (tick and text layout), a second or
-    more per panel set; the pictures are the same bytes either way."""
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    title = title or getattr(getattr(res, "experiment", None), "name", "run")
-    names = panel_names(res)
-    n = plot_workers(len(names)) if workers is None else workers
-    if n <= 1:
-        return [draw_panel(name, res, title, steady_from, out / f"{name}.png") for name in names]
-    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("fork")) as pool:
-        jobs = [pool.submit(draw_panel, name, res, title, steady_from, out / f"{name}.png")
-                for name in names]
-        return [job.result() for job in jobs]
+    ``workers`` processes (default :func:`plot_workers`) forked now draw
+    them side by side (:class:`Painters`), or this process (1).
+    matplotlib's cost is per figure (tick and text layout), a few tenths of
+    a second each; the pictures are the same bytes whichever process draws
+    them."""
+    n = plot_workers(len(PANELS)) if workers is None else workers
+    n = min(n, len(panel_names(res)))
+    with Painters(n if n > 1 else 0, res) as painters:
+        return painters.draw(res, out_dir, title, steady_from)
 
 
 _RUN_STYLES = ("-", "--", ":", "-.")
@@ -408,7 +622,7 @@ def comparison_figure(runs: Sequence[Any], labels: Sequence[str],
     """Overlay of position error, attitude error angle and force of runs;
     each run has its own colour and line style, so that runs that coincide
     stay visible."""
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True, layout="constrained")
+    fig, ax = new_figure(3, 8, sharex=True)
     for k, (res, label) in enumerate(zip(runs, labels)):
         style = dict(color=f"C{k % 10}", ls=_RUN_STYLES[k % len(_RUN_STYLES)], label=label)
         ax[0].plot(res.t, np.linalg.norm(res.e_r, axis=1), **style)

@@ -1,0 +1,97 @@
+"""The paper's panels are laid out in one measurement where matplotlib's
+constrained layout took passes at every draw, with the same picture; the
+processes that draw them, forked before the run, write the bytes this
+process writes, and a panel no process could draw is drawn here."""
+import io
+
+import numpy as np
+import pytest
+
+from cosim.studies.plots import PANELS, Painters, panel_names, plot_result, thin_lines
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """A short reference run and its saved ``result.npz``."""
+    from cosim.reference.monolithic import simulate
+
+    res = simulate("TEST3", t_end=11.0, output_interval=1e-3)
+    out = tmp_path_factory.mktemp("run")
+    return res, res.save(out)["npz"]
+
+
+def _constrained_positions(res, name, monkeypatch):
+    """Where matplotlib's constrained layout puts the axes of a panel
+    (inches: left, bottom, width, height), as the panels were laid out."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    def constrained(rows, height, sharex=False):
+        fig = Figure(figsize=(8, height), dpi=110, layout="constrained")
+        FigureCanvasAgg(fig)
+        return fig, list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
+
+    with monkeypatch.context() as m:
+        m.setattr("cosim.studies.plots.new_figure", constrained)
+        fig = PANELS[name](res, "TEST3", 10.0)
+    thin_lines(fig)
+    fig.savefig(io.BytesIO(), format="png", dpi=110)
+    return _positions(fig)
+
+
+def _positions(fig):
+    w, h = fig.get_size_inches()
+    return np.array([[p.x0 * w, p.y0 * h, p.width * w, p.height * h]
+                     for p in (a.get_position() for a in fig.axes)])
+
+
+@pytest.mark.parametrize("name", list(PANELS))
+def test_each_panel_is_laid_out_where_constrained_layout_put_it(run, name, monkeypatch):
+    from cosim.studies.plots import stack_layout
+
+    res, _ = run
+    fig = PANELS[name](res, "TEST3", 10.0)
+    thin_lines(fig)
+    stack_layout(fig)
+    fig.savefig(io.BytesIO(), format="png", dpi=110)
+    mine, theirs = _positions(fig), _constrained_positions(res, name, monkeypatch)
+    # within 0.02 in (2 pixels at 110 dpi); a wrong margin is 0.2 in or more
+    assert np.abs(mine - theirs).max() < 0.02, (mine, theirs)
+    assert fig.get_layout_engine() is None  # so that saving draws the figure once
+
+
+def test_painters_started_before_the_run_write_the_bytes_drawn_here(run, tmp_path):
+    res, npz = run
+    here = plot_result(res, tmp_path / "here", workers=1)
+    with Painters(2) as painters:  # forked without the result: they read the .npz
+        there = painters.draw(res, tmp_path / "there", saved=npz)
+    assert [p.name for p in there] == [f"{n}.png" for n in panel_names(res)]
+    for a, b in zip(here, there):
+        assert a.read_bytes() == b.read_bytes(), a.name
+
+
+def test_panels_of_a_painter_that_ended_are_drawn_here(run, tmp_path):
+    res, npz = run
+    here = plot_result(res, tmp_path / "here", workers=1)
+    with Painters(2) as painters:
+        gone = painters._procs[0]
+        gone.kill()
+        gone.join()
+        there = painters.draw(res, tmp_path / "there", saved=npz)
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(here, there))
+
+
+def test_a_panel_a_painter_cannot_write_is_the_commands_error(run, tmp_path):
+    res, npz = run
+    (tmp_path / "attitude.png").mkdir()  # a folder where the PNG goes
+    with Painters(2) as painters, pytest.raises(OSError, match="attitude.png"):
+        painters.draw(res, tmp_path, saved=npz)
+
+
+def test_without_painters_the_panels_are_drawn_here(run, tmp_path):
+    res, npz = run
+    painters = Painters.start(enabled=False)
+    assert painters._procs == []
+    with painters:
+        paths = painters.draw(res, tmp_path, saved=npz)
+    assert len(paths) == 6 and all(p.stat().st_size > 10_000 for p in paths)
