@@ -1,13 +1,20 @@
 """The paper's panels are laid out in one measurement where matplotlib's
 constrained layout took passes at every draw, with the same picture; the
 processes that draw them, forked before the run, write the bytes this
-process writes, and a panel no process could draw is drawn here."""
+process writes, and a panel no process could draw is drawn here.  A command
+ends without the interpreter's teardown, with its status and its output."""
 import io
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cosim.studies.plots import PANELS, Painters, panel_names, plot_result, thin_lines
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -95,3 +102,46 @@ def test_without_painters_the_panels_are_drawn_here(run, tmp_path):
     with painters:
         paths = painters.draw(res, tmp_path, saved=npz)
     assert len(paths) == 6 and all(p.stat().st_size > 10_000 for p in paths)
+
+
+def _cli(code: str, *argv: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True,
+                          env=env, cwd=ROOT, timeout=120)
+
+
+MAIN = "import sys\nfrom cosim.cli import main\n{before}sys.exit(main())\n"
+
+
+@pytest.mark.parametrize("argv, status", [(["--help"], 0), (["list"], 0),
+                                          (["reference", "TEST9"], 2), (["nonsense"], 2)])
+def test_the_command_ends_with_its_status_and_all_it_printed(argv, status):
+    """The process ends without the interpreter's teardown, but with the
+    command's exit status and every line it printed."""
+    done = _cli(MAIN.format(before=""), *argv)
+    assert done.returncode == status, done.stderr
+    if argv == ["list"]:
+        assert done.stdout.count("\n") == 5 and done.stdout.startswith("TEST1 ")
+    if argv == ["--help"]:
+        assert done.stdout.rstrip().endswith("docs/design.md.")
+
+
+def test_a_command_that_fails_with_a_bug_ends_with_status_1_and_its_traceback():
+    before = ("m = sys.modules['cosim.cli.main']\n"
+              "def broken(args):\n    raise RuntimeError('a bug')\n"
+              "m._cmd_list = broken\n")
+    done = _cli(MAIN.format(before=before), "list")
+    assert done.returncode == 1
+    assert "RuntimeError: a bug" in done.stderr
+
+
+def test_the_exit_handlers_a_command_registers_run_before_it_ends(tmp_path):
+    flag = tmp_path / "ran"
+    before = ("import atexit\nm = sys.modules['cosim.cli.main']\n"
+              "def listing(args):\n"
+              f"    atexit.register(lambda: open({str(flag)!r}, 'w').close())\n"
+              "    return 0\n"
+              "m._cmd_list = listing\n")
+    done = _cli(MAIN.format(before=before), "list")
+    assert done.returncode == 0, done.stderr
+    assert flag.exists()

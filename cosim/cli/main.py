@@ -339,17 +339,60 @@ def _delegate(name: str, rest: Sequence[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command ``argv`` (default: this process's command line, in
+    which case the process ends without its teardown, :func:`end_quickly`)."""
+    if argv is None:
+        end_quickly()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] in _DELEGATED:
-            return _delegate(argv[0], argv[1:])
+            return _exited_with(_delegate(argv[0], argv[1:]))
         args = build_parser().parse_args(argv)
-        return args.func(args)
+        return _exited_with(args.func(args))
+    except SystemExit as exc:  # --help, or a delegated command's own exit
+        _exited_with(exc.code)
+        raise
     except Exception as exc:
         if not _is_bad_input(exc):
             raise
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _exited_with(2)
+
+
+#: the status the process ends with when :func:`end_quickly` ends it (1 unless
+#: the command returned or exited: an uncaught exception)
+_status = 1
+
+
+def _exited_with(code: Any) -> Any:
+    global _status
+    _status = 0 if code is None else code if isinstance(code, int) else 1
+    return code
+
+
+def end_quickly() -> None:
+    """End this process after the exit handlers (``atexit``: the extracted
+    FMUs removed, temporary folders, logging) without the interpreter's
+    teardown of every module and object: with numba's compiler loaded that
+    is 0.2-0.3 s of a command's wall time for nothing (the operating system
+    frees the memory).  Registered first, the handler runs after every
+    handler registered after it, i.e. all that the command's imports set
+    up; the command's files are closed by then (the recorder, the JSON
+    writers and the plots close what they write)."""
+    import atexit
+
+    def end() -> None:
+        import os
+
+        status = _status
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe (| head): as Python reports it
+                status = 120
+        os._exit(status)
+
+    atexit.register(end)
 
 
 def _is_bad_input(exc: Exception) -> bool:
