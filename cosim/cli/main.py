@@ -4,6 +4,7 @@ Each command imports what it needs when it runs (see :mod:`.options`)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -22,7 +23,6 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     from ..reference.experiments import experiment, recorded_as_the_scenarios
     from ..reference.monolithic import simulate
     from ..scenario import parse_sets
-    from ..studies.plots import Painters
 
     overrides = parse_sets(args.set)
     try:
@@ -32,7 +32,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     out = output_folder(args.out or f"results/{ex.name}-reference")
     say_if_kernels_compile()
     # the processes that draw the panels get ready while the reference runs
-    with Painters.start(enabled=not args.no_plots) as painters:
+    with painters_for(args) as painters:
         res = simulate(ex)
         paths = res.save(out, write_csv)
         summary = res.summary()
@@ -53,6 +53,16 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     return 0
 
 
+def painters_for(args: argparse.Namespace) -> Any:
+    """The processes that will draw the command's panels, started now (as
+    a context manager; none with ``--no-plots``, which imports no plotting)."""
+    if args.no_plots:
+        return contextlib.nullcontext()
+    from ..studies.plots import Painters
+
+    return Painters.start()
+
+
 def _set_that_gave(message: str, overrides: dict[str, Any]) -> str:
     """``--set controller.a=-5: `` when the message is about that override
     (it starts with its name, ``controller.a:`` or ``a:``), else nothing."""
@@ -65,10 +75,15 @@ def _set_that_gave(message: str, overrides: dict[str, Any]) -> str:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
+    if args.against and not args.commands:
+        raise UsageError(f"--against {args.against}: another checkout is timed only with "
+                         f"--commands (auv-cosim benchmark --commands --against "
+                         f"{args.against})")
     if args.commands:
         from ..bench.commands import main as commands
 
-        commands(repeat=args.repeat, json_path=json_file(args.json or "results/commands.json"))
+        commands(repeat=args.repeat, json_path=json_file(args.json or "results/commands.json"),
+                 against=args.against)
         return 0
     t_end = args.t_end if args.t_end is not None else (2.0 if args.side_by_side else 20.0)
     if args.side_by_side:
@@ -89,7 +104,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ..master import Execution, SimulationError
     from ..scenario import apply_overrides, load_scenario, parse_sets
     from ..scenario.files import located
-    from ..studies.plots import Painters
     from ..system import SystemStructureError
 
     sc = load_scenario(args.scenario)
@@ -101,7 +115,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = output_folder(args.out or f"results/{name}")
     st = sc.settings
     # the processes that draw the panels get ready while the FMUs load and step
-    with Painters.start(enabled=not args.no_plots) as painters:
+    with painters_for(args) as painters:
         try:
             ex = Execution(sc.components, sc.connections, st, sc.events, out_dir=out,
                            metadata={"scenario": str(args.scenario), "set": sets})
@@ -259,6 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--commands", action="store_true",
                    help="whole-process wall time of run, reference (with and without plots) "
                    "and --help, each in a fresh process, against the computation they report")
+    b.add_argument("--against", metavar="CHECKOUT",
+                   help="with --commands: time the same commands in another checkout of the "
+                   "project too (e.g. 'git worktree add ../before HEAD~3'), round by round")
     b.set_defaults(func=_cmd_benchmark)
 
     ls = sub.add_parser("list", help="list the TESTs",

@@ -29,7 +29,6 @@ from controller.references import attitude_error_angle
 from plant.quaternion import euler_from_quat
 
 from ..errors import CosimError
-from .campaign import TOLERANCE as POSITION_BOUND
 from .metrics import COSIM_SIGNALS, SIGMA_TOL, reaching_time
 
 if TYPE_CHECKING:
@@ -333,6 +332,8 @@ def position_error_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     """The components of ``e_r`` over the run; ``|e_r|`` and the attitude
     error angle ``2 acos|eta~|`` on log axes in the steady window, against the
     paper's position accuracy and the TESTs' attitude bound."""
+    from .campaign import TOLERANCE as POSITION_BOUND  # the campaigns' machinery: imported here
+
     t = res.t
     fig, ax = new_figure(3, 8.5)
     for i, n in enumerate("xyz"):
@@ -586,8 +587,11 @@ def _paint(conn: Any, kept: list[Any], res: Any) -> None:
 def rehearse() -> None:
     """Import matplotlib and draw a figure with the panels' kinds of text
     (plain, mathematical, log-axis tick labels), so that the fonts, the
-    parser of mathematical text and Agg are loaded before the first panel."""
+    parser of mathematical text and Agg are loaded before the first panel
+    (and what :func:`position_error_figure` imports)."""
     import io
+
+    from . import campaign  # noqa: F401
 
     fig, ax = new_figure(2, 3)
     ax[0].plot([0.0, 1.0], [1.0, 2.0], label="$\\sigma_1$")
