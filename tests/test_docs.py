@@ -298,6 +298,10 @@ RUN_BY_OTHER_TESTS = {
     "auv-cosim benchmark --side-by-side": (
         "tests/test_ssp_peers.py::test_side_by_side_benchmark_runs_everything_and_writes_"
         "consistent_json", 'main(["benchmark", "--side-by-side"'),
+    # ten commands, each a whole TEST 3 in a fresh process, twice or more
+    "auv-cosim benchmark --commands": (
+        "tests/test_bench_commands.py::test_the_commands_are_timed_in_both_checkouts_round_by_"
+        "round", 'main(["benchmark", "--commands"'),
     # the C FMUs: the fmu_dir fixture builds them with the function the script runs
     "python tests/cfmus/cbuild.py": ("tests/conftest.py::fmu_dir", "build_c_fmus(d)"),
 }

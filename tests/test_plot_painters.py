@@ -67,6 +67,12 @@ def test_each_panel_is_laid_out_where_constrained_layout_put_it(run, name, monke
     assert fig.get_layout_engine() is None  # so that saving draws the figure once
 
 
+def test_the_painters_order_holds_every_panel_once():
+    from cosim.studies.plots import DRAW_ORDER
+
+    assert sorted(DRAW_ORDER) == sorted(PANELS)
+
+
 def test_painters_started_before_the_run_write_the_bytes_drawn_here(run, tmp_path):
     res, npz = run
     here = plot_result(res, tmp_path / "here", workers=1)

@@ -453,6 +453,13 @@ def plot_workers(panels: int) -> int:
     return max(1, min(panels, os.cpu_count() or 1))
 
 
+#: the order in which painters take a run's panels: the dearest first (the
+#: log axes' minor ticks are most of a figure's cost), so that the last
+#: panel to be drawn while the others are done is a cheap one
+DRAW_ORDER = ("position_error", "sliding_vector", "forces", "attitude", "velocities",
+              "quaternion")
+
+
 class Painters:
     """Processes that draw panels, forked from this one.
 
@@ -500,7 +507,7 @@ class Painters:
         title = title or getattr(getattr(res, "experiment", None), "name", "run")
         names = panel_names(res)
         source = (Path(saved), mapping) if saved is not None else None
-        todo = list(names)
+        todo = sorted(names, key=DRAW_ORDER.index)
         idle = list(self._conns) if source is not None or self._res is not None else []
         busy: dict[Any, str] = {}
         while busy or (todo and idle):
