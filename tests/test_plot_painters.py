@@ -87,10 +87,27 @@ def test_panels_of_a_painter_that_ended_are_drawn_here(run, tmp_path):
     res, npz = run
     here = plot_result(res, tmp_path / "here", workers=1)
     with Painters(2) as painters:
-        gone = painters._procs[0]
+        gone = painters._proc
         gone.kill()
         gone.join()
         there = painters.draw(res, tmp_path / "there", saved=npz)
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(here, there))
+
+
+def test_the_share_of_a_helper_that_died_is_drawn_here(run, tmp_path, monkeypatch):
+    import cosim.studies.plots as plots
+
+    res, _ = run
+    here = plot_result(res, tmp_path / "here", workers=1)
+    command, draw = os.getpid(), plots.draw_panel
+
+    def dies_in_a_helper(name, *args):
+        if name == "sliding_vector" and os.getpid() != command:
+            os._exit(3)  # the helper's share: sliding_vector, attitude, quaternion
+        return draw(name, *args)
+
+    monkeypatch.setattr(plots, "draw_panel", dies_in_a_helper)
+    there = plot_result(res, tmp_path / "there", workers=2)
     assert all(a.read_bytes() == b.read_bytes() for a, b in zip(here, there))
 
 
@@ -104,7 +121,7 @@ def test_a_panel_a_painter_cannot_write_is_the_commands_error(run, tmp_path):
 def test_without_painters_the_panels_are_drawn_here(run, tmp_path):
     res, npz = run
     painters = Painters.start(enabled=False)
-    assert painters._procs == []
+    assert painters._proc is None
     with painters:
         paths = painters.draw(res, tmp_path, saved=npz)
     assert len(paths) == 6 and all(p.stat().st_size > 10_000 for p in paths)

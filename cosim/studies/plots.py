@@ -19,7 +19,6 @@ import os
 import pickle
 import signal
 import zipfile
-from multiprocessing.connection import wait
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Sequence
 
@@ -453,44 +452,45 @@ def plot_workers(panels: int) -> int:
     return max(1, min(panels, os.cpu_count() or 1))
 
 
-#: the order in which painters take a run's panels: the dearest first (the
-#: log axes' minor ticks are most of a figure's cost), so that the last
-#: panel to be drawn while the others are done is a cheap one
+#: the order in which a run's panels are shared out: the dearest first (the
+#: log axes' minor ticks are most of a figure's cost), dealt in turn to the
+#: processes that draw, so that their shares cost about the same
 DRAW_ORDER = ("position_error", "sliding_vector", "forces", "attitude", "velocities",
               "quaternion")
 
 
 class Painters:
-    """Processes that draw panels, forked from this one.
+    """Processes that draw a run's panels, side by side, forked from this one.
 
-    Forked before a command's work (:meth:`start`), each imports matplotlib
-    and draws a first figure while the command loads and steps, on a core
-    the command leaves idle; then it reads the run's ``result.npz`` and
-    draws the panels it is given, one at a time, the processes side by side.
-    Forked once the result is in memory (``res``), they share it with this
-    process instead (nothing is copied or sent).  The pictures are the
-    bytes this process would draw.  Panels no process can draw (none was
-    forked, or one ended) are drawn by this one."""
+    One process, the painter, is forked by :meth:`start` before a command's
+    work: it imports matplotlib and draws a first figure while the command
+    loads and steps, on a core the command leaves idle.  Given the panels,
+    it reads the run's ``result.npz`` and forks a helper for each further
+    share (``workers`` shares in all, :data:`DRAW_ORDER` dealt in turn), so
+    that the helpers start with what it loaded and warmed and none imports
+    matplotlib again.  Forked once the result is in memory (``res``), the
+    painter shares it with this process instead (nothing is copied or
+    sent).  The pictures are the bytes this process would draw; panels no
+    process drew (none was forked, or one ended) are drawn by this one."""
 
     def __init__(self, workers: int, res: Any = None) -> None:
         self._res = res
-        self._conns: list[Any] = []
-        self._procs: list[Any] = []
-        ctx = multiprocessing.get_context("fork") if workers > 0 else None
-        for _ in range(workers):
+        self._conn: Any = None
+        self._proc: Any = None
+        if workers > 0:
+            ctx = multiprocessing.get_context("fork")
             mine, theirs = ctx.Pipe()
-            # the ends this process keeps are closed in the painter, so that it
+            # this process's end is closed in the painter, so that the painter
             # sees the pipe close when this process ends, however it ends
-            proc = ctx.Process(target=_paint, args=(theirs, [mine, *self._conns], res),
-                               daemon=True, name="panel painter")
-            proc.start()
+            self._proc = ctx.Process(target=_paint, args=(theirs, mine, res, workers),
+                                     daemon=True, name="panel painter")
+            self._proc.start()
             theirs.close()
-            self._conns.append(mine)
-            self._procs.append(proc)
+            self._conn = mine
 
     @classmethod
     def start(cls, enabled: bool = True) -> "Painters":
-        """Painters for a run still to come: :func:`plot_workers` of them,
+        """Painters for a run still to come (:func:`plot_workers` shares);
         none when ``enabled`` is false or the panels are drawn here."""
         n = plot_workers(len(PANELS)) if enabled else 0
         return cls(n if n > 1 else 0)
@@ -506,44 +506,34 @@ class Painters:
         out.mkdir(parents=True, exist_ok=True)
         title = title or getattr(getattr(res, "experiment", None), "name", "run")
         names = panel_names(res)
-        source = (Path(saved), mapping) if saved is not None else None
         todo = sorted(names, key=DRAW_ORDER.index)
-        idle = list(self._conns) if source is not None or self._res is not None else []
-        busy: dict[Any, str] = {}
-        while busy or (todo and idle):
-            while todo and idle:
-                conn, name = idle.pop(), todo.pop(0)
-                try:
-                    conn.send((name, title, steady_from, out / f"{name}.png", source))
-                    busy[conn] = name
-                except OSError:  # the painter has ended
-                    todo.insert(0, name)
-            for conn in wait(list(busy)):
-                name = busy.pop(conn)
-                try:
-                    status, value = conn.recv()
-                except (EOFError, OSError):  # the painter has ended
-                    todo.insert(0, name)
-                    continue
+        source = (Path(saved), mapping) if saved is not None else None
+        if self._conn is not None and (source is not None or self._res is not None):
+            replies: list[tuple[str, str, Any]] = []
+            try:
+                self._conn.send((todo, title, steady_from, out, source))
+                replies = self._conn.recv()
+            except (EOFError, OSError):  # the painter has ended: what is left is drawn here
+                pass
+            for status, name, value in replies:
                 if status != "ok":
                     raise value
-                idle.append(conn)
+                todo.remove(name)
         for name in todo:
             draw_panel(name, res, title, steady_from, out / f"{name}.png")
         return [out / f"{name}.png" for name in names]
 
     def close(self) -> None:
-        """End the painters (they end when their pipe closes)."""
-        for conn in self._conns:
+        """End the painter (it ends when its pipe closes)."""
+        if self._conn is not None:
             with contextlib.suppress(OSError):
-                conn.send(None)
-            conn.close()
-        for proc in self._procs:
-            proc.join(5)
-            if proc.is_alive():
-                proc.kill()
-                proc.join()
-        self._conns, self._procs = [], []
+                self._conn.send(None)
+            self._conn.close()
+            self._proc.join(5)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join()
+        self._conn = self._proc = None
 
     def __enter__(self) -> "Painters":
         return self
@@ -552,14 +542,14 @@ class Painters:
         self.close()
 
 
-def _paint(conn: Any, kept: list[Any], res: Any) -> None:
-    """A painter's life: get ready, then draw each panel it is sent until
-    told to stop or the command's end of the pipe closes."""
-    for end in kept:
-        end.close()
+def _paint(conn: Any, kept: Any, res: Any, workers: int) -> None:
+    """The painter's life: get ready, then draw the panels of each job it is
+    sent, with ``workers - 1`` helpers, until told to stop or the command's
+    end of the pipe closes."""
+    kept.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
-    rehearse()
-    loaded: dict[Any, Any] = {}
+    if res is None:
+        rehearse()
     while True:
         try:
             job = conn.recv()
@@ -567,28 +557,64 @@ def _paint(conn: Any, kept: list[Any], res: Any) -> None:
             return
         if job is None:
             return
-        name, title, steady_from, path, source = job
+        names, title, steady_from, out, source = job
         try:
-            if source is None:
-                sig = res
-            else:
-                key = (str(source[0]), tuple(sorted((source[1] or {}).items())))
-                if key not in loaded:
-                    loaded.clear()
-                    loaded[key] = load_run(*source)
-                sig = loaded[key]
-            draw_panel(name, sig, title, steady_from, path)
-            reply: tuple[str, Any] = ("ok", path)
+            sig = res if source is None else load_run(*source)
         except Exception as exc:  # noqa: BLE001 -- the command raises it
-            reply = ("error", exc)
+            replies = [("error", names[0], exc)]
+        else:
+            shares = [names[i::workers] for i in range(workers)]
+            helpers = [_helper(share, sig, title, steady_from, out) for share in shares[1:]
+                       if share]
+            replies = [_draw_one(name, sig, title, steady_from, out) for name in shares[0]]
+            for pid, reading in helpers:
+                with os.fdopen(reading, "rb") as f:
+                    with contextlib.suppress(EOFError, pickle.UnpicklingError):
+                        replies += pickle.load(f)  # nothing from a helper that died
+                os.waitpid(pid, 0)
         try:
             try:
-                conn.send(reply)
+                conn.send(replies)
             except (pickle.PicklingError, TypeError, AttributeError):  # it does not pickle
-                conn.send(("error", CosimError(f"drawing {path}: {type(reply[1]).__name__}: "
-                                               f"{reply[1]}")))
+                conn.send([(status, name, value if status == "ok" else CosimError(
+                    f"drawing {name}: {type(value).__name__}: {value}"))
+                    for status, name, value in replies])
         except OSError:  # the command has gone
             return
+
+
+def _helper(names: Sequence[str], sig: Any, title: str, steady_from: float,
+            out: Path) -> tuple[int, int]:
+    """Fork a process that draws ``names`` and writes its replies to a pipe;
+    returns its pid and the pipe's reading end."""
+    reading, writing = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # the helper: draw, write, and end without this process's exit handlers
+        status = 0
+        try:
+            os.close(reading)
+            replies = [_draw_one(name, sig, title, steady_from, out) for name in names]
+            with os.fdopen(writing, "wb") as f:
+                try:
+                    pickle.dump(replies, f)
+                except (pickle.PicklingError, TypeError, AttributeError):
+                    pickle.dump([(st, n, v if st == "ok" else CosimError(
+                        f"drawing {n}: {type(v).__name__}: {v}")) for st, n, v in replies], f)
+        except BaseException:  # noqa: BLE001 -- what it did not draw, the command draws
+            status = 1
+        finally:
+            os._exit(status)
+    os.close(writing)
+    return pid, reading
+
+
+def _draw_one(name: str, sig: Any, title: str, steady_from: float,
+              out: Path) -> tuple[str, str, Any]:
+    """``("ok", name, path)``, or ``("error", name, exception)``."""
+    try:
+        return "ok", name, draw_panel(name, sig, title, steady_from, out / f"{name}.png")
+    except Exception as exc:  # noqa: BLE001 -- the command raises it
+        return "error", name, exc
 
 
 def rehearse() -> None:
