@@ -94,6 +94,16 @@ def test_panels_of_a_painter_that_ended_are_drawn_here(run, tmp_path):
     assert all(a.read_bytes() == b.read_bytes() for a, b in zip(here, there))
 
 
+def test_panels_of_a_result_the_painter_cannot_read_are_drawn_here(run, tmp_path):
+    res, _ = run
+    damaged = tmp_path / "result.npz"
+    damaged.write_bytes(b"not a zip")
+    with Painters(2) as painters:
+        paths = painters.draw(res, tmp_path / "there", saved=damaged)
+    here = plot_result(res, tmp_path / "here", workers=1)
+    assert all(a.read_bytes() == b.read_bytes() for a, b in zip(here, paths))
+
+
 def test_the_share_of_a_helper_that_died_is_drawn_here(run, tmp_path, monkeypatch):
     import cosim.studies.plots as plots
 

@@ -560,8 +560,8 @@ def _paint(conn: Any, kept: Any, res: Any, workers: int) -> None:
         names, title, steady_from, out, source = job
         try:
             sig = res if source is None else load_run(*source)
-        except Exception as exc:  # noqa: BLE001 -- the command raises it
-            replies = [("error", names[0], exc)]
+        except Exception:  # noqa: BLE001 -- an .npz it cannot read: the command draws them all
+            replies = []
         else:
             shares = [names[i::workers] for i in range(workers)]
             helpers = [_helper(share, sig, title, steady_from, out) for share in shares[1:]
@@ -573,12 +573,7 @@ def _paint(conn: Any, kept: Any, res: Any, workers: int) -> None:
                         replies += pickle.load(f)  # nothing from a helper that died
                 os.waitpid(pid, 0)
         try:
-            try:
-                conn.send(replies)
-            except (pickle.PicklingError, TypeError, AttributeError):  # it does not pickle
-                conn.send([(status, name, value if status == "ok" else CosimError(
-                    f"drawing {name}: {type(value).__name__}: {value}"))
-                    for status, name, value in replies])
+            conn.send(_sendable(replies))
         except OSError:  # the command has gone
             return
 
@@ -595,11 +590,7 @@ def _helper(names: Sequence[str], sig: Any, title: str, steady_from: float,
             os.close(reading)
             replies = [_draw_one(name, sig, title, steady_from, out) for name in names]
             with os.fdopen(writing, "wb") as f:
-                try:
-                    pickle.dump(replies, f)
-                except (pickle.PicklingError, TypeError, AttributeError):
-                    pickle.dump([(st, n, v if st == "ok" else CosimError(
-                        f"drawing {n}: {type(v).__name__}: {v}")) for st, n, v in replies], f)
+                pickle.dump(_sendable(replies), f)
         except BaseException:  # noqa: BLE001 -- what it did not draw, the command draws
             status = 1
         finally:
@@ -615,6 +606,20 @@ def _draw_one(name: str, sig: Any, title: str, steady_from: float,
         return "ok", name, draw_panel(name, sig, title, steady_from, out / f"{name}.png")
     except Exception as exc:  # noqa: BLE001 -- the command raises it
         return "error", name, exc
+
+
+def _sendable(replies: list[tuple[str, str, Any]]) -> list[tuple[str, str, Any]]:
+    """``replies`` with an exception that does not pickle told as a
+    :class:`CosimError` of its type and message."""
+    out = []
+    for status, name, value in replies:
+        if status != "ok":
+            try:
+                pickle.dumps(value)
+            except Exception:  # noqa: BLE001 -- any failure to pickle
+                value = CosimError(f"drawing {name}: {type(value).__name__}: {value}")
+        out.append((status, name, value))
+    return out
 
 
 def rehearse() -> None:
