@@ -4,6 +4,7 @@ Each command imports what it needs when it runs (see :mod:`.options`)."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -11,7 +12,7 @@ from typing import Any, Sequence
 from ..errors import CosimError
 from .options import (
     Parser, UsageError, add_experiment_options, add_progress_option, experiment_flags,
-    import_ahead, json_file, output_folder, run_execution, say_if_kernels_compile, with_progress,
+    json_file, output_folder, run_execution, say_if_kernels_compile, with_progress,
 )
 
 
@@ -23,8 +24,6 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     from ..reference.monolithic import simulate
     from ..scenario import parse_sets
 
-    if not args.no_plots:
-        import_ahead("cosim.studies.plots")
     overrides = parse_sets(args.set)
     try:
         ex = recorded_as_the_scenarios(experiment(args.test, overrides))  # validates first
@@ -32,26 +31,36 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         raise ParameterError(_set_that_gave(str(exc), overrides) + str(exc)) from None
     out = output_folder(args.out or f"results/{ex.name}-reference")
     say_if_kernels_compile()
-    res = simulate(ex)
-    paths = res.save(out, write_csv)
-    summary = res.summary()
-    print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
-          f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
-    if summary["steady_position_error_norm_max"] is not None:
-        print(f"  steady state (t >= 10 s): max |r - r_d| = "
-              f"{summary['steady_position_error_norm_max']:.3g} m, "
-              f"max 1 - |eta~| = {summary['steady_one_minus_abs_eta_max']:.3g}")
-    print(f"  final attitude error {summary['final_attitude_error_rad']:.3g} rad")
-    print(f"  results: {paths['npz']}, {paths['csv']}, {paths['summary']}")
-    if not args.no_plots:
-        from ..studies.plots import plot_result
-
-        pngs = plot_result(res, out, title=ex.name)
-        print(f"  plots: {', '.join(str(p) for p in pngs)}")
+    # the processes that draw the panels get ready while the reference runs
+    with painters_for(args) as painters:
+        res = simulate(ex)
+        paths = res.save(out, write_csv)
+        summary = res.summary()
+        print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
+              f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
+        if summary["steady_position_error_norm_max"] is not None:
+            print(f"  steady state (t >= 10 s): max |r - r_d| = "
+                  f"{summary['steady_position_error_norm_max']:.3g} m, "
+                  f"max 1 - |eta~| = {summary['steady_one_minus_abs_eta_max']:.3g}")
+        print(f"  final attitude error {summary['final_attitude_error_rad']:.3g} rad")
+        print(f"  results: {paths['npz']}, {paths['csv']}, {paths['summary']}", flush=True)
+        if not args.no_plots:
+            pngs = painters.draw(res, out, title=ex.name, saved=paths["npz"])
+            print(f"  plots: {', '.join(str(p) for p in pngs)}")
     if res.failure:
         print(f"error: {ex.name}: {res.failure}", file=sys.stderr)
         return 1
     return 0
+
+
+def painters_for(args: argparse.Namespace) -> Any:
+    """The processes that will draw the command's panels, started now (as
+    a context manager; none with ``--no-plots``, which imports no plotting)."""
+    if args.no_plots:
+        return contextlib.nullcontext()
+    from ..studies.plots import Painters
+
+    return Painters.start()
 
 
 def _set_that_gave(message: str, overrides: dict[str, Any]) -> str:
@@ -66,10 +75,15 @@ def _set_that_gave(message: str, overrides: dict[str, Any]) -> str:
 
 
 def _cmd_benchmark(args: argparse.Namespace) -> int:
+    if args.against and not args.commands:
+        raise UsageError(f"--against {args.against}: another checkout is timed only with "
+                         f"--commands (auv-cosim benchmark --commands --against "
+                         f"{args.against})")
     if args.commands:
         from ..bench.commands import main as commands
 
-        commands(repeat=args.repeat, json_path=json_file(args.json or "results/commands.json"))
+        commands(repeat=args.repeat, json_path=json_file(args.json or "results/commands.json"),
+                 against=args.against)
         return 0
     t_end = args.t_end if args.t_end is not None else (2.0 if args.side_by_side else 20.0)
     if args.side_by_side:
@@ -96,8 +110,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from ..scenario.files import located
     from ..system import SystemStructureError
 
-    if not args.no_plots:
-        import_ahead("cosim.studies.plots")
     sc = load_scenario(args.scenario)
     sets = parse_sets(args.set)
     flags = experiment_flags(args, sets)
@@ -106,21 +118,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     name = Path(args.scenario).stem
     out = output_folder(args.out or f"results/{name}")
     st = sc.settings
-    try:
-        ex = Execution.from_scenario(sc, out_dir=out,
-                                     metadata={"scenario": str(args.scenario), "set": sets})
-    except SystemStructureError as exc:
-        raise located(exc, sc.path, sets, flags) from None
-    say_if_kernels_compile()
-    print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
-          f"{st.algorithm}")
-    res, failed, refused = run_execution(ex, str(args.scenario), sets, out)
-    if refused:
-        return 2
-    _report_run(res, st)
-    if not args.no_plots and len(res.t) > 1:
-        plots_failed = _plot_run(res, sc.plot, out, name)  # a run that failed is drawn too
-        failed = failed or plots_failed
+    # the processes that draw the panels get ready while the FMUs load and step
+    with painters_for(args) as painters:
+        try:
+            ex = Execution.from_scenario(sc, out_dir=out,
+                                         metadata={"scenario": str(args.scenario), "set": sets})
+        except SystemStructureError as exc:
+            raise located(exc, sc.path, sets, flags) from None
+        say_if_kernels_compile()
+        print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
+              f"{st.algorithm}")
+        res, failed, refused = run_execution(ex, str(args.scenario), sets, out)
+        if refused:
+            return 2
+        _report_run(res, st)
+        if painters is not None and len(res.t) > 1:  # a run that failed is drawn too
+            failed = failed or _plot_run(painters, res, sc.plot, out, name)
     if failed:
         print(f"error: {failed}", file=sys.stderr)
         print(f"  the results up to the failure are in {out}", file=sys.stderr)
@@ -150,16 +163,17 @@ def _report_run(res: Any, st: Any) -> None:
               f"max 1 - |eta~| = {eta:.3g}")
 
 
-def _plot_run(res: Any, plot: Any, out: Path, name: str) -> str | None:
-    """Draw the paper's panels of a run into ``out``; what failed, or None."""
-    from ..studies.plots import PaperSignals, plot_result
+def _plot_run(painters: Any, res: Any, plot: Any, out: Path, name: str) -> str | None:
+    """Draw the paper's panels of a run into ``out`` by ``painters``; what
+    failed, or None."""
+    from ..studies.plots import PaperSignals
 
     signals = PaperSignals.from_result(res, plot)
     if signals.missing:
         print(f"  no paper panels: not recorded: {', '.join(signals.missing)}")
         return None
     try:
-        pngs = plot_result(signals, out, title=name)
+        pngs = painters.draw(signals, out, title=name, saved=res.paths.get("npz"), mapping=plot)
     except OSError as exc:  # a full disk or a folder gone: the results stand
         return f"cannot write the plots into {out}: {exc.strerror or exc}"
     print(f"  plots: {', '.join(str(p) for p in pngs)}")
@@ -276,6 +290,9 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--commands", action="store_true",
                    help="whole-process wall time of run, reference (with and without plots) "
                    "and --help, each in a fresh process, against the computation they report")
+    b.add_argument("--against", metavar="CHECKOUT",
+                   help="with --commands: time the same commands in another checkout of the "
+                   "project too (e.g. 'git worktree add ../before HEAD~3'), round by round")
     b.set_defaults(func=_cmd_benchmark)
 
     ls = sub.add_parser("list", help="list the TESTs",
@@ -356,17 +373,60 @@ def _delegate(name: str, rest: Sequence[str]) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command ``argv`` (default: this process's command line, in
+    which case the process ends without its teardown, :func:`end_quickly`)."""
+    if argv is None:
+        end_quickly()
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] in _DELEGATED:
-            return _delegate(argv[0], argv[1:])
+            return _exited_with(_delegate(argv[0], argv[1:]))
         args = build_parser().parse_args(argv)
-        return args.func(args)
+        return _exited_with(args.func(args))
+    except SystemExit as exc:  # --help, or a delegated command's own exit
+        _exited_with(exc.code)
+        raise
     except Exception as exc:
         if not _is_bad_input(exc):
             raise
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _exited_with(2)
+
+
+#: the status the process ends with when :func:`end_quickly` ends it (1 unless
+#: the command returned or exited: an uncaught exception)
+_status = 1
+
+
+def _exited_with(code: Any) -> Any:
+    global _status
+    _status = 0 if code is None else code if isinstance(code, int) else 1
+    return code
+
+
+def end_quickly() -> None:
+    """End this process after the exit handlers (``atexit``: the extracted
+    FMUs removed, temporary folders, logging) without the interpreter's
+    teardown of every module and object: with numba's compiler loaded that
+    is 0.2-0.3 s of a command's wall time for nothing (the operating system
+    frees the memory).  Registered first, the handler runs after every
+    handler registered after it, i.e. all that the command's imports set
+    up; the command's files are closed by then (the recorder, the JSON
+    writers and the plots close what they write)."""
+    import atexit
+
+    def end() -> None:
+        import os
+
+        status = _status
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):  # a closed pipe (| head): as Python reports it
+                status = 120
+        os._exit(status)
+
+    atexit.register(end)
 
 
 def _is_bad_input(exc: Exception) -> bool:
