@@ -45,9 +45,14 @@ def test_interrupted_campaign_resumes_with_the_missing_runs_only(tmp_path):
 
 
 def test_resuming_with_other_settings_is_refused(tmp_path):
+    from cosim.master.recorder import lock_folder
+
     Campaign(tmp_path, _specs([0])).run(workers=1)
     with pytest.raises(CampaignError, match="seed-000000"):
         Campaign(tmp_path, [perturbed_run(0, t_end=2 * T_END)]).run(workers=1)
+    # the refused campaign let its folder go: the lock can be taken again (a new
+    # open file's lock conflicts with one this process still holds)
+    lock_folder(tmp_path).close()
 
 
 def test_parquet_stores_every_seed_with_its_parameters(tmp_path):

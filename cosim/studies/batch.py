@@ -191,6 +191,16 @@ class Batch:
                              f"({exc.strerror or exc}); give --out a folder you can "
                              f"write") from None
         hold(self.out, self.what)
+        try:
+            self._write_manifest()
+        except BaseException:  # a refused batch lets the folder go (its lock file closed)
+            release(self.out)
+            raise
+        self._prepared = True
+
+    def _write_manifest(self) -> None:
+        """The manifest of these runs and of the earlier ones; runs made with
+        other settings, or with unknown ones, refused."""
         path = self.manifest_path
         mine: dict[str, Any] = {"runs": _as_json({s.key: s.manifest() for s in self.specs})}
         if self.settings:
@@ -204,7 +214,6 @@ class Batch:
             mine["runs"] = {**self._same_settings(self._read_manifest(path), mine),
                             **mine["runs"]}
         write_json(path, mine)
-        self._prepared = True
 
     def _same_settings(self, old: dict[str, Any], mine: dict[str, Any]) -> dict[str, Any]:
         """The runs of manifest ``old``; settings or runs unlike ``mine`` refused."""
@@ -429,6 +438,9 @@ def command(run: Callable[[argparse.Namespace], int], args: argparse.Namespace) 
     except KeyboardInterrupt:  # outside the runs: nothing of theirs is lost
         print("error: interrupted", file=sys.stderr)
         return 130
+    finally:  # the command's folders are free for the next command of this process
+        for held in list(_HELD):
+            release(Path(held))
 
 
 # -- execution -------------------------------------------------------------
