@@ -213,16 +213,26 @@ def model_description(fmi2_xml: bytes, slave) -> bytes:
 def write_fmu(fmi2_fmu: Path, slave, dest: Path) -> None:
     """Write to ``dest`` the FMI 3.0 version of the FMI 2.0 FMU ``fmi2_fmu``
     (its files, the binaries in FMI 3.0's platform folders, the FMI 3.0
-    model description)."""
+    model description and the documentation page made from them)."""
+    from .documentation import index_html
+    from .standalone import RECORD
+
+    description, binaries, runtime = b"", {}, None
     with zipfile.ZipFile(fmi2_fmu) as src, zipfile.ZipFile(dest, "x", zipfile.ZIP_DEFLATED) as dst:
         for item in src.infolist():
             name = item.filename
             data = src.read(name)
             if name == "modelDescription.xml":
-                data = model_description(data, slave)
+                data = description = model_description(data, slave)
             elif name.startswith("binaries/"):
                 parts = name.split("/")
                 if len(parts) > 1 and parts[1] in PLATFORMS:
                     parts[1] = PLATFORMS[parts[1]]
                 name = "/".join(parts)
-            dst.writestr(name, data)
+                if not name.endswith("/"):
+                    binaries[name] = data
+            elif name == RECORD:
+                runtime = data.decode()
+            if name != "documentation/index.html":
+                dst.writestr(name, data)
+        dst.writestr("documentation/index.html", index_html(description, binaries, runtime))

@@ -279,3 +279,38 @@ def test_each_fmu_documents_its_host_needs_ports_and_parameters(fmu_dir):
         assert f"glibc {newest} or newer" in page
         assert f"GLIBCXX {inner['GLIBCXX']} or newer" in page
         assert validate_fmu(str(fmu)) == []
+
+
+def test_each_fmi3_fmu_documents_itself_as_fmi3(fmu_dir):
+    """The FMI 3.0 version's page is made from its own model description and
+    binaries: its arrays with their sizes, its instantiation token, the FMI
+    3.0 folders and calls, and no FMI 2.0 call or folder."""
+    import html
+    import zipfile
+    from xml.etree import ElementTree as ET
+
+    from fmus import build
+    from fmus.documentation import library_needs
+    from fmus.fmi3 import fmi3_name
+
+    for name in build.FMUS:
+        fmu = fmu_dir / f"{fmi3_name(name)}.fmu"
+        with zipfile.ZipFile(fmu) as zf:
+            page = html.unescape(zf.read("documentation/index.html").decode())
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+            needs = library_needs(zf.read(f"binaries/x86_64-linux/{name}.so"))
+        for var in root.find("ModelVariables"):
+            dims = [d.get("start") for d in var.findall("Dimension")]
+            sizes = f"[{','.join(dims)}]" if dims else ""
+            assert f"<td>{var.get('name')}</td>" in page, (name, var.get("name"))
+            assert f"<td>{var.tag}{sizes}</td>" in page, (name, var.get("name"), sizes)
+        assert "FMI 3.0" in page and root.get("instantiationToken") in page
+        assert "fmi3InstantiateCoSimulation" in page
+        assert ("fmi3InstantiateModelExchange" in page) == (root.find("ModelExchange")
+                                                            is not None)
+        assert f"glibc {needs['GLIBC']}" in page or "GLIBC" not in needs
+        assert "fmi2" not in page and "linux64" not in page, name
+        assert "x86_64-linux" in page
+    plant = html.unescape(zipfile.ZipFile(fmu_dir / "AUVPlant-fmi3.fmu")
+                          .read("documentation/index.html").decode())
+    assert "<td>Float64[6,6]</td>" in plant and "<td>Float64[6]</td>" in plant
