@@ -113,15 +113,24 @@ def restoring_force(W: float, B: float, rG: Vec, rB: Vec, q: Vec):
 def body_acceleration_into(q: Vec, nu: Vec, force: Vec, p: Vec, out: Vec) -> None:
     """``out = M^-1 (force - C(nu) nu - D(nu) nu - g(q))``, eq. (10)
     (``force = tau + delta``), without allocating: the integrators' path."""
+    _acceleration(q, nu, force[0], force[1], force[2], force[3], force[4], force[5], p, out)
+
+
+@njit
+def _acceleration(q: Vec, nu: Vec, F0: float, F1: float, F2: float, F3: float, F4: float,
+                  F5: float, p: Vec, out: Vec) -> None:
+    """:func:`body_acceleration_into` of the force ``F0 ... F5``, given one
+    component at a time so that a right-hand side passes ``tau + delta``
+    without an array for it (no allocation at each evaluation)."""
     M = p[_M:_M + 36].reshape((6, 6))
     cn = coriolis_force(M, nu)
     g = restoring_force(p[_W], p[_B], p[_RG:_RG + 3], p[_RB:_RB + 3], q)
-    f0 = force[0] - cn[0] - (p[_DL] + p[_DQ] * abs(nu[0])) * nu[0] - g[0]
-    f1 = force[1] - cn[1] - (p[_DL + 1] + p[_DQ + 1] * abs(nu[1])) * nu[1] - g[1]
-    f2 = force[2] - cn[2] - (p[_DL + 2] + p[_DQ + 2] * abs(nu[2])) * nu[2] - g[2]
-    f3 = force[3] - cn[3] - (p[_DL + 3] + p[_DQ + 3] * abs(nu[3])) * nu[3] - g[3]
-    f4 = force[4] - cn[4] - (p[_DL + 4] + p[_DQ + 4] * abs(nu[4])) * nu[4] - g[4]
-    f5 = force[5] - cn[5] - (p[_DL + 5] + p[_DQ + 5] * abs(nu[5])) * nu[5] - g[5]
+    f0 = F0 - cn[0] - (p[_DL] + p[_DQ] * abs(nu[0])) * nu[0] - g[0]
+    f1 = F1 - cn[1] - (p[_DL + 1] + p[_DQ + 1] * abs(nu[1])) * nu[1] - g[1]
+    f2 = F2 - cn[2] - (p[_DL + 2] + p[_DQ + 2] * abs(nu[2])) * nu[2] - g[2]
+    f3 = F3 - cn[3] - (p[_DL + 3] + p[_DQ + 3] * abs(nu[3])) * nu[3] - g[3]
+    f4 = F4 - cn[4] - (p[_DL + 4] + p[_DQ + 4] * abs(nu[4])) * nu[4] - g[4]
+    f5 = F5 - cn[5] - (p[_DL + 5] + p[_DQ + 5] * abs(nu[5])) * nu[5] - g[5]
     for i in range(6):
         k = _MINV + 6 * i
         out[i] = (p[k] * f0 + p[k + 1] * f1 + p[k + 2] * f2 + p[k + 3] * f3
@@ -157,10 +166,8 @@ def plant_rhs(t: float, y: Vec, u: Vec, p: Vec, out: Vec) -> None:
     q = y[3:7]
     nu = y[7:13]
     kinematics(q, nu, out)
-    force = np.empty(6)
-    for i in range(6):
-        force[i] = u[i] + u[6 + i]
-    body_acceleration_into(q, nu, force, p, out[7:13])
+    _acceleration(q, nu, u[0] + u[6], u[1] + u[7], u[2] + u[8], u[3] + u[9], u[4] + u[10],
+                  u[5] + u[11], p, out[7:13])
 
 
 @njit
@@ -233,9 +240,9 @@ def closed_rhs(t: float, y: Vec, u: Vec, p: Vec, out: Vec) -> None:
     tau = y[13:19]
     kinematics(q, nu, out)
     dist = p[_DIST:_NP_CLOSED]
-    force = np.empty(6)
-    for i in range(6):
-        force[i] = tau[i] + disturbance_at(t, dist, i)
-    body_acceleration_into(q, nu, force, p[0:NV], out[7:13])
+    _acceleration(q, nu, tau[0] + disturbance_at(t, dist, 0), tau[1] + disturbance_at(t, dist, 1),
+                  tau[2] + disturbance_at(t, dist, 2), tau[3] + disturbance_at(t, dist, 3),
+                  tau[4] + disturbance_at(t, dist, 4), tau[5] + disturbance_at(t, dist, 5),
+                  p[0:NV], out[7:13])
     for i in range(6):
         out[13 + i] = p[_H + i] * tau[i] + u[i]
