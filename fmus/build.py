@@ -26,13 +26,17 @@ instead of compiling on first use.
 Builders into one folder take turns on a lock there; each FMU is written to
 a file of its own, checked (:func:`fmu_problems`: the zip, unique members,
 the binaries, the model description, the hash of its sources recorded in
-``resources/``) and only then moved over the old one.
+``resources/``) and only then moved over the old one.  A folder's
+:class:`CrcRecord` (``.checked.json``) remembers which files passed the one
+costly part of the check, the CRC of every member, so that a run reads them
+again only when the file changed.
 """
 from __future__ import annotations
 
 import argparse
 import fcntl
 import hashlib
+import json
 import os
 import secrets
 import shutil
@@ -363,11 +367,72 @@ def expected_binaries(name: str) -> list[str]:
     return found
 
 
-def fmu_problems(fmu: Path, name: str, digest: str | None = None) -> list[str]:
+#: a folder's record of the FMUs whose members passed their CRC check
+CHECKED_NAME = ".checked.json"
+
+
+def file_identity(st: os.stat_result) -> list[int]:
+    """What changes whenever a file's bytes do: its device, inode, size,
+    modification and status-change times (ns).  A rewrite in place changes
+    the status-change time, which no program can set back."""
+    return [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns]
+
+
+class CrcRecord:
+    """Which FMUs of ``folder`` passed the CRC check of every member (the one
+    part of :func:`fmu_problems` that reads the whole file), by the
+    :func:`file_identity` of the file that was read.  Kept in
+    ``folder/.checked.json``, written to a file of its own and renamed over
+    it, so a reader sees a whole record or the old one; a record that is
+    missing, unreadable or cannot be written only costs a full check."""
+
+    def __init__(self, folder: Path) -> None:
+        self.path = Path(folder) / CHECKED_NAME
+        self.changed = False
+        try:
+            entries = json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            entries = {}
+        self.entries: dict[str, list[int]] = (
+            {k: v for k, v in entries.items() if isinstance(v, list)}
+            if isinstance(entries, dict) else {})
+
+    def whole(self, name: str, st: os.stat_result) -> bool:
+        """Whether the file ``name`` was found whole as it is now (``st``)."""
+        return self.entries.get(name) == file_identity(st)
+
+    def note(self, name: str, st: os.stat_result, whole: bool) -> None:
+        """Remember (``whole``) or forget that the file ``name`` as ``st`` passed."""
+        entry = file_identity(st) if whole else None
+        if self.entries.get(name) != entry:
+            self.changed = True
+            if entry is None:
+                del self.entries[name]
+            else:
+                self.entries[name] = entry
+
+    def save(self) -> None:
+        """Write the record if it changed (silently not, where the folder
+        cannot be written: the next run checks in full)."""
+        if not self.changed:
+            return
+        part = part_path(self.path.parent, "checked").with_suffix(".json")
+        try:
+            part.write_text(json.dumps(self.entries, sort_keys=True) + "\n")
+            os.replace(part, self.path)
+            self.changed = False
+        except OSError:
+            part.unlink(missing_ok=True)
+
+
+def fmu_problems(fmu: Path, name: str, digest: str | None = None,
+                 record: CrcRecord | None = None) -> list[str]:
     """What is wrong with ``fmu`` as the built FMU ``name`` ([] if nothing):
     not a regular file, not a zip, a member twice, a bad CRC, a missing
     binary, a model description that does not parse or names another model,
-    or (given ``digest``) built from other sources."""
+    or (given ``digest``) built from other sources.  With ``record``, the
+    CRCs are checked only when ``record`` has no note of this very file
+    passing them (and the outcome is noted); the rest is checked each time."""
     try:
         st = os.stat(fmu)
     except FileNotFoundError:
@@ -375,14 +440,18 @@ def fmu_problems(fmu: Path, name: str, digest: str | None = None) -> list[str]:
     if not stat.S_ISREG(st.st_mode):
         return ["not a regular file"]
     try:
-        with zipfile.ZipFile(fmu) as zf:
+        with open(fmu, "rb") as fh, zipfile.ZipFile(fh) as zf:
+            st = os.fstat(fh.fileno())  # the file read, even if replaced since the stat
             names = zf.namelist()
             twice = sorted(n for n, k in Counter(names).items() if k > 1)
             if twice:
                 return [f"member {n!r} occurs twice" for n in twice]
-            bad = zf.testzip()
-            if bad is not None:
-                return [f"member {bad!r} fails its CRC check"]
+            if record is None or not record.whole(fmu.name, st):
+                bad = zf.testzip()
+                if record is not None:
+                    record.note(fmu.name, st, bad is None)
+                if bad is not None:
+                    return [f"member {bad!r} fails its CRC check"]
             problems = [f"member {m!r} is missing"
                         for m in ["modelDescription.xml", *expected_binaries(name)]
                         if m not in names]
@@ -400,6 +469,8 @@ def fmu_problems(fmu: Path, name: str, digest: str | None = None) -> list[str]:
             if digest is not None and zf.read(SOURCES_MEMBER).decode().strip() != digest:
                 return ["built from other sources than the current ones"]
     except (zipfile.BadZipFile, ET.ParseError, OSError, EOFError, ValueError) as exc:
+        if record is not None:
+            record.note(fmu.name, st, False)
         return [f"unreadable ({type(exc).__name__}: {exc})"]
     return []
 

@@ -82,23 +82,27 @@ def ensure_project_fmus(out_dir: Path | None = None) -> Path:
     """Build the project's FMUs that are missing, broken (a zip that does not
     open, a member twice, a bad CRC, a binary missing) or built from other
     sources than the current ones (the hash each FMU records); returns their
-    folder.  Concurrent callers take turns on the build folder's lock, and
-    the later ones find the FMUs built."""
-    from fmus.build import build, fmu_problems, sources_digests
+    folder.  The CRCs of a file are read once: the folder's
+    :class:`fmus.build.CrcRecord` remembers the files that passed.
+    Concurrent callers take turns on the build folder's lock, and the later
+    ones find the FMUs built."""
+    from fmus.build import CrcRecord, build, fmu_problems, sources_digests
 
     d = Path(out_dir or project_fmu_dir())
     stale: dict[str, str] = {}
+    record = CrcRecord(d)
     for model, digest in sources_digests(tuple(FMUS)).items():
         for name in (model, fmi3_name(model)):  # one build makes both versions
             f = d / f"{name}.fmu"
             key = _stat_key(f)
             if key is not None and _VERIFIED.get(key) == digest:
                 continue
-            problems = fmu_problems(f, name, digest)
+            problems = fmu_problems(f, name, digest, record)
             if problems:
                 stale.setdefault(model, problems[0])
             elif key is not None:
                 _VERIFIED[key] = digest
+    record.save()
     if stale:
         reasons = set(stale.values())
         why = ("first use" if reasons == {"missing"} else reasons.pop() if len(reasons) == 1
