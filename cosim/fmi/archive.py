@@ -18,6 +18,7 @@ import stat
 import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
+from typing import BinaryIO
 
 from ..errors import CosimError
 
@@ -103,11 +104,13 @@ def _escape_reason(info: zipfile.ZipInfo) -> str | None:
     return None
 
 
-def open_zip(path: Path, what: str = "archive") -> zipfile.ZipFile:
-    """The zip archive at ``path`` (a regular file), opened."""
-    st = regular_file(path, what)
+def open_zip(path: Path, what: str = "archive", source: BinaryIO | None = None) -> zipfile.ZipFile:
+    """The zip archive at ``path`` (a regular file), opened; ``source``: the
+    file already opened from ``path``, read instead of opening it again (so
+    that what was read before is what is extracted)."""
+    st = regular_file(path, what) if source is None else os.fstat(source.fileno())
     try:
-        zf = zipfile.ZipFile(path)
+        zf = zipfile.ZipFile(path if source is None else source)
     except Exception as exc:  # noqa: BLE001 - a damaged central directory surfaces as many types
         raise ArchiveError(f"{path} is not a readable {what} (a zip archive): "
                            f"{type(exc).__name__}: {exc}") from None
@@ -169,13 +172,15 @@ def member_names(path: Path, what: str = "archive") -> list[str]:
         return [i.filename for i in check_members(zf, path, what)]
 
 
-def extract_checked(path: Path, dest: Path, what: str = "archive") -> list[Path]:
-    """Extract the archive at ``path`` into the existing folder ``dest``
-    after :func:`check_members`; returns the files written.  A damaged
-    member (bad CRC, truncated data) raises :class:`ArchiveError` naming
-    it; what was written by then stays in ``dest`` for the caller to remove."""
+def extract_checked(path: Path, dest: Path, what: str = "archive",
+                    source: BinaryIO | None = None) -> list[Path]:
+    """Extract the archive at ``path`` (read from ``source``, the file opened
+    from it, if given) into the existing folder ``dest`` after
+    :func:`check_members`; returns the files written.  A damaged member (bad
+    CRC, truncated data) raises :class:`ArchiveError` naming it; what was
+    written by then stays in ``dest`` for the caller to remove."""
     dest = Path(dest).resolve()
-    with open_zip(path, what) as zf:
+    with open_zip(path, what, source) as zf:
         infos = check_members(zf, path, what)
         written: list[Path] = []
         for info in infos:

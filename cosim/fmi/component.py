@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import atexit
 import ctypes
+import hashlib
 import itertools
 import math
 import numbers
@@ -307,8 +308,10 @@ def _no_binary(path: Path, names: Sequence[str], binaries: Sequence[str]) -> Com
 
 
 def extracted(path: Path, binaries: Sequence[str] = (), component: str | None = None) -> Path:
-    """The folder this process extracted the FMU at ``path`` to (made once,
-    after the checks of :mod:`.archive`).  ``binaries``: the members of
+    """The folder the FMU at ``path`` is extracted to (made once, after the
+    checks of :mod:`.archive`): for the project's FMUs the shared one of
+    :func:`_cached_extraction`, kept for later runs; for others, one of
+    this process's own, removed at exit.  ``binaries``: the members of
     which one must exist, this platform's shared library for the interfaces
     the caller may run; an FMU without one is refused before extraction.
     ``component`` names the component in the messages."""
@@ -327,17 +330,127 @@ def _extracted(path: Path, binaries: Sequence[str]) -> Path:
         names = member_names(path, "FMU")
         if binaries and not set(binaries) & set(names):
             raise _no_binary(path, names, binaries)
-        folder = _extract(path)
+        folder = _cached_extraction(path, names)
+        if folder is None:
+            folder = _extract(path)
+            _PRIVATE.add(folder)
         _EXTRACTED[key] = folder
     elif binaries and not any((folder / b).is_file() for b in binaries):
         raise _no_binary(path, member_names(path, "FMU"), binaries)
     return folder
 
 
+#: the folders of :data:`_EXTRACTED` that are this process's own (the cached
+#: ones stay for the next process)
+_PRIVATE: set[Path] = set()
+
+
 @atexit.register
 def _remove_extracted() -> None:
-    for folder in _EXTRACTED.values():
+    for folder in _PRIVATE:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+#: the folder of the extracted project FMUs kept from run to run:
+#: ``$AUV_FMU_EXTRACT_CACHE``, else ``~/.cache/auv2sm/fmu-extracted``
+#: (``$XDG_CACHE_HOME`` first); ``off`` (or 0/false/no) extracts every run
+EXTRACT_CACHE_VAR = "AUV_FMU_EXTRACT_CACHE"
+#: a cached extraction not used for this long is removed when another is made
+UNUSED_FOR_S = 7 * 24 * 3600.0
+
+
+def extraction_cache() -> Path | None:
+    """The folder of the cached extractions (see :data:`EXTRACT_CACHE_VAR`),
+    or None when it is turned off."""
+    value = os.environ.get(EXTRACT_CACHE_VAR, "").strip()
+    if value.lower() in ("0", "false", "no", "off"):
+        return None
+    if value:
+        return Path(value)
+    from fmus.location import user_cache
+
+    return user_cache() / "fmu-extracted"
+
+
+def _cached_extraction(path: Path, names: Sequence[str]) -> Path | None:
+    """The shared, content-addressed extraction of the project's FMU at
+    ``path`` (made if missing); None for any other FMU, or where the cache
+    is off or cannot be written (the caller extracts for this process).
+
+    Only the project's FMUs (those that record their sources): what runs in
+    them was read for what it writes, and it writes nothing into the
+    extracted folder but the bytecode of the modules imported from
+    ``resources/`` (written by Python to a file of its own and renamed,
+    safe for processes sharing the folder).  Another FMU may write into its
+    resources folder (logs, state) and find it there in the next run.
+
+    The folder is named by the SHA-256 of the file's bytes, read from the
+    file that is then extracted: a rebuilt or changed FMU gets a folder of
+    its own.  It is written as ``auv2sm-fmu-<pid>-...part`` in the cache,
+    checked as :func:`extract_checked` checks, and renamed into place whole;
+    the first of two processes to rename wins and the other uses its folder.
+    A folder left by a killed process is removed by a later one
+    (:func:`remove_stale_extractions`)."""
+    from fmus.build import SOURCES_MEMBER
+
+    root = extraction_cache()
+    if root is None or SOURCES_MEMBER not in names:
+        return None
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+        if not os.access(root, os.W_OK):
+            return None
+    except OSError:
+        return None
+    with open(path, "rb") as fh:
+        digest = hashlib.file_digest(fh, "sha256").hexdigest()
+        stem = re.sub(r"[^A-Za-z0-9_.]", "_", path.stem)[:40]
+        folder = root / f"{stem}-{digest[:32]}"
+        try:
+            os.utime(folder)  # used now: kept by the sweep of unused ones
+            if folder.is_dir():
+                return folder
+        except FileNotFoundError:
+            pass
+        except OSError:
+            return None
+        if str(root) not in _SWEPT:
+            _SWEPT.add(str(root))
+            remove_stale_extractions(root)
+            remove_unused_extractions(root)
+        fh.seek(0)
+        work = Path(tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-{stem}-",
+                                     suffix=".part", dir=root))
+        try:
+            extract_checked(path, work, "FMU", fh)
+            try:
+                os.rename(work, folder)
+            except OSError:
+                if not folder.is_dir():  # not a folder another process made first
+                    raise
+                shutil.rmtree(work, ignore_errors=True)
+        except BaseException:
+            shutil.rmtree(work, ignore_errors=True)
+            raise
+    return folder
+
+
+def remove_unused_extractions(root: Path) -> list[Path]:
+    """Remove the cached extractions in ``root`` not used for
+    :data:`UNUSED_FOR_S`; returns them."""
+    removed = []
+    now = time.time()
+    for entry in root.iterdir():
+        if entry.name.startswith((EXTRACT_PREFIX, ".")):
+            continue
+        try:
+            st = entry.lstat()
+        except OSError:
+            continue
+        if stat.S_ISDIR(st.st_mode) and now - st.st_mtime >= UNUSED_FOR_S:
+            shutil.rmtree(entry, ignore_errors=True)
+            removed.append(entry)
+    return removed
 
 
 def model_description(name: str, path: Path) -> Any:
