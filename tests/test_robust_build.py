@@ -44,10 +44,12 @@ def built(tmp_path_factory) -> Path:
 
 @pytest.fixture
 def private_tmp(tmp_path, monkeypatch) -> Path:
-    """A temporary folder of this test's own for the extractions."""
+    """A temporary folder of this test's own for the extractions (and
+    ``tmp_path/extracted`` for the cached ones of the project's FMUs)."""
     d = tmp_path / "tmp"
     d.mkdir()
     monkeypatch.setattr(tempfile, "tempdir", str(d))
+    monkeypatch.setenv(component.EXTRACT_CACHE_VAR, str(tmp_path / "extracted"))
     return d
 
 
@@ -193,6 +195,7 @@ def test_a_corrupted_member_is_refused_naming_file_and_member(tmp_path, built, p
         load_component("plant", fmu)
     assert str(fmu) in str(err.value) and PYTHONFMU_SO in str(err.value)
     assert list(private_tmp.iterdir()) == []  # no half-extracted folder
+    assert list((tmp_path / "extracted").iterdir()) == []  # nor in the cache
 
 
 def test_an_fmu_without_a_binary_for_this_platform_is_refused_with_the_platforms_it_has(
@@ -295,7 +298,8 @@ def test_a_zip_bomb_is_refused_by_the_ratio_limit_which_the_environment_raises(
 
 
 def test_extraction_folders_of_dead_processes_are_removed_and_live_ones_kept(
-        tmp_path, built, private_tmp):
+        tmp_path, built, private_tmp, monkeypatch):
+    monkeypatch.setenv(component.EXTRACT_CACHE_VAR, "off")  # each process extracts its own
     dead = subprocess.Popen(["true"])
     dead.wait()
     live = subprocess.Popen(["sleep", "60"])
