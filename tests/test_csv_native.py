@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from cosim.master.native import ENV
-from cosim.master.recorder import Recorder, native_csv_rows, write_csv
+from cosim.master.native.csvtext import native_csv_rows, write_csv
+from cosim.master.recorder import Recorder
 
 from conftest import run
 

@@ -19,7 +19,7 @@ from .options import (
 def _cmd_reference(args: argparse.Namespace) -> int:
     from plant.parameters import ParameterError
 
-    from ..master.recorder import write_csv
+    from ..master.native.csvtext import write_csv
     from ..reference.experiments import experiment, recorded_as_the_scenarios
     from ..reference.monolithic import simulate
     from ..scenario import parse_sets

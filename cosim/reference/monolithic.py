@@ -235,7 +235,7 @@ class SimulationResult:
         The CSV holds :meth:`table`, each value ``%.12g`` as a co-simulation's
         recorder writes it; ``write_csv(path, names, rows)`` writes it (the
         command line passes the recorder's compiled formatter,
-        :func:`cosim.master.recorder.write_csv`), else numpy's ``savetxt``
+        :func:`cosim.master.native.csvtext.write_csv`), else numpy's ``savetxt``
         writes the same bytes, some ten times slower.  The ``.npz`` is not
         compressed: compressing takes longer than the run."""
         out = Path(out_dir)

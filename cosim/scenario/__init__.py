@@ -1,13 +1,39 @@
 """Scenario files (TOML): a system of FMUs, its experiment and timed events,
 and the names of the project's FMUs they may use."""
-from .files import (
-    ScenarioError, apply_overrides, load_scenario, parse_sets, parse_value, resolve_fmu,
-)
-from .resolver import (
-    PROJECT_FMUS, SCENARIO_NAMES, ensure_project_fmus, project_fmu_dir, project_resolver,
-    scenarios_dir, shipped_scenario,
-)
+from __future__ import annotations
 
-__all__ = ["ScenarioError", "apply_overrides", "load_scenario", "parse_sets", "parse_value",
-           "resolve_fmu", "PROJECT_FMUS", "ensure_project_fmus", "project_fmu_dir",
-           "project_resolver", "SCENARIO_NAMES", "scenarios_dir", "shipped_scenario"]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: each public name and the module that defines it, imported when the name is
+#: first used: the ``--set`` parser (:mod:`.overrides`)
+#: imports without the scenario reader and the system it builds
+_WHERE = {
+    "ScenarioError": ".files", "apply_overrides": ".files", "load_scenario": ".files",
+    "resolve_fmu": ".files",
+    "parse_sets": ".overrides", "parse_value": ".overrides",
+    "PROJECT_FMUS": ".resolver", "SCENARIO_NAMES": ".resolver",
+    "ensure_project_fmus": ".resolver", "project_fmu_dir": ".resolver",
+    "project_resolver": ".resolver", "scenarios_dir": ".resolver",
+    "shipped_scenario": ".resolver",
+}
+__all__ = list(_WHERE)
+
+if TYPE_CHECKING:  # the same names, for readers, checkers and the API pages
+    from .files import ScenarioError, apply_overrides, load_scenario, resolve_fmu
+    from .overrides import parse_sets, parse_value
+    from .resolver import (
+        PROJECT_FMUS, SCENARIO_NAMES, ensure_project_fmus, project_fmu_dir, project_resolver, scenarios_dir, shipped_scenario,
+    )
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -7,7 +7,6 @@ any FMU is stepped and reports problems with the file's line.
 from __future__ import annotations
 
 import errno
-import json
 import os
 import re
 import tomllib
@@ -17,17 +16,14 @@ from typing import Any, Mapping, Sequence
 
 from fmus.fmi3 import model_of
 
-from ..errors import CosimError, path_problem, short_path
+from ..errors import path_problem, short_path
 from ..ssp.format import SSPError
 from ..ssp.reader import ssp_document
 from ..system.description import Scenario
 from ..system.settings import Event, Settings
 from ..system.structure import ComponentSpec, SystemStructureError, got, parse_connection, shown
+from .overrides import ScenarioError
 from .resolver import PROJECT_FMUS, SCENARIO_NAMES, Resolver, project_resolver, shipped_scenario
-
-
-class ScenarioError(CosimError):
-    """A scenario file that cannot be used as written."""
 
 
 _SETTINGS = {f.name for f in fields(Settings)}
@@ -514,26 +510,6 @@ def resolve_fmu(ref: str, base: Path, resolver: Resolver, where: str = "scenario
                             + ("a directory" if path.is_dir() else "a device, FIFO or socket")
                             + "); give the .fmu archive")
     return path
-
-
-def parse_value(text: str) -> Any:
-    """A ``--set`` value: JSON (numbers, lists, true/false, quoted strings), else the text."""
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
-def parse_sets(items: Sequence[str]) -> dict[str, Any]:
-    """``["controller.a=1500", "plant.solver=rk4"]`` -> ``{"controller.a": 1500, ...}``."""
-    out: dict[str, Any] = {}
-    for item in items:
-        if "=" not in item:
-            raise ScenarioError(
-                f"--set {item!r}: expected name=value, e.g. controller.a=1500 or experiment.stop=5")
-        k, v = item.split("=", 1)
-        out[k.strip()] = parse_value(v.strip())
-    return out
 
 
 def _dotted(key: Sequence[Any]) -> str | None:

@@ -5,7 +5,32 @@ master's integrator of model-exchange FMUs in C (``me.c``, :mod:`.me`).  The
 execution keeps time, events, observers and errors between chunks of steps,
 and runs the steps in Python where the compiled loop cannot
 (:func:`python_loop_reason`)."""
-from .build import library, unavailable
-from .program import ENV, NativeLoop, python_loop_reason
+from __future__ import annotations
 
-__all__ = ["ENV", "NativeLoop", "library", "python_loop_reason", "unavailable"]
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: each public name and the module that defines it, imported when the name is
+#: first used: the library (:mod:`.build`) and the
+#: CSV formatter (:mod:`.csvtext`) load without the FMI layer the loop drives
+_WHERE = {
+    "ENV": ".build", "library": ".build", "unavailable": ".build",
+    "NativeLoop": ".program", "python_loop_reason": ".program",
+}
+__all__ = list(_WHERE)
+
+if TYPE_CHECKING:  # the same names, for readers, checkers and the API pages
+    from .build import ENV, library, unavailable
+    from .program import NativeLoop, python_loop_reason
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

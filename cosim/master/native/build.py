@@ -46,6 +46,9 @@ SOURCES = (SOURCE, SOURCE.with_name("me.c"), SOURCE.with_name("csv.c"))
 #: ``t0 + k h`` the two roundings Python makes (no fused multiply-add)
 CFLAGS = ["-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall"]
 CACHE_ENV = "AUV_NATIVE_CACHE"
+#: setting ``AUV_NATIVE_LOOP=0`` runs every co-simulation in the Python loop (and
+#: formats the CSV rows in Python)
+ENV = "AUV_NATIVE_LOOP"
 LIBRARY_NAME = "loop.so"
 
 _state: dict[str, object] = {}

@@ -40,10 +40,8 @@ from ..derivatives import DerivativeLink
 from ..observers import Observer
 from ..slot import CALLED, Slot
 from . import build
+from .build import ENV
 from .me import MEStepper
-
-#: setting ``AUV_NATIVE_LOOP=0`` runs every co-simulation in the Python loop
-ENV = "AUV_NATIVE_LOOP"
 
 OP_WIDTH = 7
 (COPY, SET_VALUE, ADD_VALUE, FMI2_SET_REAL, FMI2_GET_REAL, FMI2_DO_STEP,
