@@ -143,3 +143,26 @@ def test_the_parsers_algorithms_are_the_masters():
     from cosim.system.settings import ALGORITHMS as MASTER
 
     assert ALGORITHMS == MASTER
+
+
+#: the co-simulation's modules, which the monolithic reference never runs
+FMI_SIDE = ("fmpy", "pythonfmu", "lxml", "cosim.fmi", "cosim.master.execution",
+            "cosim.master.recorder", "cosim.system", "cosim.ssp", "cosim.scenario.files")
+
+
+def test_the_reference_runs_without_loading_fmi_or_the_master(tmp_path):
+    """``auv-cosim reference`` runs the monolithic model only: it writes its
+    results without importing anything of FMI, the master's loop or the
+    scenario reader (what it shares with them, the CSV writer and the
+    ``--set`` parser, imports alone)."""
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys\nfrom cosim.cli import main\ncode = main(sys.argv[1:])\n"
+            f"print(sorted(m for m in sys.modules if m.startswith({FMI_SIDE!r})), code)")
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    out = subprocess.run([sys.executable, "-c", code, "reference", "TEST3", "--no-plots",
+                          "--set", "t_end=0.2", "--out", str(tmp_path / "ref")],
+                         capture_output=True, text=True, env=env, cwd=root, timeout=300)
+    loaded, code = out.stdout.strip().splitlines()[-1].rsplit(" ", 1)
+    assert (loaded, code) == ("[]", "0"), out.stderr
+    rows = (tmp_path / "ref" / "result.csv").read_text().count("\n")
+    assert rows == 1 + 201  # the header, then t = 0, 1 ms, ..., 0.2 s
