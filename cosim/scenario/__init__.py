@@ -9,9 +9,8 @@ from typing import TYPE_CHECKING, Any
 #: first used: the ``--set`` parser (:mod:`.overrides`)
 #: imports without the scenario reader and the system it builds
 _WHERE = {
-    "ScenarioError": ".files", "apply_overrides": ".files", "load_scenario": ".files",
-    "resolve_fmu": ".files",
-    "parse_sets": ".overrides", "parse_value": ".overrides",
+    "apply_overrides": ".files", "load_scenario": ".files", "resolve_fmu": ".files",
+    "ScenarioError": ".overrides", "parse_sets": ".overrides", "parse_value": ".overrides",
     "PROJECT_FMUS": ".resolver", "SCENARIO_NAMES": ".resolver",
     "ensure_project_fmus": ".resolver", "project_fmu_dir": ".resolver",
     "project_resolver": ".resolver", "scenarios_dir": ".resolver",
@@ -20,10 +19,11 @@ _WHERE = {
 __all__ = list(_WHERE)
 
 if TYPE_CHECKING:  # the same names, for readers, checkers and the API pages
-    from .files import ScenarioError, apply_overrides, load_scenario, resolve_fmu
-    from .overrides import parse_sets, parse_value
+    from .files import apply_overrides, load_scenario, resolve_fmu
+    from .overrides import ScenarioError, parse_sets, parse_value
     from .resolver import (
-        PROJECT_FMUS, SCENARIO_NAMES, ensure_project_fmus, project_fmu_dir, project_resolver, scenarios_dir, shipped_scenario,
+        PROJECT_FMUS, SCENARIO_NAMES, ensure_project_fmus, project_fmu_dir, project_resolver,
+        scenarios_dir, shipped_scenario,
     )
 
 
