@@ -44,6 +44,7 @@ try:
     from numba.core import caching as _caching
     from numba.core import sigutils as _sigutils
     from numba.core.ccallback import CFunc as _CFunc
+    from numba.core.runtime import rtsys as _rtsys
 except ImportError:  # numba is optional: the same functions run uncompiled
     _numba = None
 
@@ -242,8 +243,16 @@ if _numba is not None:
         _impl_class = _KernelCacheImpl
 
         def load_overload(self, sig: Any, target_context: Any) -> Any:
+            """numba's cached entry of ``sig``, then the shipped folders.
+
+            numba refreshes the target first (``refresh``: it imports and
+            installs every lowering implementation, 0.2 s), which only
+            compiling needs, and every compile refreshes by itself; loaded
+            code needs just numba's runtime, which is started here."""
+            _rtsys.initialize(target_context)
             try:
-                data = super().load_overload(sig, target_context)
+                with self._guard_against_spurious_io_errors():
+                    data = self._load_overload(sig, target_context)
             except Exception as exc:  # noqa: BLE001 - a damaged entry: never worse than compiling
                 message = (f"the cached kernel {self._impl.filename_base} in "
                            f"{self._impl.locator.get_cache_path()} is damaged "

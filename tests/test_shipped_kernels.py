@@ -193,3 +193,36 @@ def test_the_sources_digest_covers_what_the_shipped_kernels_are_compiled_with(mo
     assert here.startswith(f"{sys.implementation.name} ") and f"numba {jit._numba.__version__}" in here
     monkeypatch.setattr(build, "toolchain", lambda: here.replace("numba ", "numba 0."))
     assert build.sources_digests(["AUVPlant"]) != before
+
+
+#: in a fresh process: load the cached kernels, then compile a new function
+#: that needs lowerings a load does not install (np.linalg, np.sort), and run both
+LOAD_THEN_COMPILE = r"""
+import sys
+import numpy as np
+from plant import ckernels, jit
+from plant.dynamics import plant_rhs
+loaded_without_refresh = "numba.np.linalg" not in sys.modules
+import numba
+
+@numba.njit
+def fresh(x):
+    return np.linalg.norm(np.sort(x))
+
+y = np.zeros(13); y[3] = 1.0; y[7:13] = 0.3
+out = np.zeros(13)
+from plant.parameters import VehicleParameters
+plant_rhs(0.0, y, np.ones(12), np.asarray(VehicleParameters().packed()), out)
+print(loaded_without_refresh, ckernels.stepper_step.address != 0, fresh(np.array([4.0, 3.0])),
+      bool(np.all(np.isfinite(out))), out[7] != 0.0)
+"""
+
+
+def test_loading_a_cached_kernel_skips_the_targets_refresh_and_a_later_compile_still_works():
+    """A kernel loaded from the cache starts numba's runtime only, not its
+    target refresh (every lowering imported, 0.2 s a process); a function
+    compiled afterwards in the same process refreshes by itself and runs."""
+    done = subprocess.run([sys.executable, "-c", LOAD_THEN_COMPILE], capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split() == ["True", "True", "5.0", "True", "True"], done.stdout
