@@ -33,3 +33,28 @@ def test_against_what_is_not_a_checkout_is_refused_before_the_work(tmp_path, cap
     assert "not a checkout of this project" in capsys.readouterr().err
     assert main(["benchmark", "--against", str(ROOT)]) == 2
     assert "only with --commands" in capsys.readouterr().err
+
+
+def test_the_commands_are_timed_as_python_runs_by_default_with_bytecode(monkeypatch, capsys,
+                                                                        tmp_path):
+    """Told not to write bytecode, every process compiles the sources again:
+    the benchmark times the commands without that switch, and says so."""
+    import subprocess
+
+    import cosim.bench.commands as bench
+
+    seen = []
+    real = subprocess.run
+
+    def run(argv, **kw):
+        seen.append(kw["env"].get("PYTHONDONTWRITEBYTECODE"))
+        return real(argv, **kw)
+
+    monkeypatch.setenv("PYTHONDONTWRITEBYTECODE", "1")
+    monkeypatch.setattr(bench.subprocess, "run", run)
+    monkeypatch.setattr(bench, "COMMANDS", {"--help": ["--help"]})
+    out = tmp_path / "commands.json"
+    assert main(["benchmark", "--commands", "--repeat", "1", "--json", str(out)]) == 0
+    assert seen == [None, None]  # the warm-up round and the timed one
+    assert "PYTHONDONTWRITEBYTECODE is set here" in capsys.readouterr().out
+    assert "unset" in json.loads(out.read_text())["machine"]["bytecode"]

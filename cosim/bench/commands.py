@@ -42,6 +42,11 @@ COMMANDS = {
     "--help": ["--help"],
 }
 
+#: Python's switch that keeps it from writing bytecode: every process then
+#: compiles the project's sources again (0.3-0.6 s a command here), so the
+#: commands are timed without it, as Python runs by default
+NO_BYTECODE = "PYTHONDONTWRITEBYTECODE"
+
 #: what the commands print about their computation (seconds)
 COMPUTATION = [re.compile(r"steps in ([0-9.]+) s of stepping"),
                re.compile(r"with \w+ in ([0-9.]+) s \(real-time factor")]
@@ -55,6 +60,7 @@ def run_once(args: list[str], out: str, root: Path = ROOT) -> tuple[float, float
     argv = [sys.executable, "-m", "cosim", *(a.format(out=out) for a in args)]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(root)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])}
+    env.pop(NO_BYTECODE, None)  # as Python runs by default: the compiled sources kept
     cpu0 = _children_cpu()
     t0 = time.perf_counter()
     done = subprocess.run(argv, cwd=root, env=env, capture_output=True, text=True)
@@ -111,7 +117,9 @@ def run_benchmark(repeat: int = 5, against: Path | None = None) -> dict[str, Any
         "commands": _figures(walls["this"], cpus["this"], computed["this"]),
         "machine": {"python": platform.python_version(), "cpus": os.cpu_count(),
                     "platform": platform.platform(),
-                    "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None},
+                    "load_average": os.getloadavg() if hasattr(os, "getloadavg") else None,
+                    "bytecode": f"written ({NO_BYTECODE} unset for the commands)"
+                    if os.environ.get(NO_BYTECODE) else "written"},
     }
     if against is not None:
         res["against"] = {"checkout": str(against),
@@ -135,6 +143,9 @@ def main(repeat: int = 5, json_path: str | Path | None = None,
     tree = checkout(against) if against is not None else None
     res = run_benchmark(repeat, tree)
     print(res["benchmark"])
+    if os.environ.get(NO_BYTECODE):
+        print(f"  (${NO_BYTECODE} is set here; the commands ran without it, as Python runs by "
+              f"default)")
     tables = ({"": res["commands"]} if tree is None else
               {f"against {tree}": res["against"]["commands"], "this checkout": res["commands"]})
     for label, figures in tables.items():
