@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from cosim.cli import main
@@ -268,8 +268,8 @@ FLAG_CASES = [
      ["--set experiment.start=true: experiment.start: must be a finite number of seconds, got "
       "true (a boolean)"]),
     ("--set a parameter the FMU refuses at initialization", ["--set", "controller.b=1300"],
-     ["with --set controller.b=1300: initialization failed: component controller",
-      "a > b"]),
+     ["with --set controller.b=1300, components.controller.parameters.a = 1200.0: "
+      "initialization failed: component controller", "a > b"]),
 ]
 
 
@@ -611,6 +611,8 @@ def test_a_refusal_of_a_value_of_the_fields_form_names_the_field():
 @settings(max_examples=EXAMPLES, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(path=st.sampled_from(sorted(FIELDS, key=repr)), value=WRONG_VALUES)
+# a start value the FMU refuses at initialization: the message names the scenario's field
+@example(path=("components", "controller", "start"), value={"a": math.inf})
 def test_any_field_of_a_scenario_with_a_wrong_value(sandbox, path, value):
     text = toml_text(replaced(path, value))
     rc, err, _ = run_scenario(sandbox, text, *CAPPED)

@@ -120,21 +120,31 @@ def experiment_flags(args: argparse.Namespace,
 
 
 def refused_at_start(exc: Exception, source: str, sets: dict[str, Any],
-                     out: Path | None = None) -> str | None:
+                     out: Path | None = None, specs: Any = ()) -> str | None:
     """For a run that failed before its first row and was not stopped by a
     signal, the ``error:`` text: an FMU refused what it was given (a
     parameter, a start value) or could not be instantiated.  That is bad
     input (exit code 2), not a failed run; the ``--set`` values of the
-    component it names are shown with the scenario, and what the output
-    folder ``out`` still holds.  None for a run that failed later."""
+    component it names, and the scenario's ``parameters`` and ``start``
+    values of that component that the message names as ``name:`` (as a
+    :class:`~plant.parameters.ParameterError` does; ``specs`` are the
+    components), are shown with the scenario, and what the output folder
+    ``out`` still holds.  None for a run that failed later."""
     from ..master.result import Interrupted
     from ..system.structure import shown
 
     if isinstance(exc, Interrupted) or len(exc.result.t) > 0:
         return None
-    comp = re.search(r"component (\w+)", str(exc))
+    text = str(exc)
+    comp = re.search(r"component (\w+)", text)
     given = [f"--set {k}={shown(v)}" for k, v in sets.items()
              if comp and k.startswith(comp.group(1) + ".")]
+    for spec in specs:
+        if comp and spec.name == comp.group(1):
+            given += [f"components.{spec.name}.{table}.{k} = {shown(v)}"
+                      for table in ("parameters", "start")
+                      for k, v in getattr(spec, table).items()
+                      if re.search(rf"(?<![\w.]){re.escape(k.split('[')[0])}:", text)]
     return (f"{source}{' with ' + ', '.join(given) if given else ''}: {exc}"
             f"{kept_note(out)}")
 
@@ -150,7 +160,7 @@ def run_execution(ex: Any, source: str, sets: dict[str, Any],
     try:
         return ex.run(), None, False
     except SimulationError as exc:
-        refused = refused_at_start(exc, source, sets, out)
+        refused = refused_at_start(exc, source, sets, out, getattr(ex, "specs", ()))
         if refused:
             print(f"error: {refused}", file=sys.stderr)
             return exc.result, str(exc), True
