@@ -14,6 +14,7 @@ pays for matplotlib, and they import it while the command computes.
 from __future__ import annotations
 
 import contextlib
+import functools
 import multiprocessing
 import os
 import pickle
@@ -255,8 +256,100 @@ def stack_layout(fig: Figure) -> None:
             return
 
 
+@functools.cache
+def _minor_ticks_type() -> type:
+    """:class:`MinorTicks`, made on first use (it is a matplotlib artist,
+    and importing this module does not import matplotlib)."""
+    from matplotlib.artist import Artist
+    from matplotlib.collections import LineCollection
+
+    class MinorTicks(Artist):
+        """The minor tick marks and grid lines of an axis, drawn as what
+        the axis's own minor ticks draw (the same tick-mark lines, the grid
+        lines with the same style), at the same places, when the minor
+        ticks have no labels: one line of markers and one collection of
+        grid lines instead of a :class:`~matplotlib.axis.Tick` of five
+        artists per location, which a log axis has dozens of.  The places
+        are the minor locator's at draw time, as the axis's would be."""
+
+        def __init__(self, axis: Any) -> None:
+            super().__init__()
+            self.axis = axis
+            self.locator = axis.get_minor_locator()
+            self.tick = axis.get_minor_ticks(1)[0]  # a tick in the axis's minor style
+            g = self.tick.gridline
+            self.grid = LineCollection(
+                [], colors=[g.get_color()], linewidths=[g.get_linewidth()],
+                linestyles=[g.get_linestyle()], alpha=g.get_alpha(),
+                capstyle=g.get_solid_capstyle(), antialiaseds=[g.get_antialiased()],
+                transform=g.get_transform(), zorder=g.get_zorder())
+            self.grid.set_clip_path(axis.axes.patch)
+            self.grid.set_visible(g.get_visible())
+            self.set_zorder(axis.get_zorder())
+            self.set_in_layout(False)  # the axis's tick marks are outside its layout too
+            axis.set_minor_locator(_null_locator())
+
+        def locations(self) -> np.ndarray:
+            """The minor ticks' places the axis would draw (``minor_locs``
+            less the major ones, within the view)."""
+            axis, ticker = self.axis, self.axis.minor
+            null, ticker.locator = ticker.locator, self.locator
+            try:
+                locs = np.asarray(axis.get_minorticklocs(), float)
+            finally:
+                ticker.locator = null
+            tr = axis.get_transform()
+            lo, hi = sorted(tr.transform(np.asarray(axis.get_view_interval(), float)))
+            at = tr.transform(locs)
+            tol = 1e-10 * (hi - lo)  # matplotlib's _interval_contains_close
+            return locs[(at >= lo - tol) & (at <= hi + tol)]
+
+        def draw(self, renderer: Any) -> None:
+            if not self.get_visible():
+                return
+            locs = self.locations()
+            y = self.axis.axis_name == "y"
+            ends = np.zeros((len(locs), 2, 2))
+            ends[:, :, 1 if y else 0] = locs[:, None]
+            ends[:, 1, 0 if y else 1] = 1.0
+            self.grid.set_segments(ends)
+            self.grid.draw(renderer)
+            for line in (self.tick.tick1line, self.tick.tick2line):
+                if line.get_visible():
+                    across = np.full(len(locs), (line.get_xdata if y else line.get_ydata)()[0])
+                    line.set_data((across, locs) if y else (locs, across))
+                    line.draw(renderer)
+            self.stale = False
+
+    return MinorTicks
+
+
+def _null_locator() -> Any:
+    from matplotlib.ticker import NullLocator
+
+    return NullLocator()
+
+
+def minor_ticks_as_collections(fig: Figure) -> None:
+    """The minor ticks of every log axis of ``fig`` whose minor ticks are
+    unlabelled drawn by a :class:`MinorTicks` (the same marks and grid
+    lines) instead of a tick object each; an axis whose minor ticks carry
+    labels (one that spans about a decade or less) keeps them."""
+    from matplotlib.ticker import NullLocator
+
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() != "log" or isinstance(axis.get_minor_locator(), NullLocator):
+                continue
+            locs = axis.get_minorticklocs()
+            if any(axis.get_minor_formatter().format_ticks(locs)):
+                continue
+            ax.add_artist(_minor_ticks_type()(axis))
+
+
 def _save(fig: Figure, path: Path) -> Path:
     thin_lines(fig)
+    minor_ticks_as_collections(fig)
     stack_layout(fig)
     fig.savefig(path, dpi=DPI)
     return path
