@@ -3,7 +3,7 @@
 ``python -m cosim.bench.panels [RESULT] [--repeat N] [--profile FILE]``
 loads a run's ``result.npz`` (default: TEST 3 of the monolithic reference,
 computed first) and warms this process as a painter warms itself while the
-run steps (:func:`cosim.studies.plots.rehearse`).  Then, ``repeat`` times,
+run steps (:func:`cosim.studies.plots.get_ready`).  Then, ``repeat`` times,
 it forks a process from the warm one, as the painter forks its helpers,
 that draws each panel once to a PNG; it prints the processor time (user and
 system) of each panel, best and median over the forks, and their sum.  A
@@ -29,11 +29,11 @@ from . import write_json
 def panel_times(res: Any, repeat: int = 5, profile: str | None = None) -> dict[str, Any]:
     """Processor time (s) of each panel of ``res`` drawn in a process forked
     from a warm one, ``repeat`` forks."""
-    from ..studies.plots import panel_names, rehearse
+    from ..studies.plots import get_ready, panel_names
 
     names = panel_names(res)
     times: dict[str, list[float]] = {name: [] for name in names}
-    rehearse()
+    get_ready()
     ctx = multiprocessing.get_context("fork")
     with tempfile.TemporaryDirectory(prefix="auv-panels-") as out:
         for k in range(repeat):

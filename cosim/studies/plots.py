@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import gc
 import multiprocessing
 import os
 import pickle
@@ -208,10 +209,70 @@ def new_figure(rows: int, height: float, sharex: bool = False) -> tuple[Figure, 
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, height), dpi=DPI)
-    FigureCanvasAgg(fig)
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    renderer.mathtext_parser = _math_parser(renderer)
     axes = list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
     _place(fig, [(0.8, 0.05, 0.05 if sharex else 0.45, 0.25)] * rows)
     return fig, axes
+
+
+#: mathematical texts a process keeps parsed: the six panels have about 150
+#: (labels, legends, titles and the log axes' tick labels)
+MATH_CACHE = 1024
+
+
+class _Parses:
+    """matplotlib's parse of a mathematical text, kept for every figure of
+    this process and of the processes forked from it: a parse holds the
+    glyphs' fonts, which a forked process must not share (they read their
+    font files through one file offset; matplotlib opens its fonts again
+    after a fork), so the first parse asked for in a new process gets the
+    kept ones with that process's own fonts of the same files."""
+
+    def __init__(self, parse: Callable[..., Any]) -> None:
+        self.parse = parse
+        self.kept: dict[tuple[Any, ...], Any] = {}
+        self.pid = os.getpid()
+
+    def __call__(self, *key: Any) -> Any:
+        if self.pid != os.getpid():
+            self._own_fonts()
+        try:
+            return self.kept[key]
+        except KeyError:
+            if len(self.kept) >= MATH_CACHE:
+                self.kept.clear()
+            done = self.kept[key] = self.parse(*key)
+            return done
+
+    def _own_fonts(self) -> None:
+        from matplotlib.font_manager import get_font
+
+        self.pid = os.getpid()
+        for key, done in self.kept.items():
+            glyphs = getattr(done, "glyphs", None)  # a raster parse holds no fonts
+            if glyphs is not None:
+                self.kept[key] = done._replace(
+                    glyphs=[(get_font(g[0].fname), *g[1:]) for g in glyphs])
+
+
+#: the parser of mathematical text of this process's figures (:func:`_math_parser`)
+_MATH: list[Any] = []
+
+
+def _math_parser(renderer: Any) -> Any:
+    """One parser of mathematical text for the renderers of every figure
+    (the first renderer's), so that a text parsed for one figure, or while
+    the painter rehearses, is not parsed again for the next: matplotlib
+    gives each renderer a parser of its own and keeps the last 50 parses
+    of all of them; this one keeps :data:`MATH_CACHE` (:class:`_Parses`)."""
+    if not _MATH:
+        parser = renderer.mathtext_parser
+        parse = getattr(type(parser), "_parse_cached", None)
+        if hasattr(parse, "__wrapped__"):  # matplotlib's cache of parses, replaced
+            parser._parse_cached = _Parses(functools.partial(parse.__wrapped__, parser))
+        _MATH.append(parser)
+    return _MATH[0]
 
 
 def _ticks(fig: Figure) -> list[Any]:
@@ -641,8 +702,7 @@ def _paint(conn: Any, kept: Any, res: Any, workers: int) -> None:
     end of the pipe closes."""
     kept.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
-    if res is None:
-        rehearse()
+    get_ready(rehearsal=res is None)
     while True:
         try:
             job = conn.recv()
@@ -715,11 +775,46 @@ def _sendable(replies: list[tuple[str, str, Any]]) -> list[tuple[str, str, Any]]
     return out
 
 
+def rehearsal_run(n: int = 201) -> PaperSignals:
+    """A made-up run of ``n`` samples over 20 s with every signal the panels
+    draw, its errors falling over the decades a TEST's do: what
+    :func:`rehearse` draws its panels of."""
+    sig = PaperSignals()
+    t = np.linspace(0.0, 20.0, n)
+    fall = np.exp(-t)[:, None]
+    sig.t = t
+    sig.quat = sig.q_d = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    sig.nu = sig.tau = np.sin(t)[:, None] * np.ones(6)
+    sig.e_r = 1e-4 * fall * np.ones(3) + 1e-7
+    sig.eta_tilde = np.cos(1e-5 * (1.0 + fall[:, 0]))
+    sig.r = sig.r_d = np.zeros((n, 3))
+    sig.sigma = 1e-3 * fall * np.ones(6) + 1e-6
+    return sig
+
+
+def get_ready(rehearsal: bool = True) -> None:
+    """What a painter does before its first job: :func:`rehearse` (unless
+    it was forked with the result, when there is no run to wait for), then
+    leave what this process holds (the command's modules, matplotlib's, the
+    rehearsal's parses) to no collection of the garbage collector again
+    (``gc.freeze``): it would walk them at every full collection while a
+    panel is drawn, about a tenth of a panel's time, and they live as long
+    as the painter and its helpers."""
+    if rehearsal:
+        rehearse()
+    gc.collect()
+    gc.freeze()
+
+
 def rehearse() -> None:
     """Import matplotlib and draw a figure with the panels' kinds of text
     (plain, mathematical, log-axis tick labels), so that the fonts, the
     parser of mathematical text and Agg are loaded before the first panel
-    (and what :func:`position_error_figure` imports)."""
+    (and what :func:`position_error_figure` imports); then build the panels
+    of :func:`rehearsal_run` and measure their mathematical texts (titles,
+    axis labels, legends), so that those the run's panels share with them
+    are parsed already (:func:`_math_parser`); not their tick labels, whose
+    ticks cost more to make than their parses save."""
     import io
 
     from . import campaign  # noqa: F401
@@ -732,6 +827,24 @@ def rehearse() -> None:
     ax[1].grid(True, which="both")
     stack_layout(fig)
     fig.savefig(io.BytesIO(), format="png", dpi=DPI)
+    run = rehearsal_run()
+    for name in PANELS:
+        fig = PANELS[name](run, "", 10.0)
+        renderer = fig.canvas.get_renderer()
+        for text in _texts(fig):
+            if "$" in text.get_text():
+                text.get_window_extent(renderer)
+
+
+def _texts(fig: Figure) -> list[Any]:
+    """The titles, axis labels and legend entries of ``fig``'s axes (not
+    through ``findobj``, which would make every axis's ticks)."""
+    texts = []
+    for a in fig.axes:
+        texts += [a.title, a.xaxis.label, a.yaxis.label]
+        if a.get_legend() is not None:
+            texts += a.get_legend().get_texts()
+    return texts
 
 
 def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
