@@ -137,3 +137,16 @@ def test_a_forked_process_draws_from_the_parses_it_inherits_the_same_bytes(run, 
     child.join()
     assert child.exitcode == 0
     assert here.getvalue() == again.getvalue() == there
+
+
+def test_the_panels_benchmark_times_each_panel_in_a_fork_of_a_warm_process(run, tmp_path):
+    from cosim.bench.panels import main
+
+    run.save(tmp_path)
+    res = main([str(tmp_path / "result.npz"), "--repeat", "2", "--json",
+                str(tmp_path / "panels.json")])
+    assert list(res["panels"]) == list(PANELS)
+    for p in res["panels"].values():
+        assert len(p["all_s"]) == 2 and 0.01 < p["best_s"] <= p["median_s"] < 30
+    assert res["sum_best_s"] == pytest.approx(sum(p["best_s"] for p in res["panels"].values()))
+    assert (tmp_path / "panels.json").stat().st_size > 100

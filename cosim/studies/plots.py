@@ -205,13 +205,18 @@ def new_figure(rows: int, height: float, sharex: bool = False) -> tuple[Figure, 
     """A figure 8 in wide of ``rows`` axes stacked, for the Agg canvas
     (no pyplot: nothing is registered, nothing needs closing), laid out
     near where :func:`stack_layout` will put them."""
+    from matplotlib import rc_context
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, height), dpi=DPI)
     renderer = FigureCanvasAgg(fig).get_renderer()
     renderer.mathtext_parser = _math_parser(renderer)
-    axes = list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
+    # titles at the top of their axes, where matplotlib's automatic place
+    # puts them when nothing is drawn above an axes (no ticks or labels on
+    # top), without measuring the axis and spines again at every draw
+    with rc_context({"axes.titley": 1.0}):
+        axes = list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
     _place(fig, [(0.8, 0.05, 0.05 if sharex else 0.45, 0.25)] * rows)
     return fig, axes
 
