@@ -104,6 +104,8 @@ def test_a_text_is_parsed_once_for_all_the_figures_of_a_process(monkeypatch):
 
 def test_the_rehearsal_parses_the_panels_texts_that_do_not_depend_on_the_run(
         run, monkeypatch):
+    new_figure(1, 1)  # this process's parser made, then emptied: a painter's at its start
+    _parses().kept.clear()
     rehearse()
     parsed = []
     parses = _parses()
