@@ -152,3 +152,19 @@ def test_the_panels_benchmark_times_each_panel_in_a_fork_of_a_warm_process(run, 
         assert len(p["all_s"]) == 2 and 0.01 < p["best_s"] <= p["median_s"] < 30
     assert res["sum_best_s"] == pytest.approx(sum(p["best_s"] for p in res["panels"].values()))
     assert (tmp_path / "panels.json").stat().st_size > 100
+
+
+def test_the_rehearsal_stops_when_the_job_comes():
+    asked = []
+
+    def stop():
+        asked.append(True)
+        return len(asked) > 2  # the job comes while the third panel is next
+
+    new_figure(1, 1)
+    _parses().kept.clear()
+    rehearse(stop)
+    assert len(asked) == 3
+    kept = {key[0] for key in _parses().kept}
+    assert "linear $\\sigma$ (m/s)" in kept  # sliding_vector, second in the order: rehearsed
+    assert "$\\tau_1$" not in kept  # forces, third: left to its drawing

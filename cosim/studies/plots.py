@@ -221,8 +221,8 @@ def new_figure(rows: int, height: float, sharex: bool = False) -> tuple[Figure, 
     return fig, axes
 
 
-#: mathematical texts a process keeps parsed: the six panels have about 150
-#: (labels, legends, titles and the log axes' tick labels)
+#: mathematical texts a process keeps parsed: the rehearsal and a run's six
+#: panels parse about 80 (labels, legends, titles, the log axes' tick labels)
 MATH_CACHE = 1024
 
 
@@ -328,6 +328,7 @@ def _minor_ticks_type() -> type:
     and importing this module does not import matplotlib)."""
     from matplotlib.artist import Artist
     from matplotlib.collections import LineCollection
+    from matplotlib.ticker import NullLocator
 
     class MinorTicks(Artist):
         """The minor tick marks and grid lines of an axis, drawn as what
@@ -353,7 +354,7 @@ def _minor_ticks_type() -> type:
             self.grid.set_visible(g.get_visible())
             self.set_zorder(axis.get_zorder())
             self.set_in_layout(False)  # the axis's tick marks are outside its layout too
-            axis.set_minor_locator(_null_locator())
+            axis.set_minor_locator(NullLocator())
 
         def locations(self) -> np.ndarray:
             """The minor ticks' places the axis would draw (``minor_locs``
@@ -388,12 +389,6 @@ def _minor_ticks_type() -> type:
             self.stale = False
 
     return MinorTicks
-
-
-def _null_locator() -> Any:
-    from matplotlib.ticker import NullLocator
-
-    return NullLocator()
 
 
 def minor_ticks_as_collections(fig: Figure) -> None:
@@ -707,7 +702,7 @@ def _paint(conn: Any, kept: Any, res: Any, workers: int) -> None:
     end of the pipe closes."""
     kept.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
-    get_ready(rehearsal=res is None)
+    get_ready(rehearsal=res is None, stop=conn.poll)
     while True:
         try:
             job = conn.recv()
@@ -797,21 +792,22 @@ def rehearsal_run(n: int = 201) -> PaperSignals:
     return sig
 
 
-def get_ready(rehearsal: bool = True) -> None:
+def get_ready(rehearsal: bool = True, stop: Callable[[], bool] = lambda: False) -> None:
     """What a painter does before its first job: :func:`rehearse` (unless
-    it was forked with the result, when there is no run to wait for), then
+    it was forked with the result, when there is no run to wait for; until
+    ``stop()``, which says that the job has come), then
     leave what this process holds (the command's modules, matplotlib's, the
     rehearsal's parses) to no collection of the garbage collector again
     (``gc.freeze``): it would walk them at every full collection while a
     panel is drawn, about a tenth of a panel's time, and they live as long
     as the painter and its helpers."""
     if rehearsal:
-        rehearse()
+        rehearse(stop)
     gc.collect()
     gc.freeze()
 
 
-def rehearse() -> None:
+def rehearse(stop: Callable[[], bool] = lambda: False) -> None:
     """Import matplotlib and draw a figure with the panels' kinds of text
     (plain, mathematical, log-axis tick labels), so that the fonts, the
     parser of mathematical text and Agg are loaded before the first panel
@@ -819,7 +815,9 @@ def rehearse() -> None:
     of :func:`rehearsal_run` and measure their mathematical texts (titles,
     axis labels, legends), so that those the run's panels share with them
     are parsed already (:func:`_math_parser`); not their tick labels, whose
-    ticks cost more to make than their parses save."""
+    ticks cost more to make than their parses save.  It stops before the
+    next panel once ``stop()`` is true: a text not parsed yet is parsed
+    when it is drawn, and the run's panels do not wait for the rehearsal."""
     import io
 
     from . import campaign  # noqa: F401
@@ -833,7 +831,9 @@ def rehearse() -> None:
     stack_layout(fig)
     fig.savefig(io.BytesIO(), format="png", dpi=DPI)
     run = rehearsal_run()
-    for name in PANELS:
+    for name in DRAW_ORDER:
+        if stop():
+            return
         fig = PANELS[name](run, "", 10.0)
         renderer = fig.canvas.get_renderer()
         for text in _texts(fig):
