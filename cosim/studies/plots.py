@@ -357,19 +357,8 @@ def _minor_ticks_type() -> type:
             axis.set_minor_locator(NullLocator())
 
         def locations(self) -> np.ndarray:
-            """The minor ticks' places the axis would draw (``minor_locs``
-            less the major ones, within the view)."""
-            axis, ticker = self.axis, self.axis.minor
-            null, ticker.locator = ticker.locator, self.locator
-            try:
-                locs = np.asarray(axis.get_minorticklocs(), float)
-            finally:
-                ticker.locator = null
-            tr = axis.get_transform()
-            lo, hi = sorted(tr.transform(np.asarray(axis.get_view_interval(), float)))
-            at = tr.transform(locs)
-            tol = 1e-10 * (hi - lo)  # matplotlib's _interval_contains_close
-            return locs[(at >= lo - tol) & (at <= hi + tol)]
+            """Where it draws, now (:func:`_minor_locations`)."""
+            return _minor_locations(self.axis, self.locator)
 
         def draw(self, renderer: Any) -> None:
             if not self.get_visible():
@@ -389,6 +378,23 @@ def _minor_ticks_type() -> type:
             self.stale = False
 
     return MinorTicks
+
+
+def _minor_locations(axis: Any, locator: Any) -> np.ndarray:
+    """The places the minor ticks of ``axis`` would be drawn at with
+    ``locator`` as its minor locator: the locator's, less the major ticks'
+    places, within the view (as matplotlib's ``Axis._update_ticks``)."""
+    ticker = axis.minor
+    null, ticker.locator = ticker.locator, locator
+    try:
+        locs = np.asarray(axis.get_minorticklocs(), float)
+    finally:
+        ticker.locator = null
+    tr = axis.get_transform()
+    lo, hi = sorted(tr.transform(np.asarray(axis.get_view_interval(), float)))
+    at = tr.transform(locs)
+    tol = 1e-10 * (hi - lo)  # matplotlib's _interval_contains_close
+    return locs[(at >= lo - tol) & (at <= hi + tol)]
 
 
 def minor_ticks_as_collections(fig: Figure) -> None:
