@@ -168,3 +168,18 @@ def test_the_rehearsal_stops_when_the_job_comes():
     kept = {key[0] for key in _parses().kept}
     assert "linear $\\sigma$ (m/s)" in kept  # sliding_vector, second in the order: rehearsed
     assert "$\\tau_1$" not in kept  # forces, third: left to its drawing
+
+
+@pytest.mark.parametrize("job_came", [False, True])
+def test_a_painter_freezes_what_it_holds_and_collects_first_only_while_no_job_waits(
+        job_came, monkeypatch):
+    import gc
+
+    collected = []
+    monkeypatch.setattr(gc, "collect", lambda *a: collected.append(a) or 0)
+    try:
+        plots.get_ready(rehearsal=False, stop=lambda: job_came)
+        assert gc.get_freeze_count() > 1000  # this process's modules, at least
+    finally:
+        gc.unfreeze()
+    assert len(collected) == (0 if job_came else 1)

@@ -809,7 +809,8 @@ def get_ready(rehearsal: bool = True, stop: Callable[[], bool] = lambda: False) 
     as the painter and its helpers."""
     if rehearsal:
         rehearse(stop)
-    gc.collect()
+    if not stop():  # a tenth of a second the job does not wait for
+        gc.collect()
     gc.freeze()
 
 
