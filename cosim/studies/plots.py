@@ -14,6 +14,8 @@ pays for matplotlib, and they import it while the command computes.
 from __future__ import annotations
 
 import contextlib
+import functools
+import gc
 import multiprocessing
 import os
 import pickle
@@ -203,14 +205,79 @@ def new_figure(rows: int, height: float, sharex: bool = False) -> tuple[Figure, 
     """A figure 8 in wide of ``rows`` axes stacked, for the Agg canvas
     (no pyplot: nothing is registered, nothing needs closing), laid out
     near where :func:`stack_layout` will put them."""
+    from matplotlib import rc_context
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(8, height), dpi=DPI)
-    FigureCanvasAgg(fig)
-    axes = list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    renderer.mathtext_parser = _math_parser(renderer)
+    # titles at the top of their axes, where matplotlib's automatic place
+    # puts them when nothing is drawn above an axes (no ticks or labels on
+    # top), without measuring the axis and spines again at every draw
+    with rc_context({"axes.titley": 1.0}):
+        axes = list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
     _place(fig, [(0.8, 0.05, 0.05 if sharex else 0.45, 0.25)] * rows)
     return fig, axes
+
+
+#: mathematical texts a process keeps parsed: the rehearsal and a run's six
+#: panels parse about 80 (labels, legends, titles, the log axes' tick labels)
+MATH_CACHE = 1024
+
+
+class _Parses:
+    """matplotlib's parse of a mathematical text, kept for every figure of
+    this process and of the processes forked from it: a parse holds the
+    glyphs' fonts, which a forked process must not share (they read their
+    font files through one file offset; matplotlib opens its fonts again
+    after a fork), so the first parse asked for in a new process gets the
+    kept ones with that process's own fonts of the same files."""
+
+    def __init__(self, parse: Callable[..., Any]) -> None:
+        self.parse = parse
+        self.kept: dict[tuple[Any, ...], Any] = {}
+        self.pid = os.getpid()
+
+    def __call__(self, *key: Any) -> Any:
+        if self.pid != os.getpid():
+            self._own_fonts()
+        try:
+            return self.kept[key]
+        except KeyError:
+            if len(self.kept) >= MATH_CACHE:
+                self.kept.clear()
+            done = self.kept[key] = self.parse(*key)
+            return done
+
+    def _own_fonts(self) -> None:
+        from matplotlib.font_manager import get_font
+
+        self.pid = os.getpid()
+        for key, done in self.kept.items():
+            glyphs = getattr(done, "glyphs", None)  # a raster parse holds no fonts
+            if glyphs is not None:
+                self.kept[key] = done._replace(
+                    glyphs=[(get_font(g[0].fname), *g[1:]) for g in glyphs])
+
+
+#: the parser of mathematical text of this process's figures (:func:`_math_parser`)
+_MATH: list[Any] = []
+
+
+def _math_parser(renderer: Any) -> Any:
+    """One parser of mathematical text for the renderers of every figure
+    (the first renderer's), so that a text parsed for one figure, or while
+    the painter rehearses, is not parsed again for the next: matplotlib
+    gives each renderer a parser of its own and keeps the last 50 parses
+    of all of them; this one keeps :data:`MATH_CACHE` (:class:`_Parses`)."""
+    if not _MATH:
+        parser = renderer.mathtext_parser
+        parse = getattr(type(parser), "_parse_cached", None)
+        if hasattr(parse, "__wrapped__"):  # matplotlib's cache of parses, replaced
+            parser._parse_cached = _Parses(functools.partial(parse.__wrapped__, parser))
+        _MATH.append(parser)
+    return _MATH[0]
 
 
 def _ticks(fig: Figure) -> list[Any]:
@@ -255,8 +322,101 @@ def stack_layout(fig: Figure) -> None:
             return
 
 
+@functools.cache
+def _minor_ticks_type() -> type:
+    """:class:`MinorTicks`, made on first use (it is a matplotlib artist,
+    and importing this module does not import matplotlib)."""
+    from matplotlib.artist import Artist
+    from matplotlib.collections import LineCollection
+    from matplotlib.ticker import NullLocator
+
+    class MinorTicks(Artist):
+        """The minor tick marks and grid lines of an axis, drawn as what
+        the axis's own minor ticks draw (the same tick-mark lines, the grid
+        lines with the same style), at the same places, when the minor
+        ticks have no labels: one line of markers and one collection of
+        grid lines instead of a :class:`~matplotlib.axis.Tick` of five
+        artists per location, which a log axis has dozens of.  The places
+        are the minor locator's at draw time, as the axis's would be."""
+
+        def __init__(self, axis: Any) -> None:
+            super().__init__()
+            self.axis = axis
+            self.locator = axis.get_minor_locator()
+            self.tick = axis.get_minor_ticks(1)[0]  # a tick in the axis's minor style
+            g = self.tick.gridline
+            self.grid = LineCollection(
+                [], colors=[g.get_color()], linewidths=[g.get_linewidth()],
+                linestyles=[g.get_linestyle()], alpha=g.get_alpha(),
+                capstyle=g.get_solid_capstyle(), antialiaseds=[g.get_antialiased()],
+                transform=g.get_transform(), zorder=g.get_zorder())
+            self.grid.set_clip_path(axis.axes.patch)
+            self.grid.set_visible(g.get_visible())
+            self.set_zorder(axis.get_zorder())
+            self.set_in_layout(False)  # the axis's tick marks are outside its layout too
+            axis.set_minor_locator(NullLocator())
+
+        def locations(self) -> np.ndarray:
+            """Where it draws, now (:func:`_minor_locations`)."""
+            return _minor_locations(self.axis, self.locator)
+
+        def draw(self, renderer: Any) -> None:
+            if not self.get_visible():
+                return
+            locs = self.locations()
+            y = self.axis.axis_name == "y"
+            ends = np.zeros((len(locs), 2, 2))
+            ends[:, :, 1 if y else 0] = locs[:, None]
+            ends[:, 1, 0 if y else 1] = 1.0
+            self.grid.set_segments(ends)
+            self.grid.draw(renderer)
+            for line in (self.tick.tick1line, self.tick.tick2line):
+                if line.get_visible():
+                    across = np.full(len(locs), (line.get_xdata if y else line.get_ydata)()[0])
+                    line.set_data((across, locs) if y else (locs, across))
+                    line.draw(renderer)
+            self.stale = False
+
+    return MinorTicks
+
+
+def _minor_locations(axis: Any, locator: Any) -> np.ndarray:
+    """The places the minor ticks of ``axis`` would be drawn at with
+    ``locator`` as its minor locator: the locator's, less the major ticks'
+    places, within the view (as matplotlib's ``Axis._update_ticks``)."""
+    ticker = axis.minor
+    null, ticker.locator = ticker.locator, locator
+    try:
+        locs = np.asarray(axis.get_minorticklocs(), float)
+    finally:
+        ticker.locator = null
+    tr = axis.get_transform()
+    lo, hi = sorted(tr.transform(np.asarray(axis.get_view_interval(), float)))
+    at = tr.transform(locs)
+    tol = 1e-10 * (hi - lo)  # matplotlib's _interval_contains_close
+    return locs[(at >= lo - tol) & (at <= hi + tol)]
+
+
+def minor_ticks_as_collections(fig: Figure) -> None:
+    """The minor ticks of every log axis of ``fig`` whose minor ticks are
+    unlabelled drawn by a :class:`MinorTicks` (the same marks and grid
+    lines) instead of a tick object each; an axis whose minor ticks carry
+    labels (one that spans about a decade or less) keeps them."""
+    from matplotlib.ticker import NullLocator
+
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() != "log" or isinstance(axis.get_minor_locator(), NullLocator):
+                continue
+            locs = axis.get_minorticklocs()
+            if any(axis.get_minor_formatter().format_ticks(locs)):
+                continue
+            ax.add_artist(_minor_ticks_type()(axis))
+
+
 def _save(fig: Figure, path: Path) -> Path:
     thin_lines(fig)
+    minor_ticks_as_collections(fig)
     stack_layout(fig)
     fig.savefig(path, dpi=DPI)
     return path
@@ -548,8 +708,7 @@ def _paint(conn: Any, kept: Any, res: Any, workers: int) -> None:
     end of the pipe closes."""
     kept.close()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the command's to handle
-    if res is None:
-        rehearse()
+    get_ready(rehearsal=res is None, stop=conn.poll)
     while True:
         try:
             job = conn.recv()
@@ -622,11 +781,50 @@ def _sendable(replies: list[tuple[str, str, Any]]) -> list[tuple[str, str, Any]]
     return out
 
 
-def rehearse() -> None:
+def rehearsal_run(n: int = 201) -> PaperSignals:
+    """A made-up run of ``n`` samples over 20 s with every signal the panels
+    draw, its errors falling over the decades a TEST's do: what
+    :func:`rehearse` draws its panels of."""
+    sig = PaperSignals()
+    t = np.linspace(0.0, 20.0, n)
+    fall = np.exp(-t)[:, None]
+    sig.t = t
+    sig.quat = sig.q_d = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
+    sig.nu = sig.tau = np.sin(t)[:, None] * np.ones(6)
+    sig.e_r = 1e-4 * fall * np.ones(3) + 1e-7
+    sig.eta_tilde = np.cos(1e-5 * (1.0 + fall[:, 0]))
+    sig.r = sig.r_d = np.zeros((n, 3))
+    sig.sigma = 1e-3 * fall * np.ones(6) + 1e-6
+    return sig
+
+
+def get_ready(rehearsal: bool = True, stop: Callable[[], bool] = lambda: False) -> None:
+    """What a painter does before its first job: :func:`rehearse` (unless
+    it was forked with the result, when there is no run to wait for; until
+    ``stop()``, which says that the job has come), then
+    leave what this process holds (the command's modules, matplotlib's, the
+    rehearsal's parses) to no collection of the garbage collector again
+    (``gc.freeze``): it would walk them at every full collection while a
+    panel is drawn, about a tenth of a panel's time, and they live as long
+    as the painter and its helpers."""
+    if rehearsal:
+        rehearse(stop)
+    if not stop():  # a tenth of a second the job does not wait for
+        gc.collect()
+    gc.freeze()
+
+
+def rehearse(stop: Callable[[], bool] = lambda: False) -> None:
     """Import matplotlib and draw a figure with the panels' kinds of text
     (plain, mathematical, log-axis tick labels), so that the fonts, the
     parser of mathematical text and Agg are loaded before the first panel
-    (and what :func:`position_error_figure` imports)."""
+    (and what :func:`position_error_figure` imports); then build the panels
+    of :func:`rehearsal_run` and measure their mathematical texts (titles,
+    axis labels, legends), so that those the run's panels share with them
+    are parsed already (:func:`_math_parser`); not their tick labels, whose
+    ticks cost more to make than their parses save.  It stops before the
+    next panel once ``stop()`` is true: a text not parsed yet is parsed
+    when it is drawn, and the run's panels do not wait for the rehearsal."""
     import io
 
     from . import campaign  # noqa: F401
@@ -639,6 +837,26 @@ def rehearse() -> None:
     ax[1].grid(True, which="both")
     stack_layout(fig)
     fig.savefig(io.BytesIO(), format="png", dpi=DPI)
+    run = rehearsal_run()
+    for name in DRAW_ORDER:
+        if stop():
+            return
+        fig = PANELS[name](run, "", 10.0)
+        renderer = fig.canvas.get_renderer()
+        for text in _texts(fig):
+            if "$" in text.get_text():
+                text.get_window_extent(renderer)
+
+
+def _texts(fig: Figure) -> list[Any]:
+    """The titles, axis labels and legend entries of ``fig``'s axes (not
+    through ``findobj``, which would make every axis's ticks)."""
+    texts = []
+    for a in fig.axes:
+        texts += [a.title, a.xaxis.label, a.yaxis.label]
+        if a.get_legend() is not None:
+            texts += a.get_legend().get_texts()
+    return texts
 
 
 def plot_result(res: Any, out_dir: str | Path, title: str | None = None,
