@@ -17,6 +17,12 @@ from .options import (
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
+    # the processes that draw the panels get ready while the reference runs
+    with painters_for(args) as painters:
+        return _reference(args, painters)
+
+
+def _reference(args: argparse.Namespace, painters: Any) -> int:
     from plant.parameters import ParameterError
 
     from ..master.native.csvtext import write_csv
@@ -31,22 +37,20 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         raise ParameterError(_set_that_gave(str(exc), overrides) + str(exc)) from None
     out = output_folder(args.out or f"results/{ex.name}-reference")
     say_if_kernels_compile()
-    # the processes that draw the panels get ready while the reference runs
-    with painters_for(args) as painters:
-        res = simulate(ex)
-        paths = res.save(out, write_csv)
-        summary = res.summary()
-        print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
-              f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
-        if summary["steady_position_error_norm_max"] is not None:
-            print(f"  steady state (t >= 10 s): max |r - r_d| = "
-                  f"{summary['steady_position_error_norm_max']:.3g} m, "
-                  f"max 1 - |eta~| = {summary['steady_one_minus_abs_eta_max']:.3g}")
-        print(f"  final attitude error {summary['final_attitude_error_rad']:.3g} rad")
-        print(f"  results: {paths['npz']}, {paths['csv']}, {paths['summary']}", flush=True)
-        if not args.no_plots:
-            pngs = painters.draw(res, out, title=ex.name, saved=paths["npz"])
-            print(f"  plots: {', '.join(str(p) for p in pngs)}")
+    res = simulate(ex)
+    paths = res.save(out, write_csv)
+    summary = res.summary()
+    print(f"{ex.name}: {res.stats['steps']} steps of Ts = {ex.Ts:g} s with {ex.integrator} "
+          f"in {res.wall_time:.2f} s (real-time factor {ex.t_end / res.wall_time:.1f})")
+    if summary["steady_position_error_norm_max"] is not None:
+        print(f"  steady state (t >= 10 s): max |r - r_d| = "
+              f"{summary['steady_position_error_norm_max']:.3g} m, "
+              f"max 1 - |eta~| = {summary['steady_one_minus_abs_eta_max']:.3g}")
+    print(f"  final attitude error {summary['final_attitude_error_rad']:.3g} rad")
+    print(f"  results: {paths['npz']}, {paths['csv']}, {paths['summary']}", flush=True)
+    if painters is not None:
+        pngs = painters.draw(res, out, title=ex.name, saved=paths["npz"])
+        print(f"  plots: {', '.join(str(p) for p in pngs)}")
     if res.failure:
         print(f"error: {ex.name}: {res.failure}", file=sys.stderr)
         return 1
@@ -105,6 +109,12 @@ def _cmd_benchmark(args: argparse.Namespace) -> int:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    # the processes that draw the panels get ready while the FMUs load and step
+    with painters_for(args) as painters:
+        return _run(args, painters)
+
+
+def _run(args: argparse.Namespace, painters: Any) -> int:
     from ..master import Execution
     from ..scenario import apply_overrides, load_scenario, parse_sets
     from ..scenario.files import located
@@ -118,22 +128,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     name = Path(args.scenario).stem
     out = output_folder(args.out or f"results/{name}")
     st = sc.settings
-    # the processes that draw the panels get ready while the FMUs load and step
-    with painters_for(args) as painters:
-        try:
-            ex = Execution.from_scenario(sc, out_dir=out,
-                                         metadata={"scenario": str(args.scenario), "set": sets})
-        except SystemStructureError as exc:
-            raise located(exc, sc.path, sets, flags) from None
-        say_if_kernels_compile()
-        print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
-              f"{st.algorithm}")
-        res, failed, refused = run_execution(ex, str(args.scenario), sets, out)
-        if refused:
-            return 2
-        _report_run(res, st)
-        if painters is not None and len(res.t) > 1:  # a run that failed is drawn too
-            failed = failed or _plot_run(painters, res, sc.plot, out, name)
+    try:
+        ex = Execution.from_scenario(sc, out_dir=out,
+                                     metadata={"scenario": str(args.scenario), "set": sets})
+    except SystemStructureError as exc:
+        raise located(exc, sc.path, sets, flags) from None
+    say_if_kernels_compile()
+    print(f"{name}: {len(sc.components)} components, {st.n_steps} steps of {st.step:g} s, "
+          f"{st.algorithm}")
+    res, failed, refused = run_execution(ex, str(args.scenario), sets, out)
+    if refused:
+        return 2
+    _report_run(res, st)
+    if painters is not None and len(res.t) > 1:  # a run that failed is drawn too
+        failed = failed or _plot_run(painters, res, sc.plot, out, name)
     if failed:
         print(f"error: {failed}", file=sys.stderr)
         print(f"  the results up to the failure are in {out}", file=sys.stderr)

@@ -7,9 +7,9 @@ builds a figure and returns it; :func:`plot_result` and :func:`plot_comparison`
 write them as PNG.  :func:`figure_summary` says what a figure shows (titles,
 labels, scales, limits, legends), for checks that a plot is the right one.
 
-Importing this module does not import matplotlib: a figure does, so that a
-command can fork the processes that draw (:class:`Painters`) before it
-pays for matplotlib, and they import it while the command computes.
+Importing this module imports neither matplotlib nor numba (a figure
+does): a command forks the processes that draw (:class:`Painters`) before
+it pays for either, and they import matplotlib while the command computes.
 """
 from __future__ import annotations
 
@@ -26,11 +26,7 @@ from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
-from controller.references import attitude_error_angle
-from plant.quaternion import euler_from_quat
-
 from ..errors import CosimError
-from .metrics import COSIM_SIGNALS, SIGMA_TOL, reaching_time
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -52,6 +48,8 @@ class PaperSignals:
 
     @classmethod
     def from_result(cls, res: Any, mapping: dict[str, str] | None = None) -> "PaperSignals":
+        from .metrics import COSIM_SIGNALS
+
         self = cls()
         self.t = res.t
         for attr, sig in {**COSIM_SIGNALS, **(mapping or {})}.items():
@@ -101,6 +99,8 @@ def _read_run(p: Path, mapping: dict[str, str] | None = None) -> Any:
                                  f"{len(names)} names and {len(units)} units")
             res = CosimResult(names=names, units=units, data=np.asarray(data, float))
             return PaperSignals.from_result(res, mapping)
+        from .metrics import COSIM_SIGNALS
+
         sig = PaperSignals()
         sig.t = np.asarray(d["t"], float)
         for k in COSIM_SIGNALS:
@@ -117,6 +117,8 @@ _ANGLES = ("roll $\\phi$", "pitch $\\theta$", "yaw $\\psi$")
 
 
 def _euler_deg(quat: np.ndarray) -> np.ndarray:
+    from plant.quaternion import euler_from_quat  # (compiled: imported where drawn)
+
     return np.rad2deg(np.unwrap(euler_from_quat(quat), axis=0))
 
 
@@ -491,6 +493,7 @@ def position_error_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     """The components of ``e_r`` over the run; ``|e_r|`` and the attitude
     error angle ``2 acos|eta~|`` on log axes in the steady window, against the
     paper's position accuracy and the TESTs' attitude bound."""
+    from controller.references import attitude_error_angle
     from .campaign import TOLERANCE as POSITION_BOUND  # the campaigns' machinery: imported here
 
     t = res.t
@@ -532,6 +535,7 @@ def sliding_vector_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     """The sliding vector (48), ``sigma = nu - nu_r``: its linear and angular
     components over the run with the reaching time, and their magnitudes on a
     log axis in the steady window (the 2-SM estimate: ``O(Ts^2)``)."""
+    from .metrics import SIGMA_TOL, reaching_time
     t, s = res.t, np.asarray(res.sigma, float)
     fig, ax = new_figure(3, 8.5)
     names = [f"$\\sigma_{i}$" for i in range(1, 7)]
@@ -882,6 +886,7 @@ def comparison_figure(runs: Sequence[Any], labels: Sequence[str],
     """Overlay of position error, attitude error angle and force of runs;
     each run has its own colour and line style, so that runs that coincide
     stay visible."""
+    from controller.references import attitude_error_angle
     fig, ax = new_figure(3, 8, sharex=True)
     for k, (res, label) in enumerate(zip(runs, labels)):
         style = dict(color=f"C{k % 10}", ls=_RUN_STYLES[k % len(_RUN_STYLES)], label=label)
