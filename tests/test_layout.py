@@ -16,7 +16,7 @@ LAYERS = [
     ("numerics",),
     ("plant",),
     ("controller",),
-    ("fmus", "cosim.errors", "cosim.progress"),
+    ("fmus", "cosim.errors", "cosim.progress", "cosim.lazy"),
     ("cosim.fmi", "cosim.reference"),
     ("cosim.system",),
     ("cosim.master", "cosim.ssp"),

@@ -5,8 +5,9 @@ manipulators apply timed events; observers record, show progress and count
 calls."""
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from ..lazy import lazy_names
 
 #: each public name and the module that defines it, imported when the name is
 #: first used: a submodule (the CSV writer the
@@ -34,14 +35,4 @@ if TYPE_CHECKING:  # the same names, for readers, checkers and the API pages
     from .recorder import Recorder, RecordingError, RecordingObserver
     from .result import CosimResult, Interrupted, SimulationError
 
-
-def __getattr__(name: str) -> Any:
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(globals(), _WHERE)

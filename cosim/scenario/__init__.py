@@ -2,8 +2,9 @@
 and the names of the project's FMUs they may use."""
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from ..lazy import lazy_names
 
 #: each public name and the module that defines it, imported when the name is
 #: first used: the ``--set`` parser (:mod:`.overrides`)
@@ -26,14 +27,4 @@ if TYPE_CHECKING:  # the same names, for readers, checkers and the API pages
         scenarios_dir, shipped_scenario,
     )
 
-
-def __getattr__(name: str) -> Any:
-    if name not in _WHERE:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(_WHERE[name], __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_names(globals(), _WHERE)
