@@ -255,17 +255,24 @@ def _alive(pid: int) -> bool:
 def remove_stale_extractions(tmp: Path) -> list[Path]:
     """Remove the extraction folders in ``tmp`` whose owner process is gone
     and that are older than :data:`STALE_AFTER_S`; returns them."""
+    def gone(entry: Path) -> bool:
+        m = re.match(re.escape(EXTRACT_PREFIX) + r"(\d+)-", entry.name)
+        return m is not None and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1)))
+
+    return _remove_old_folders(filter(gone, tmp.glob(EXTRACT_PREFIX + "*")), STALE_AFTER_S)
+
+
+def _remove_old_folders(entries: Any, age: float) -> list[Path]:
+    """Remove the folders among ``entries`` (not links) untouched for ``age``
+    seconds; returns them."""
     removed = []
     now = time.time()
-    for entry in tmp.glob(EXTRACT_PREFIX + "*"):
-        m = re.match(re.escape(EXTRACT_PREFIX) + r"(\d+)-", entry.name)
-        if m is None or int(m.group(1)) == os.getpid() or _alive(int(m.group(1))):
-            continue
+    for entry in entries:
         try:
             st = entry.lstat()
         except OSError:
             continue
-        if stat.S_ISDIR(st.st_mode) and now - st.st_mtime >= STALE_AFTER_S:
+        if stat.S_ISDIR(st.st_mode) and now - st.st_mtime >= age:
             shutil.rmtree(entry, ignore_errors=True)
             removed.append(entry)
     return removed
@@ -438,19 +445,8 @@ def _cached_extraction(path: Path, names: Sequence[str]) -> Path | None:
 def remove_unused_extractions(root: Path) -> list[Path]:
     """Remove the cached extractions in ``root`` not used for
     :data:`UNUSED_FOR_S`; returns them."""
-    removed = []
-    now = time.time()
-    for entry in root.iterdir():
-        if entry.name.startswith((EXTRACT_PREFIX, ".")):
-            continue
-        try:
-            st = entry.lstat()
-        except OSError:
-            continue
-        if stat.S_ISDIR(st.st_mode) and now - st.st_mtime >= UNUSED_FOR_S:
-            shutil.rmtree(entry, ignore_errors=True)
-            removed.append(entry)
-    return removed
+    return _remove_old_folders((e for e in root.iterdir()
+                                if not e.name.startswith((EXTRACT_PREFIX, "."))), UNUSED_FOR_S)
 
 
 def model_description(name: str, path: Path) -> Any:
