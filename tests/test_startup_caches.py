@@ -234,7 +234,7 @@ def _same_as_archive(folder: Path, fmu: Path) -> None:
             assert (folder / info.filename).read_bytes() == zf.read(info), info.filename
     written = {p.relative_to(folder).as_posix() for p in folder.rglob("*")
                if p.is_file() and "__pycache__" not in p.parts}
-    assert written == {i.filename for i in files}
+    assert written == {i.filename for i in files} | {component.COMPLETE}
 
 
 def test_a_project_fmu_is_extracted_once_for_the_processes_that_follow(built, cache, tmp_path):
@@ -289,7 +289,7 @@ def test_an_extraction_killed_half_way_is_never_used_and_is_removed(built, cache
     p.wait()
     part, = cache.iterdir()
     assert part.name.startswith(f"{component.EXTRACT_PREFIX}{p.pid}-") and part.suffix == ".part"
-    monkeypatch.setattr(component, "STALE_AFTER_S", 0.0)
+    monkeypatch.setattr(component, "CACHE_STALE_AFTER_S", 0.0)  # an hour in a cache
     c = load_component("plant", fmu)
     assert c.unzip_dir.parent == cache and not part.exists()
     _same_as_archive(c.unzip_dir, fmu)
@@ -314,10 +314,30 @@ def test_an_fmu_not_built_by_the_project_is_extracted_for_the_process_alone(buil
 
 
 def test_unused_cached_extractions_are_removed_and_recent_ones_kept(tmp_path):
-    old, recent = tmp_path / "AUVPlant-old", tmp_path / "AUVPlant-recent"
-    for d in (old, recent):
+    """Only cached extractions (named and marked so) go: the variable may name
+    a folder that holds a user's own folders, however old."""
+    old, recent = tmp_path / f"AUVPlant-{'a' * 32}", tmp_path / f"AUVPlant-{'b' * 32}"
+    theirs, unmarked = tmp_path / "my-results", tmp_path / f"Actuator-{'c' * 32}"
+    for d in (old, recent, theirs, unmarked):
         (d / "resources").mkdir(parents=True)
+    for d in (old, recent):
+        (d / component.COMPLETE).write_text("x\n")
     long_ago = time.time() - 2 * component.UNUSED_FOR_S
-    os.utime(old, (long_ago, long_ago))
+    for d in (old, theirs, unmarked):
+        os.utime(d, (long_ago, long_ago))
     assert component.remove_unused_extractions(tmp_path) == [old]
-    assert recent.is_dir() and not old.exists()
+    assert recent.is_dir() and not old.exists() and theirs.is_dir() and unmarked.is_dir()
+    assert not list(tmp_path.glob(f"{component.TRASH}*"))  # renamed aside, then removed
+
+
+def test_a_cached_extraction_not_marked_whole_is_made_again(built, cache, tmp_path):
+    """A folder a removal cut short (or anything not marked whole) is never
+    used: it is moved aside and the FMU extracted anew."""
+    fmu = shutil.copy2(built / "AUVPlant.fmu", tmp_path / "AUVPlant.fmu")
+    first = load_component("plant", fmu).unzip_dir
+    (first / component.COMPLETE).unlink()
+    shutil.rmtree(first / "binaries")  # as a killed removal leaves it
+    component._EXTRACTED.clear()
+    again = load_component("plant", fmu).unzip_dir
+    assert again == first
+    _same_as_archive(again, fmu)

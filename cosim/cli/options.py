@@ -144,7 +144,8 @@ def refused_at_start(exc: Exception, source: str, sets: dict[str, Any],
             given += [f"components.{spec.name}.{table}.{k} = {shown(v)}"
                       for table in ("parameters", "start")
                       for k, v in getattr(spec, table).items()
-                      if re.search(rf"(?<![\w.]){re.escape(k.split('[')[0])}:", text)]
+                      if re.search(rf"(?<![\w.]){re.escape(k.split('[')[0])}:", text)
+                      and not {f"{spec.name}.{k}", f"{spec.name}.{table}.{k}"} & set(sets)]
     return (f"{source}{' with ' + ', '.join(given) if given else ''}: {exc}"
             f"{kept_note(out)}")
 

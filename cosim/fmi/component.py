@@ -252,29 +252,44 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def remove_stale_extractions(tmp: Path) -> list[Path]:
+def remove_stale_extractions(tmp: Path, age: float | None = None) -> list[Path]:
     """Remove the extraction folders in ``tmp`` whose owner process is gone
-    and that are older than :data:`STALE_AFTER_S`; returns them."""
+    and that are older than ``age`` (default :data:`STALE_AFTER_S`), and
+    what a removal cut short left (``.trash-*``); returns them."""
     def gone(entry: Path) -> bool:
         m = re.match(re.escape(EXTRACT_PREFIX) + r"(\d+)-", entry.name)
         return m is not None and int(m.group(1)) != os.getpid() and not _alive(int(m.group(1)))
 
-    return _remove_old_folders(filter(gone, tmp.glob(EXTRACT_PREFIX + "*")), STALE_AFTER_S)
+    age = STALE_AFTER_S if age is None else age
+    return (_remove_old_folders(filter(gone, tmp.glob(EXTRACT_PREFIX + "*")), age)
+            + _remove_old_folders(tmp.glob(f"{TRASH}*"), age))
+
+
+#: the name a folder is renamed to before it is removed: a removal cut short
+#: (a killed process, a file that will not go) leaves no half folder in use
+TRASH = ".trash-"
 
 
 def _remove_old_folders(entries: Any, age: float) -> list[Path]:
     """Remove the folders among ``entries`` (not links) untouched for ``age``
-    seconds; returns them."""
+    seconds, each renamed out of the way first; returns them."""
     removed = []
     now = time.time()
     for entry in entries:
         try:
             st = entry.lstat()
-        except OSError:
+            if not (stat.S_ISDIR(st.st_mode) and now - st.st_mtime >= age):
+                continue
+            if not entry.name.startswith(TRASH):
+                trash = entry.with_name(f"{TRASH}{os.getpid()}-{entry.name}")
+                os.rename(entry, trash)
+                entry, removed_as = trash, entry
+            else:
+                removed_as = entry
+        except OSError:  # gone, or taken by another process: left to it
             continue
-        if stat.S_ISDIR(st.st_mode) and now - st.st_mtime >= age:
-            shutil.rmtree(entry, ignore_errors=True)
-            removed.append(entry)
+        shutil.rmtree(entry, ignore_errors=True)
+        removed.append(removed_as)
     return removed
 
 
@@ -364,6 +379,14 @@ def _remove_extracted() -> None:
 EXTRACT_CACHE_VAR = "AUV_FMU_EXTRACT_CACHE"
 #: a cached extraction not used for this long is removed when another is made
 UNUSED_FOR_S = 7 * 24 * 3600.0
+#: a cache's unfinished extraction of a process that looks gone is removed
+#: once it is this old (seconds): a cache in a home shared by several hosts
+#: holds other hosts' extractions, whose pids mean nothing here
+CACHE_STALE_AFTER_S = 3600.0
+#: the file a cached extraction holds once it is whole (its FMU's SHA-256)
+COMPLETE = ".auv2sm-extracted"
+#: the name of a cached extraction: the FMU's name and 32 hex digits of its SHA-256
+CACHED_NAME = re.compile(r"[A-Za-z0-9_.]{1,40}-[0-9a-f]{32}")
 
 
 def extraction_cache() -> Path | None:
@@ -394,10 +417,12 @@ def _cached_extraction(path: Path, names: Sequence[str]) -> Path | None:
     The folder is named by the SHA-256 of the file's bytes, read from the
     file that is then extracted: a rebuilt or changed FMU gets a folder of
     its own.  It is written as ``auv2sm-fmu-<pid>-...part`` in the cache,
-    checked as :func:`extract_checked` checks, and renamed into place whole;
-    the first of two processes to rename wins and the other uses its folder.
-    A folder left by a killed process is removed by a later one
-    (:func:`remove_stale_extractions`)."""
+    checked as :func:`extract_checked` checks, marked whole (:data:`COMPLETE`)
+    and renamed into place; the first of two processes to rename wins and
+    the other uses its folder.  A folder without the mark is not used (it is
+    moved aside and made again); one left by a killed process is removed by
+    a later one (:func:`remove_stale_extractions`).  A cache that cannot be
+    written (full, read-only) leaves the extraction to the caller."""
     from fmus.build import SOURCES_MEMBER
 
     root = extraction_cache()
@@ -415,25 +440,36 @@ def _cached_extraction(path: Path, names: Sequence[str]) -> Path | None:
         folder = root / f"{stem}-{digest[:32]}"
         try:
             os.utime(folder)  # used now: kept by the sweep of unused ones
-            if folder.is_dir():
+            if (folder / COMPLETE).is_file():
                 return folder
+            _remove_old_folders([folder], 0.0)  # not whole: made again below
         except FileNotFoundError:
             pass
         except OSError:
             return None
         if str(root) not in _SWEPT:
             _SWEPT.add(str(root))
-            remove_stale_extractions(root)
+            remove_stale_extractions(root, CACHE_STALE_AFTER_S)
             remove_unused_extractions(root)
         fh.seek(0)
-        work = Path(tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-{stem}-",
-                                     suffix=".part", dir=root))
         try:
-            extract_checked(path, work, "FMU", fh)
+            work = Path(tempfile.mkdtemp(prefix=f"{EXTRACT_PREFIX}{os.getpid()}-{stem}-",
+                                         suffix=".part", dir=root))
+        except OSError:
+            return None
+        try:
+            try:
+                extract_checked(path, work, "FMU", fh)
+                (work / COMPLETE).write_text(digest + "\n")
+            except (ArchiveError, OSError):
+                if _writes_fail(work):  # the cache is full or read-only: extract privately
+                    shutil.rmtree(work, ignore_errors=True)
+                    return None
+                raise
             try:
                 os.rename(work, folder)
             except OSError:
-                if not folder.is_dir():  # not a folder another process made first
+                if not (folder / COMPLETE).is_file():  # not one another process made first
                     raise
                 shutil.rmtree(work, ignore_errors=True)
         except BaseException:
@@ -442,11 +478,24 @@ def _cached_extraction(path: Path, names: Sequence[str]) -> Path | None:
     return folder
 
 
+def _writes_fail(folder: Path) -> bool:
+    """Whether a small file can no longer be written into ``folder``."""
+    probe = folder / ".auv2sm-probe"
+    try:
+        probe.write_bytes(b"x" * 4096)
+        probe.unlink()
+        return False
+    except OSError:
+        return True
+
+
 def remove_unused_extractions(root: Path) -> list[Path]:
     """Remove the cached extractions in ``root`` not used for
-    :data:`UNUSED_FOR_S`; returns them."""
-    return _remove_old_folders((e for e in root.iterdir()
-                                if not e.name.startswith((EXTRACT_PREFIX, "."))), UNUSED_FOR_S)
+    :data:`UNUSED_FOR_S`; returns them.  Only folders named and marked as
+    cached extractions are removed: ``$AUV_FMU_EXTRACT_CACHE`` may name a
+    folder that holds other things."""
+    return _remove_old_folders((e for e in root.iterdir() if CACHED_NAME.fullmatch(e.name)
+                                and (e / COMPLETE).is_file()), UNUSED_FOR_S)
 
 
 def model_description(name: str, path: Path) -> Any:
