@@ -66,7 +66,8 @@ def written_figures(monkeypatch):
     savefig = Figure.savefig
 
     def spy(self, fname, *args, **kwargs):
-        seen[Path(fname).name] = self
+        name = Path(fname).name  # a PNG is written as .NAME.<pid>.part, then renamed
+        seen[re.sub(r"^\.(.+)\.\d+\.part$", r"\1", name)] = self
         return savefig(self, fname, *args, **kwargs)
 
     monkeypatch.setattr(Figure, "savefig", spy)

@@ -128,6 +128,29 @@ def test_a_panel_a_painter_cannot_write_is_the_commands_error(run, tmp_path):
         painters.draw(res, tmp_path, saved=npz)
 
 
+def test_a_panel_cut_short_leaves_the_earlier_picture_and_no_part_file(run, tmp_path,
+                                                                      monkeypatch):
+    """A PNG is written whole or not at all: a write that fails half-way (a
+    full disk, a killed process) leaves the picture that was there."""
+    from matplotlib.figure import Figure
+
+    from cosim.studies.plots import draw_panel
+
+    res, _ = run
+    path = draw_panel("quaternion", res, "TEST3", 10.0, tmp_path / "quaternion.png")
+    before = path.read_bytes()
+
+    def half(self, fname, **kw):
+        Path(fname).write_bytes(before[:100])
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", half)
+    with pytest.raises(OSError, match="No space left"):
+        draw_panel("quaternion", res, "TEST3", 10.0, path)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["quaternion.png"]
+
+
 def test_without_painters_the_panels_are_drawn_here(run, tmp_path):
     res, npz = run
     painters = Painters.start(enabled=False)

@@ -420,7 +420,19 @@ def _save(fig: Figure, path: Path) -> Path:
     thin_lines(fig)
     minor_ticks_as_collections(fig)
     stack_layout(fig)
-    fig.savefig(path, dpi=DPI)
+    if not isinstance(path, (str, os.PathLike)):  # a file object (the benchmark's)
+        fig.savefig(path, dpi=DPI, format="png")
+        return path
+    # written whole or not at all: a killed command, or a helper left drawing
+    # by a painter that died while the command draws the same panel, never
+    # leaves a half PNG
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
+    try:
+        fig.savefig(tmp, dpi=DPI, format="png")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
