@@ -15,6 +15,8 @@ The kernels compiled when the FMU was built (``resources/auv2sm-kernels/``,
 ``fmus/kernels.py``) are handed to ``plant.jit.use_kernels`` before the
 slave imports them: a host with an empty cache loads them instead of
 compiling, unless they do not fit (the FMU then compiles as without them).
+The native library of the C kernels in that folder is handed to
+``plant.native.use_native`` first (it imports no numba).
 """
 from __future__ import annotations
 
@@ -98,9 +100,16 @@ def provide_packages(resources: str | None) -> str:
 
 
 def _use_kernels(resources: str | None) -> None:
-    """Offer the FMU's shipped kernels to ``plant.jit`` (which checks they fit)."""
+    """Offer the FMU's shipped kernels to ``plant.native`` and ``plant.jit``
+    (which check they fit)."""
     if resources is None or not (Path(resources) / KERNELS).is_dir():
         return
+    try:
+        native = importlib.import_module("plant.native")
+    except ImportError:  # a host's own plant of an earlier version
+        native = None
+    if native is not None:
+        native.use_native(Path(resources) / KERNELS)
     jit = importlib.import_module("plant.jit")
     use = getattr(jit, "use_kernels", None)
     if use is not None:

@@ -335,7 +335,7 @@ def sources_digests(names: Sequence[str] = tuple(FMUS),
     common = sorted(f for pkg in PACKAGES for f in (ROOT / pkg).rglob("*")
                     if f.is_file() and "__pycache__" not in f.parts)
     common += [HERE / n for n in ("__init__.py", "_runtime.py", "slave.py", "fastpath.py", "build.py",
-                                  "kernels.py")]
+                                  "kernels.py", "kernel_runtime.c")]
     common += [HERE / n for n in ("documentation.py", "standalone.py", "fmi3.py")]
     common += shim_sources()
     h = hashlib.sha256(

@@ -82,10 +82,11 @@ def fresh_env(home: Path, **extra: str) -> dict[str, str]:
     return env
 
 
-def first_use(fmu: Path, home: Path) -> dict[str, Any]:
-    """One fresh process using ``fmu`` with ``home`` as its HOME and caches."""
+def first_use(fmu: Path, home: Path, **extra: str) -> dict[str, Any]:
+    """One fresh process using ``fmu`` with ``home`` as its HOME and caches
+    (and the environment variables ``extra``)."""
     numba_cache = home / "numba"
-    env = fresh_env(home, AUV_NUMBA_CACHE=str(numba_cache))
+    env = fresh_env(home, AUV_NUMBA_CACHE=str(numba_cache), **extra)
     before = _files(numba_cache) if numba_cache.exists() else 0
     with tempfile.TemporaryDirectory(prefix="auv2sm_unzip_") as unzip:
         proc = subprocess.run([sys.executable, "-c", CHILD, str(fmu), unzip], env=env,

@@ -34,11 +34,12 @@ from typing import Any, Optional
 
 from plant.ckernels import (DERIVATIVES, DSTALE, ENABLED, N_CTX, ORDER, REFRESH, RHS, STALE,
                              STEP, TIME, Table)
+from plant import native
 from plant.env import flag
 from plant.jit import HAVE_NUMBA
 
 __all__ = ["DERIVATIVES", "DSTALE", "ENABLED", "N_CTX", "ORDER", "REFRESH", "RHS", "STALE", "STEP",
-           "TIME", "FastTable", "LAYOUT", "Table", "address", "c_constants", "c_header",
+           "TIME", "FastTable", "KERNEL", "LAYOUT", "Table", "address", "c_constants", "c_header",
            "enabled"]
 
 #: layout version of :class:`FastTable` (the shim refuses another)
@@ -55,9 +56,14 @@ MAX_ORDER = 3
 
 
 def enabled() -> bool:
-    """Whether the compiled path is on: numba present and ``AUV_FMU_FAST``
-    not ``0`` (set it to ``0`` to run every call through Python)."""
-    return HAVE_NUMBA and flag("AUV_FMU_FAST")
+    """Whether the compiled path is on: the native kernels (:mod:`plant.native`)
+    or numba present, and ``AUV_FMU_FAST`` not ``0`` (set it to ``0`` to
+    run every call through Python)."""
+    return (HAVE_NUMBA or native.native_library() is not None) and flag("AUV_FMU_FAST")
+
+
+#: a kernel's C signature (``Kernel`` of :func:`c_header`), for a call from Python
+KERNEL = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p)
 
 
 #: the fields of :class:`FastTable`: name, type in C, type in ctypes, comment

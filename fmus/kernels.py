@@ -15,6 +15,17 @@ SHA-256 of every file; the build puts ``OUT`` in each FMU as
 ``resources/auv2sm-kernels/`` and the FMU's runtime hands it to
 :func:`plant.jit.use_kernels` (``fmus/_runtime.py``).
 
+The C callbacks the status shim calls (the cfuncs of :data:`KERNEL_MODULES`)
+are also linked into one shared library, ``OUT/native/libauv2sm_kernels.so``
+(:func:`native_library`): the object code of each, as numba saved it, and a
+C runtime of numba's few runtime functions they call (``kernel_runtime.c``),
+so that a host loads the kernels without importing numba
+(:mod:`plant.native`).  The manifest's ``native`` entry names the library,
+its SHA-256, each kernel's C entry symbol and what it fits.  Where it cannot
+be made (not Linux x86-64, no gcc or Python.h, a numba whose layout the
+runtime does not match, a cache entry of a layout it does not know) the
+folder ships without it and the build says why in one line.
+
 The portable compile is kept in numba's cache folder of this machine
 (``<kernel cache>/../portable-<target>``), so a second build of the same
 sources with the same toolchain copies it instead of compiling again (the
@@ -25,21 +36,38 @@ what the code computes).
 from __future__ import annotations
 
 import argparse
+import ctypes
 import hashlib
 import importlib
 import json
 import os
+import pickle
+import platform
+import re
 import shutil
 import subprocess
 import sys
+import sysconfig
+import tempfile
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, NamedTuple, Optional, Sequence
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 #: the folder under ``resources/`` an FMU ships its kernels in
 FOLDER = "auv2sm-kernels"
 TS = 2e-4
+#: the modules whose C callbacks make the native library: (package, module stem)
+KERNEL_MODULES = (("plant", "cfuncs"), ("controller", "cfuncs"))
+#: the native library, in the shipped folder
+NATIVE = "native/libauv2sm_kernels.so"
+#: numba's runtime functions the kernels call, defined for the native library
+RUNTIME = HERE / "kernel_runtime.c"
+#: the signature of a C callback in numba's index (plant.cfuncs.SIGNATURE)
+CFUNC_SIGNATURE = "(float64, float64, int64*) -> int32"
+#: the numba releases whose runtime ``kernel_runtime.c`` is written against (its MemInfo
+#: layout, exception info and the symbols numba binds on load)
+NATIVE_NUMBA = ("0.68",)
 #: numba settings that would change the code; the portable compile runs without them
 _CLEARED = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NUMBA_OPT", "NUMBA_BOUNDSCHECK",
             "NUMBA_DISABLE_JIT", "NUMBA_CACHE_DIR", "NUMBA_CACHE_LOCATOR_CLASSES",
@@ -47,18 +75,20 @@ _CLEARED = ("NUMBA_CPU_NAME", "NUMBA_CPU_FEATURES", "NUMBA_OPT", "NUMBA_BOUNDSCH
 
 
 def toolchain() -> str:
-    """What the shipped kernels are compiled with, for the build's sources digest."""
-    import platform
+    """What the shipped kernels are compiled with, for the build's sources
+    digest (the installed versions, read without importing numba: a run
+    checks its FMUs with it)."""
+    from importlib import metadata
+
+    import numpy
 
     try:
-        import llvmlite
-        import numba
-        import numpy
-    except ImportError:
+        numba, llvmlite = metadata.version("numba"), metadata.version("llvmlite")
+    except metadata.PackageNotFoundError:
         return "no numba"
     return (f"{sys.implementation.name} {sys.version_info[0]}.{sys.version_info[1]}"
-            f"{getattr(sys, 'abiflags', '')} {platform.machine()} numba {numba.__version__} "
-            f"llvmlite {llvmlite.__version__} numpy {numpy.__version__}")
+            f"{getattr(sys, 'abiflags', '')} {platform.machine()} numba {numba} "
+            f"llvmlite {llvmlite} numpy {numpy.__version__}")
 
 
 def slave_instance(module: str):
@@ -106,10 +136,11 @@ def collect(out: Path) -> None:
     files they name) to ``out``, with the manifest."""
     from plant import jit
 
+    numba = jit.load_numba()
     if jit._CACHE_DIR is None:
         raise SystemExit("fmus.kernels: numba's cache folder cannot be written")
-    if jit.kernel_target()["cpu"] != str(jit._numba.config.CPU_NAME) or \
-            jit._numba.config.CPU_FEATURES != "":
+    if jit.kernel_target()["cpu"] != str(numba.config.CPU_NAME) or \
+            numba.config.CPU_FEATURES != "":
         raise SystemExit("fmus.kernels: collect runs with NUMBA_CPU_NAME=generic only")
     cache = Path(jit._CACHE_DIR)
     files: dict[str, str] = {}
@@ -123,8 +154,143 @@ def collect(out: Path) -> None:
             (out / package).mkdir(parents=True, exist_ok=True)
             (out / package / name).write_bytes(data)
             files[f"{package}/{name}"] = hashlib.sha256(data).hexdigest()
-    manifest = {"target": jit.kernel_target(), "files": dict(sorted(files.items()))}
+    manifest: dict[str, Any] = {"target": jit.kernel_target()}
+    try:
+        native = native_library(out, cache)
+    except NativeUnavailable as exc:
+        print(f"fmus.kernels: the kernels ship without a native library: {exc}",
+              file=sys.stderr, flush=True)
+    else:
+        files[native["library"]] = native["sha256"]
+        manifest["native"] = native
+    manifest["files"] = dict(sorted(files.items()))
     (out / jit.MANIFEST).write_text(json.dumps(manifest, indent=1, sort_keys=True) + "\n")
+
+
+class NativeUnavailable(Exception):
+    """Why the native library of the kernels cannot be made here (one line)."""
+
+
+class CFuncObject(NamedTuple):
+    """A cfunc's code as numba saved it."""
+
+    code: bytes  #: ELF x86-64 relocatable object
+    symbol: str  #: the C entry point
+    environments: tuple  #: the environment globals numba sets when it loads the code
+
+
+def cfunc_object(payload: Any, where: str) -> CFuncObject:
+    """The object code, C entry symbol and environment globals of numba's
+    saved cfunc entry ``payload`` (the unpickled ``.nbc``: ``(library,
+    fndesc, environment, signature, ..., referenced environments)``, the
+    library ``(name, "object", (object code, bitcode))``)."""
+    try:
+        name, kind, (code, _) = payload[0]
+        symbol = payload[1].llvm_cfunc_wrapper_name
+        environments = tuple(env.env_name for env in payload[8])
+        if not all(isinstance(e, str) and e.startswith("_ZN08NumbaEnv") for e in environments):
+            raise ValueError(f"environment names {environments[:2]}...")
+    except (TypeError, ValueError, IndexError, AttributeError) as exc:
+        raise NativeUnavailable(f"{where}: a cache entry of a layout this build does not know "
+                                f"({type(exc).__name__}: {exc})") from None
+    # ELF, 64-bit, little-endian, relocatable (e_type 1), x86-64 (e_machine 62)
+    if not (kind == "object" and isinstance(code, bytes) and code[:6] == b"\x7fELF\x02\x01"
+            and code[16:20] == b"\x01\x00\x3e\x00"):
+        raise NativeUnavailable(f"{where}: the cache entry holds no x86-64 ELF relocatable "
+                                f"object (kind {kind!r})")
+    if symbol.encode() + b"\x00" not in code:
+        raise NativeUnavailable(f"{where}: its entry symbol {symbol} is not in its object code")
+    return CFuncObject(code, symbol, environments)
+
+
+def bindings_source(objects: Sequence[CFuncObject]) -> str:
+    """The C file of what numba binds when it loads the objects (see
+    ``kernel_runtime.c``): their environment globals, and the PyExc
+    variables their code names."""
+    envs = sorted({e for o in objects for e in o.environments})
+    excs = sorted({m.decode() for o in objects for m in re.findall(rb"\0(PyExc_\w+)\0", o.code)})
+    lines = ["/* Generated by fmus/kernels.py bindings_source() */", "#include <Python.h>", ""]
+    lines += [f'extern void *env{i} __asm__("{e}");' for i, e in enumerate(envs)]
+    lines += ["void **const auv2sm_environments[] = {",
+              *[f"    &env{i}," for i in range(len(envs))], "    NULL};",
+              "PyObject **const auv2sm_exception_variables[] = {",
+              *[f"    &{e}," for e in excs], "    NULL};", ""]
+    return "\n".join(lines)
+
+
+def native_library(out: Path, cache: Path) -> dict[str, Any]:
+    """Link the C callbacks of :data:`KERNEL_MODULES` found in numba's cache
+    folder ``cache`` (generic CPU entries) with :data:`RUNTIME` into
+    ``out/``:data:`NATIVE`, check that it loads and exports every entry, and
+    return the manifest's ``native`` entry.  Raises :class:`NativeUnavailable`
+    saying why it cannot be made here."""
+    from plant import jit, native
+
+    if (platform.system(), platform.machine()) != ("Linux", "x86_64"):
+        raise NativeUnavailable(f"it is made on Linux x86-64 only, not {platform.system()} "
+                                f"{platform.machine()}")
+    numba_version = jit.load_numba().__version__
+    if ".".join(numba_version.split(".")[:2]) not in NATIVE_NUMBA:
+        raise NativeUnavailable(f"numba {numba_version}: kernel_runtime.c is written against "
+                                f"the runtime of numba {', '.join(NATIVE_NUMBA)}")
+    gcc = shutil.which("gcc")
+    include = sysconfig.get_paths()["include"]
+    if gcc is None:
+        raise NativeUnavailable("gcc is not on the PATH (install gcc)")
+    if not (Path(include) / "Python.h").is_file():
+        raise NativeUnavailable(f"Python.h is not in {include} (install Python's headers, "
+                                f"e.g. python3-dev)")
+    objects: dict[str, CFuncObject] = {}
+    for package, stem in KERNEL_MODULES:
+        for index in sorted((cache / package).glob(f"{stem}.*.nbi")):
+            match = re.fullmatch(rf"{re.escape(stem)}\.(\w+)-\d+\.py\w+\.nbi", index.name)
+            if match is None:
+                continue
+            for (sig, magic, _), data_name in jit.index_entries(index.read_bytes()).items():
+                if str(sig) == CFUNC_SIGNATURE and tuple(magic[1:]) == (jit.PORTABLE_CPU, ""):
+                    try:
+                        payload = pickle.loads((cache / package / data_name).read_bytes())
+                    except Exception as exc:  # noqa: BLE001 - any damage: no library, said why
+                        raise NativeUnavailable(f"{package}/{data_name} does not load "
+                                                f"({type(exc).__name__}: {exc})") from None
+                    objects[f"{package}.{match[1]}"] = cfunc_object(
+                        payload, f"{package}/{data_name}")
+    if not objects:
+        modules = ", ".join(f"{p}/{s}" for p, s in KERNEL_MODULES)
+        raise NativeUnavailable(f"no C callback of {modules} is in numba's cache {cache}")
+    with tempfile.TemporaryDirectory(prefix="auv2sm_native_") as tmp:
+        linked = Path(tmp) / Path(NATIVE).name  # into out/ only when it loads
+        paths = []
+        for name, obj in sorted(objects.items()):
+            paths.append(Path(tmp) / f"{name}.o")
+            paths[-1].write_bytes(obj.code)
+        bindings = Path(tmp) / "bindings.c"
+        bindings.write_text(bindings_source(list(objects.values())))
+        # numba's large code model relocates text with absolute addresses
+        # (DT_TEXTREL); numba passes the symbol PyExc_X as the class X (--wrap)
+        cmd = [gcc, "-shared", "-fPIC", "-O2", "-Wall", "-Werror", "-Wl,-z,notext",
+               "-Wl,--wrap=PyErr_SetString", "-Wl,--wrap=PyErr_SetNone",
+               f"-I{include}", "-o", str(linked), *map(str, paths), str(RUNTIME),
+               str(bindings), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise NativeUnavailable(f"linking it failed: {' '.join(proc.stderr.split())[:400]}")
+        try:
+            lib = ctypes.CDLL(str(linked))  # this process runs Python: the C API resolves
+        except OSError as exc:
+            raise NativeUnavailable(f"the linked library does not load ({exc})") from None
+        for name, obj in objects.items():
+            try:
+                lib[obj.symbol]
+            except AttributeError:
+                raise NativeUnavailable(f"the linked library lacks {obj.symbol} ({name})") \
+                    from None
+        data = linked.read_bytes()
+    (out / NATIVE).parent.mkdir(parents=True, exist_ok=True)
+    (out / NATIVE).write_bytes(data)
+    return {"library": NATIVE, "sha256": hashlib.sha256(data).hexdigest(),
+            "symbols": {name: obj.symbol for name, obj in sorted(objects.items())},
+            "fits": native.fit(), "numba": numba_version}
 
 
 def _portable_cache() -> Path:
@@ -145,7 +311,7 @@ def compile_kernels(out: Path, modules: Sequence[str]) -> Optional[Path]:
     numba is installed)."""
     from plant import jit
 
-    if not jit.HAVE_NUMBA:
+    if not jit.HAVE_NUMBA or jit.load_numba() is None:  # none, or one that does not import
         return None
     out = Path(out)
     env = {k: v for k, v in os.environ.items() if k not in _CLEARED}
@@ -157,6 +323,9 @@ def compile_kernels(out: Path, modules: Sequence[str]) -> Optional[Path]:
     if proc.returncode != 0:
         raise SystemExit(f"fmus.kernels: compiling the FMUs' kernels failed:\n"
                          f"{proc.stdout}{proc.stderr}")
+    for line in proc.stderr.splitlines():  # why there is no native library, if there is none
+        if line.startswith("fmus.kernels: "):
+            print(line, file=sys.stderr, flush=True)
     return out
 
 

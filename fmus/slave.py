@@ -325,10 +325,10 @@ class PortSlave(Fmi2Slave):
         self._announce()
 
     def _log_kernel_notes(self) -> None:
-        """Log (once a process) why shipped kernels were not used (``plant.jit``),
-        with status OK: the call's result is right (compiling only costs time),
-        and a strict host (fmusim) ends the run on a call that returns a
-        warning."""
+        """Log (once a process) why shipped kernels were not used
+        (``plant.native``, ``plant.jit``), with status OK: the call's result
+        is right (compiling only costs time), and a strict host (fmusim) ends
+        the run on a call that returns a warning."""
         for note in kernel_notes():
             self.log(f"{self.modelName} '{self.instance_name}': {note}", Fmi2Status.ok,
                      "logStatusWarning")
@@ -410,7 +410,8 @@ class PortSlave(Fmi2Slave):
             self.log(f"{where}: {why}; the derivatives were not computed (set finite states "
                      f"and inputs)", Fmi2Status.error)
             return
-        self.rhs()
+        if not self._native(fastpath.RHS):
+            self.rhs()
 
     def _not_finite(self) -> Optional[str]:
         """The first non-finite state or input :meth:`rhs` reads, or None."""
@@ -462,7 +463,8 @@ class PortSlave(Fmi2Slave):
             if self.stale and self.LAZY:
                 self.refresh()
             if self.ctx[DSTALE] and self.OUTPUT_DERIVATIVES and self.initialized:
-                self.output_derivatives()
+                if not self._native(fastpath.DERIVATIVES):
+                    self.output_derivatives()
                 self.ctx[DSTALE] = 0.0
             d = self.state_derivatives
             if d.stop > d.start and any(d.start <= vr < d.stop for vr in vrs):
@@ -643,8 +645,31 @@ class PortSlave(Fmi2Slave):
                 self.initialize()
             except ValueError:
                 return
-        self.outputs()
+        if not self._native(fastpath.REFRESH):
+            self.outputs()
         self.stale = False
+
+    def _native(self, section: int) -> bool:
+        """What the native library's kernel of ``section`` (``REFRESH``: the
+        outputs; ``DERIVATIVES``: the output derivatives; ``RHS``: the state
+        derivatives) computes, with this slave's
+        arrays as they stand: the call the shim makes once the instance is
+        initialized (and, for the state derivatives, for model exchange);
+        False (nothing done) where that kernel is not native or declines.
+        Its machine code is that of the compiled functions :meth:`outputs`
+        :meth:`output_derivatives` and :meth:`rhs` call, so the values are
+        the same bit for bit; those would import numba for the reads the
+        shim leaves to Python (initialization, ``der(...)`` by
+        ``fmi2GetReal``)."""
+        kernels = self.fast_kernels() if fastpath.enabled() else None
+        if kernels is None:
+            return False
+        table = kernels[3]
+        kernel = (kernels[1] if section == fastpath.REFRESH else
+                  kernels[2] if section == fastpath.DERIVATIVES else self._rhs_section(table))
+        if not isinstance(kernel, ckernels.NativeKernel):
+            return False
+        return fastpath.KERNEL(kernel.address)(self.time, 0.0, table.array().ctypes.data) == 0
 
     def outputs(self) -> None:
         """Compute the outputs of a ``LAZY`` slave from ``self.v`` and ``self.time``."""

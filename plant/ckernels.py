@@ -9,16 +9,23 @@ state derivatives (model exchange) kernel read, each a list of array
 addresses with their shapes and integers.  0 is success; 1 declines
 (the kernel changed nothing: the caller does the call in Python, which
 reports why).  They call the compiled functions the Python slaves call, in
-the same order, so both give bit-identical results.  Without numba they
-are None.
+the same order, so both give bit-identical results.
+
+Where they come from (:func:`kernel`): the native library an FMU ships
+(:mod:`plant.native`: the same machine code, linked without numba, so a
+process that only runs the FMUs never imports numba), else numba
+(:mod:`plant.cfuncs`, compiled or loaded from its cache when first asked
+for).  Without either they are None.
 """
 from __future__ import annotations
 
-from typing import Any, List
+import importlib
+from typing import Any, List, Optional
 
 import numpy as np
 
-from .jit import HAVE_NUMBA, cfunc, njit
+from .jit import HAVE_NUMBA, load_numba
+from .native import native_address
 
 #: indices into a slave's context array: its time, whether its lazy outputs
 #: (and output derivatives) are stale, whether the shim may serve calls, the
@@ -76,150 +83,34 @@ class Table:
         return out
 
 
-noop = stepper_step = actuator_derivatives = disturbance_refresh = disturbance_derivative = None
-state_derivatives = None
-
-if HAVE_NUMBA:
-    from numba import carray, types
-    from numba.extending import intrinsic
-
-    from .dynamics import (actuator_output_derivatives, actuator_rhs, disturbance,
-                           disturbance_derivatives, plant_rhs)
-    from .stepping import PLANT, advance, advance_taylor, all_finite
-
-    @intrinsic
-    def _f64(typingctx, address):
-        """The int64 ``address`` as a ``double *``."""
-        sig = types.CPointer(types.float64)(types.int64)
-
-        def codegen(context, builder, signature, args):
-            return builder.inttoptr(args[0], context.get_value_type(signature.return_type))
-
-        return sig, codegen
-
-    @njit(inline=True)
-    def vec(table, i):
-        """The 1-D array at ``table[i]`` (address, length) and the next index."""
-        return carray(_f64(table[i]), (table[i + 1],)), i + 2
-
-    @njit(inline=True)
-    def mat(table, i):
-        """The 2-D array at ``table[i]`` (address, rows, columns) and the next index."""
-        return carray(_f64(table[i]), (table[i + 1], table[i + 2])), i + 3
-
-    SIGNATURE = types.int32(types.float64, types.float64, types.CPointer(types.int64))
-
-    @cfunc(SIGNATURE)
-    def noop(t, h, table):
-        """The step of a source whose outputs are a function of time."""
-        return 0
+#: this package's kernels (:mod:`plant.cfuncs`), attributes of this module
+KERNELS = ("noop", "stepper_step", "actuator_derivatives", "disturbance_refresh",
+           "disturbance_derivative", "state_derivatives")
 
 
-    @cfunc(SIGNATURE)
-    def stepper_step(t, h, table):
-        """:meth:`plant.stepping.Stepper.advance` of the plant or the actuator.
+class NativeKernel:
+    """A kernel of the native library: its C function pointer is ``address``."""
 
-        Section: ``[system, n_sub, adaptive, floats (rtol, atol, err_exp,
-        max_substeps), ctx,
-        y, u, p, A, B, C, E, K, y_new, h_ad, y_backup, h_backup, din, u0,
-        work]`` (``din`` the input derivatives ``[order][n]``, ``u0`` the
-        value reference of ``u[0]``).  Refuses (1) when an input or an input
-        derivative is not finite, the state becomes non-finite or the
-        adaptive solver takes ``max_substeps`` steps without reaching
-        ``t + h``, leaving the state as it was."""
-        i = table[STEP]
-        system, n_sub, adaptive = table[i], table[i + 1], table[i + 2] != 0
-        fl, i = vec(table, i + 3)
-        ctx, i = vec(table, i)
-        y, i = vec(table, i)
-        u, i = vec(table, i)
-        p, i = vec(table, i)
-        A, i = mat(table, i)
-        B, i = vec(table, i)
-        C, i = vec(table, i)
-        E, i = vec(table, i)
-        K, i = mat(table, i)
-        y_new, i = vec(table, i)
-        h_ad, i = vec(table, i)
-        y_backup, i = vec(table, i)
-        h_backup, i = vec(table, i)
-        din, i = mat(table, i)
-        u0 = table[i]
-        work, i = vec(table, i + 1)
-        if not all_finite(u):
-            return 1
-        order = int(ctx[ORDER])
-        du = din[:, u0:u0 + u.shape[0]]
-        for k in range(order):
-            if not all_finite(du[k]):
-                return 1
-        y_backup[:] = y
-        h_backup[:] = h_ad
-        if h_ad[0] <= 0.0:
-            h_ad[0] = h / n_sub
-        max_steps = np.int64(fl[3])
-        if order > 0:
-            status = advance_taylor(system, y, t, h, n_sub, u, du, order, p, adaptive, fl[0],
-                                    fl[1], A, B, C, E, fl[2], K, y_new, h_ad, work, max_steps)
-        else:
-            status = advance(system, y, t, h, n_sub, u, p, adaptive, fl[0], fl[1], A, B, C, E,
-                             fl[2], K, y_new, h_ad, max_steps)
-        if status != 0:
-            y[:] = y_backup
-            h_ad[:] = h_backup
-            return 1
-        return 0
+    def __init__(self, name: str, address: int) -> None:
+        self.name, self.address = name, address
+
+    def __repr__(self) -> str:
+        return f"<native kernel {self.name} at {self.address:#x}>"
 
 
-    @cfunc(SIGNATURE)
-    def actuator_derivatives(t, h, table):
-        """Output derivatives of the actuator (18) with ``cmd`` held.
-        Section: ``[tau, cmd, H, dout, tau0, order]``."""
-        tau, i = vec(table, table[DERIVATIVES])
-        cmd, i = vec(table, i)
-        H, i = vec(table, i)
-        dout, i = mat(table, i)
-        tau0, order = table[i], table[i + 1]
-        actuator_output_derivatives(tau, cmd, H, order, dout[:, tau0:tau0 + 6])
-        return 0
+def kernel(package: str, name: str) -> Optional[Any]:
+    """The kernel ``name`` of ``package`` (``plant`` or ``controller``): from
+    the native library if one is in use, else numba's (``<package>.cfuncs``,
+    which imports numba), else None."""
+    address = native_address(f"{package}.{name}")
+    if address:
+        return NativeKernel(f"{package}.{name}", address)
+    if not HAVE_NUMBA or load_numba() is None:  # none, or one that does not import
+        return None
+    return getattr(importlib.import_module(f"{package}.cfuncs"), name)
 
 
-    @cfunc(SIGNATURE)
-    def disturbance_refresh(t, h, table):
-        """``delta(t)``.  Section: ``[d, delta]``."""
-        d, i = vec(table, table[REFRESH])
-        delta, i = vec(table, i)
-        delta[:] = disturbance(t, d)
-        return 0
-
-
-    @cfunc(SIGNATURE)
-    def disturbance_derivative(t, h, table):
-        """Time derivatives of ``delta`` at ``t``.  Section: ``[d, dout, delta0, order]``."""
-        d, i = vec(table, table[DERIVATIVES])
-        dout, i = mat(table, i)
-        delta0, order = table[i], table[i + 1]
-        disturbance_derivatives(t, d, order, dout[:, delta0:delta0 + 6])
-        return 0
-
-
-    @cfunc(SIGNATURE)
-    def state_derivatives(t, h, table):
-        """The right-hand side the steppers integrate, at ``t``, for model
-        exchange: :func:`plant.dynamics.plant_rhs` or
-        :func:`plant.dynamics.actuator_rhs` of the state ``y`` and the inputs
-        ``u`` as they stand.  Section: ``[system, y, u, p, out]``.  Declines
-        (1, ``out`` unchanged) when a state or an input is not finite."""
-        i = table[RHS]
-        system = table[i]
-        y, i = vec(table, i + 1)
-        u, i = vec(table, i)
-        p, i = vec(table, i)
-        out, i = vec(table, i)
-        if not (all_finite(y) and all_finite(u)):
-            return 1
-        if system == PLANT:
-            plant_rhs(t, y, u, p, out)
-        else:
-            actuator_rhs(t, y, u, p, out)
-        return 0
+def __getattr__(name: str) -> Any:
+    if name in KERNELS:
+        return kernel("plant", name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -34,24 +34,27 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional
 
-from numerics.compiled import py_func  # noqa: F401 - the kernels' callers take it from here
+from numerics import compiled as _compiled
+from numerics.compiled import load_numba, py_func  # noqa: F401 - the kernels' callers take them here
 
 from .env import cache_folder, cache_home
 from .sources import source_hash
 
-try:
-    import numba as _numba
-    from numba.core import caching as _caching
-    from numba.core import sigutils as _sigutils
-    from numba.core.ccallback import CFunc as _CFunc
-    from numba.core.runtime import rtsys as _rtsys
-except ImportError:  # numba is optional: the same functions run uncompiled
-    _numba = None
+#: numba, its cache classes and its runtime: set when numba is first imported
+#: (:func:`numerics.compiled.load_numba`; see there why not before)
+_numba: Any = None
+_caching: Any = None
+_sigutils: Any = None
+_CFunc: Any = None
+_rtsys: Any = None
 
-HAVE_NUMBA = _numba is not None and not getattr(_numba.config, "DISABLE_JIT", False)
+HAVE_NUMBA = _compiled.HAVE_NUMBA
 
 #: the hash of the sources: the name of the cache folder and the stamp of every entry
 SOURCES = source_hash(Path(__file__).resolve().parent.parent)
+#: the interpreter compiled code is made for (its implementation, version and C API)
+PYTHON = (f"{sys.implementation.name}-{sys.version_info[0]}.{sys.version_info[1]}"
+          f"{getattr(sys, 'abiflags', '')}")
 
 
 @functools.lru_cache(maxsize=None)  # one folder a process (a temporary one made once)
@@ -72,7 +75,8 @@ def kernel_cache_dir() -> str:
     return str(cache_folder(base / SOURCES, "the compiled kernels", "AUV_NUMBA_CACHE"))
 
 
-_CACHE_DIR = kernel_cache_dir() if _numba is not None else None
+#: :func:`kernel_cache_dir`, once numba is imported (None until then, and without numba)
+_CACHE_DIR: Optional[str] = None
 
 #: the file of a shipped folder that says what it fits and what it holds
 MANIFEST = "manifest.json"
@@ -83,14 +87,16 @@ _NOTES: List[str] = []
 _NOTED: set = set()
 
 
-def _note(message: str) -> None:
+def note(message: str) -> None:
+    """Keep ``message`` for :func:`kernel_notes` (once a process)."""
     if message not in _NOTED:
         _NOTED.add(message)
         _NOTES.append(message)
 
 
 def kernel_notes() -> List[str]:
-    """Why shipped kernels were not used since the last call (each reason once)."""
+    """Why shipped kernels (numba's, the native library) were not used
+    since the last call (each reason once)."""
     notes = _NOTES[:]
     del _NOTES[:]
     return notes
@@ -104,18 +110,18 @@ def kernel_target() -> Dict[str, Any]:
     import llvmlite.binding as ll
     import numpy
 
+    numba = load_numba()
     return {
         "format": 1,
         "sources": SOURCES,
-        "python": f"{sys.implementation.name}-{sys.version_info[0]}.{sys.version_info[1]}"
-                  f"{getattr(sys, 'abiflags', '')}",
-        "numba": _numba.__version__,
+        "python": PYTHON,
+        "numba": numba.__version__,
         "llvmlite": llvmlite.__version__,
         "numpy": numpy.__version__,
         "triple": ll.get_process_triple(),
         "cpu": PORTABLE_CPU,
-        "opt": str(_numba.config.OPT),
-        "boundscheck": str(_numba.config.BOUNDSCHECK),
+        "opt": str(numba.config.OPT),
+        "boundscheck": str(numba.config.BOUNDSCHECK),
     }
 
 
@@ -135,11 +141,11 @@ class _Shipped:
         try:
             data = (self.folder / name).read_bytes()
         except OSError as exc:
-            _note(f"shipped kernels: {self.folder / name} is unreadable ({exc}); "
+            note(f"shipped kernels: {self.folder / name} is unreadable ({exc}); "
                   f"compiling it here instead")
             return None
         if hashlib.sha256(data).hexdigest() != digest:
-            _note(f"shipped kernels: {self.folder / name} is damaged (its SHA-256 is not "
+            note(f"shipped kernels: {self.folder / name} is damaged (its SHA-256 is not "
                   f"the manifest's); compiling it here instead")
             return None
         return data
@@ -157,7 +163,7 @@ def index_entries(index: bytes) -> Dict[Any, str]:
     """The entries (key -> data file name) of numba's index file ``index``
     if it was written by this numba for these sources, else none."""
     f = io.BytesIO(index)
-    if pickle.load(f) != _numba.__version__:
+    if pickle.load(f) != load_numba().__version__:
         return {}
     stamp, overloads = pickle.loads(f.read())
     return overloads if stamp == SOURCES else {}
@@ -166,14 +172,20 @@ def index_entries(index: bytes) -> Dict[Any, str]:
 def use_kernels(folder: str | os.PathLike) -> Optional[str]:
     """Look for compiled kernels in the shipped ``folder`` too (after this
     machine's cache).  Returns None if it is used, else why not (also
-    noted for :func:`kernel_notes`)."""
+    noted for :func:`kernel_notes`).  Before numba is imported the folder
+    is checked when it is (what it must fit is numba's): a process that
+    never calls a compiled function never imports numba for it."""
     folder = Path(folder)
     if not HAVE_NUMBA:
         return "numba is not in use"
+    with _compiled._LOCK:  # the lock numba's import hooks run under (_on_numba)
+        if _numba is None:
+            _PENDING.append(folder)
+            return None
     why = "AUV_SHIPPED_KERNELS=0 is set" if os.environ.get("AUV_SHIPPED_KERNELS") == "0" \
         else _refusal(folder)
     if why is not None:
-        _note(f"shipped kernels in {folder} not used: {why}; the kernels are compiled here")
+        note(f"shipped kernels in {folder} not used: {why}; the kernels are compiled here")
         return why
     files = dict(json.loads((folder / MANIFEST).read_text())["files"])
     for shipped in _SHIPPED:
@@ -182,6 +194,25 @@ def use_kernels(folder: str | os.PathLike) -> Optional[str]:
             return None
     _SHIPPED.append(_Shipped(folder, files))
     return None
+
+
+#: shipped folders handed to :func:`use_kernels` before numba was imported
+_PENDING: List[Path] = []
+#: called once, before numba first compiles a kernel in this process (:func:`on_compile`)
+_ON_COMPILE: List[Callable[[], None]] = []
+
+
+def on_compile(hook: Callable[[], None]) -> None:
+    """Call ``hook()`` once, when numba is about to compile a kernel that
+    neither its cache nor a shipped folder holds (not for one that loads)."""
+    _ON_COMPILE.append(hook)
+
+
+def _compiling() -> None:
+    hooks = _ON_COMPILE[:]
+    del _ON_COMPILE[:]
+    for hook in hooks:
+        hook()
 
 
 def _refusal(folder: Path) -> Optional[str]:
@@ -205,7 +236,30 @@ def _portable(magic: tuple) -> tuple:
     return (magic[0], PORTABLE_CPU, "")
 
 
-if _numba is not None:
+def _on_numba(numba: Any) -> None:
+    """numba is imported: its cache classes, the cache folder, then the
+    shipped folders handed over before."""
+    global _numba, _caching, _sigutils, _CFunc, _rtsys, _CACHE_DIR, _KernelCache
+    from numba.core import caching, sigutils
+    from numba.core.ccallback import CFunc
+    from numba.core.runtime import rtsys
+
+    _caching, _sigutils, _CFunc, _rtsys = caching, sigutils, CFunc, rtsys
+    _KernelCache = _kernel_cache_class(caching)
+    _numba = numba
+    if HAVE_NUMBA:
+        _CACHE_DIR = kernel_cache_dir()
+    pending = _PENDING[:]
+    del _PENDING[:]
+    for folder in pending:
+        use_kernels(folder)
+
+
+_KernelCache: Any = None
+
+
+def _kernel_cache_class(_caching: Any) -> type:
+    """numba's cache of a function with :data:`_CACHE_DIR` and the shipped folders."""
     class _KernelLocator(_caching._CacheLocator):
         """``<cache>/<package>/``, stamped with :data:`SOURCES`."""
 
@@ -260,10 +314,12 @@ if _numba is not None:
                 if message not in _NOTED:
                     import sys
                     print(f"warning: {message}", file=sys.stderr)
-                _note(message)
+                note(message)
                 data = None
             if data is None and _SHIPPED:
                 data = self._load_shipped(sig, target_context)
+            if data is None:
+                _compiling()
             return data
 
         def _load_shipped(self, sig: Any, target_context: Any) -> Any:
@@ -276,9 +332,14 @@ if _numba is not None:
                     if payload is not None:
                         return self._impl.rebuild(target_context, payload)
                 except Exception as exc:  # noqa: BLE001 - never worse than compiling
-                    _note(f"shipped kernels: {self._impl.filename_base} in {shipped.folder} "
+                    note(f"shipped kernels: {self._impl.filename_base} in {shipped.folder} "
                           f"failed to load ({type(exc).__name__}: {exc}); compiling it here")
             return None
+
+    return _KernelCache
+
+
+_compiled._ON_IMPORT.append(_on_numba)
 
 
 def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
@@ -288,31 +349,33 @@ def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
     used for the integrator step, which takes the right-hand side as an
     argument: inlined, the right-hand side is resolved at compile time and the
     caller stays cacheable (numba cannot cache a function that passes another
-    compiled function around as a value).
+    compiled function around as a value).  numba is imported when a compiled
+    function is first used (:mod:`numerics.compiled`), not here.
     """
+    kw: dict[str, Any] = {"inline": "always"} if inline else {}
 
-    def wrap(f: Callable) -> Any:
-        if _numba is None:
-            return f
-        kw: dict[str, Any] = {}
-        if inline:
-            kw["inline"] = "always"
-        dispatcher = _numba.njit(**kw)(f)
+    def make(numba: Any, f: Callable) -> Any:
+        dispatcher = numba.njit(**kw)(f)
         if HAVE_NUMBA:  # what cache=True does, with the cache above
             dispatcher._cache = _KernelCache(f)
         return dispatcher
 
+    def wrap(f: Callable) -> Any:
+        return _compiled.deferred(f, make)
+
     return wrap(fn) if fn is not None else wrap
 
 
-
-
 def cfunc(signature: Any) -> Callable[[Callable], Any]:
-    """Compile ``fn`` as a C callback of ``signature`` (cached like :func:`njit`);
-    the decorated object's ``address`` is the C function pointer.  Without
+    """Compile ``fn`` as a C callback of ``signature`` (cached like :func:`njit`),
+    now: numba is imported, and the deferred functions made, first; the
+    decorated object's ``address`` is the C function pointer.  Without
     numba the decorator returns None: the caller keeps its Python path."""
     def wrap(f: Callable) -> Any:
         if not HAVE_NUMBA:
+            return None
+        _compiled.make_all()
+        if _numba is None:  # numba could not be imported
             return None
         # numba.cfunc(signature, cache=True), with the cache above
         kernel = _CFunc(f, _sigutils.normalize_signature(signature), locals={},

@@ -171,6 +171,9 @@ assert ckernels.stepper_step is None, "numba is in use"
 from conftest import run
 from pathlib import Path
 res = run(Path({fmus!r}), stop=0.02)
+from fmus import fastpath
+from plant import native
+assert not fastpath.enabled() and native.native_library() is None, "a compiled path ran"
 np.save({out!r}, res.data)
 print(json.dumps(res.names))
 """

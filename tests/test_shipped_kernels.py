@@ -120,7 +120,7 @@ def test_a_damaged_shipped_kernel_is_compiled_instead(fmu_dir, tmp_path):
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(bad, "w", zipfile.ZIP_DEFLATED) as zout:
         for item in zin.infolist():
             data = zin.read(item.filename)
-            if item.filename.startswith(f"resources/{FOLDER}/plant/ckernels.noop-") \
+            if item.filename.startswith(f"resources/{FOLDER}/plant/cfuncs.noop-") \
                     and item.filename.endswith(".nbc"):
                 data = data[:100] + bytes([data[100] ^ 1]) + data[101:]
                 damaged = item.filename.rsplit("/", 1)[1]
@@ -128,16 +128,20 @@ def test_a_damaged_shipped_kernel_is_compiled_instead(fmu_dir, tmp_path):
     home = tmp_path / "home"
     for d in ("cache", "numba"):
         (home / d).mkdir(parents=True)
-    r = first_use(bad, home)
+    r = first_use(bad, home, AUV_NATIVE_KERNELS="0")  # the slaves on numba's kernels
     assert r["compiled"] == 2, r
     assert sorted(p.name for p in (home / "numba").rglob("*") if p.is_file())[0].startswith(
-        "ckernels.noop-")
-    assert len(r["log"]) == 1 and damaged in r["log"][0] and "damaged" in r["log"][0], r["log"]
+        "cfuncs.noop-")
+    log = [line for line in r["log"] if "AUV_NATIVE_KERNELS is off" not in line]
+    assert len(r["log"]) == 2 and len(log) == 1, r["log"]
+    assert damaged in log[0] and "damaged" in log[0], r["log"]
 
 
 def test_shipped_kernels_that_do_not_fit_are_refused_with_the_reason(fmu_dir, tmp_path):
     """Another numba, another CPU, another source, an unreadable manifest:
     use_kernels refuses the folder and says why; the folder as shipped fits."""
+    jit.load_numba()  # checked at once (before numba's import, when it is imported)
+    jit.kernel_notes()  # the notes of earlier tests in this process
     with zipfile.ZipFile(fmu_dir / "AUVPlant.fmu") as z:
         z.extractall(tmp_path / "x", [n for n in z.namelist() if f"/{FOLDER}/" in n])
     shipped = tmp_path / "x" / "resources" / FOLDER
@@ -190,7 +194,7 @@ def test_the_sources_digest_covers_what_the_shipped_kernels_are_compiled_with(mo
 
     before = build.sources_digests(["AUVPlant"])
     here = build.toolchain()
-    assert here.startswith(f"{sys.implementation.name} ") and f"numba {jit._numba.__version__}" in here
+    assert here.startswith(f"{sys.implementation.name} ") and f"numba {jit.load_numba().__version__}" in here
     monkeypatch.setattr(build, "toolchain", lambda: here.replace("numba ", "numba 0."))
     assert build.sources_digests(["AUVPlant"]) != before
 
@@ -202,6 +206,7 @@ import sys
 import numpy as np
 from plant import ckernels, jit
 from plant.dynamics import plant_rhs
+kernel = ckernels.stepper_step
 loaded_without_refresh = "numba.np.linalg" not in sys.modules
 import numba
 
@@ -213,7 +218,7 @@ y = np.zeros(13); y[3] = 1.0; y[7:13] = 0.3
 out = np.zeros(13)
 from plant.parameters import VehicleParameters
 plant_rhs(0.0, y, np.ones(12), np.asarray(VehicleParameters().packed()), out)
-print(loaded_without_refresh, ckernels.stepper_step.address != 0, fresh(np.array([4.0, 3.0])),
+print(loaded_without_refresh, kernel.address != 0, fresh(np.array([4.0, 3.0])),
       bool(np.all(np.isfinite(out))), out[7] != 0.0)
 """
 

@@ -473,9 +473,9 @@ def test_a_home_that_cannot_be_written_still_compiles_and_caches_for_the_process
     env = {k: v for k, v in os.environ.items()
            if k not in ("XDG_CACHE_HOME", "AUV_NUMBA_CACHE", "AUV_NATIVE_CACHE")}
     env.update(HOME=str(home))
-    code = ("from plant.jit import njit, _CACHE_DIR\n"
+    code = ("from plant import jit\n"
             "def f(x):\n    return 2 * x + 1\n"
-            "print(njit(f)(20), _CACHE_DIR)\n")
+            "print(jit.njit(f)(20), jit._CACHE_DIR)\n")
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
                           text=True, timeout=300, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr

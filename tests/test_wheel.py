@@ -80,6 +80,7 @@ def test_the_wheel_ships_the_scenarios_and_no_build_outputs(wheel_env):
     for test in ("TEST1", "TEST2", "TEST3", "TEST4"):
         assert f"cosim/scenarios/{test}.toml" in names
     assert "fmus/shim/status_shim.c" in names or any(n.startswith("fmus/shim/") for n in names)
+    assert "fmus/kernel_runtime.c" in names  # the runtime of the FMUs' native kernel library
     assert not [n for n in names if n.endswith(".fmu") or n.startswith("build/")]
 
 

@@ -94,16 +94,18 @@ def with_progress(sc: Scenario, flag: bool | None) -> Scenario:
 
 
 def say_if_kernels_compile() -> None:
-    """Say on stderr that numba is about to compile the kernels, when its
-    on-disk cache holds none for the current sources (the first run, or the
-    first after the physics changed): 10-60 s without output otherwise."""
-    from plant.jit import HAVE_NUMBA, kernel_cache_dir
+    """Say on stderr, once, that numba is about to compile a kernel, when
+    this process is about to (none in its on-disk cache or shipped for the
+    current sources: the first run, or the first after the physics
+    changed): 10-60 s without output otherwise.  Nothing is said where the
+    kernels load (the FMUs' native library, numba's cache)."""
+    from plant.jit import kernel_cache_dir, on_compile
 
-    folder = kernel_cache_dir() if HAVE_NUMBA else None
-    # numba makes empty subfolders when it decorates: only a file is a compiled kernel
-    if folder is not None and not any(p.is_file() for p in Path(folder).rglob("*")):
+    def say() -> None:
         print(f"compiling the numerical kernels on first use (numba; up to a minute, once; "
-              f"cached in {folder})...", file=sys.stderr, flush=True)
+              f"cached in {kernel_cache_dir()})...", file=sys.stderr, flush=True)
+
+    on_compile(say)
 
 
 def experiment_flags(args: argparse.Namespace,
