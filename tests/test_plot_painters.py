@@ -151,6 +151,23 @@ def test_a_panel_cut_short_leaves_the_earlier_picture_and_no_part_file(run, tmp_
     assert sorted(p.name for p in tmp_path.iterdir()) == ["quaternion.png"]
 
 
+@pytest.mark.parametrize("name", ["sliding_vector", "quaternion"])
+def test_a_panel_is_written_at_a_fast_compression_with_the_pixels_drawn(run, name, tmp_path):
+    """zlib's fast level: the pixels the figure was drawn with, in a file
+    somewhat larger than PIL's default level writes."""
+    from PIL import Image
+
+    from cosim.studies.plots import _save
+
+    fig = PANELS[name](run[0], "TEST3", 10.0)
+    path = _save(fig, tmp_path / f"{name}.png")
+    drawn = np.asarray(fig.canvas.buffer_rgba())
+    assert np.array_equal(np.asarray(Image.open(path)), drawn)
+    default = io.BytesIO()
+    Image.fromarray(drawn).save(default, format="png")  # PIL's level 6
+    assert default.tell() < path.stat().st_size < 1.25 * default.tell()
+
+
 def test_without_painters_the_panels_are_drawn_here(run, tmp_path):
     res, npz = run
     painters = Painters.start(enabled=False)

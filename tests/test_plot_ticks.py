@@ -183,3 +183,57 @@ def test_a_painter_freezes_what_it_holds_and_collects_first_only_while_no_job_wa
     finally:
         gc.unfreeze()
     assert len(collected) == (0 if job_came else 1)
+
+
+@pytest.mark.parametrize("name", list(PANELS))
+def test_a_panel_whose_axes_keep_their_ticks_is_drawn_as_matplotlib_draws_it(
+        run, name, monkeypatch):
+    mine = io.BytesIO()
+    plots.draw_panel(name, run, "TEST3", 10.0, mine)
+    monkeypatch.setattr(plots, "_keep_ticks", lambda axis: None)
+    theirs = io.BytesIO()
+    plots.draw_panel(name, run, "TEST3", 10.0, theirs)
+    assert mine.getvalue() == theirs.getvalue()
+
+
+def test_an_axis_finds_its_ticks_again_only_when_its_view_or_place_changes(monkeypatch):
+    from matplotlib.axis import Axis
+
+    fig, (ax,) = new_figure(1, 3)
+    ax.plot([0.0, 10.0], [0.0, 1.0])
+    found, measured = [], []
+    update, measure = Axis._update_ticks, Axis._get_ticklabel_bboxes
+    monkeypatch.setattr(Axis, "_update_ticks", lambda self: found.append(self) or update(self))
+    monkeypatch.setattr(Axis, "_get_ticklabel_bboxes", lambda self, *a: measured.append(self)
+                        or measure(self, *a))
+    plots._keep_ticks(ax.xaxis)
+    renderer = fig.canvas.get_renderer()
+    first = ax.xaxis._update_ticks()
+    assert ax.xaxis._update_ticks() == first and len(found) == 1
+    boxes = ax.xaxis._get_ticklabel_bboxes(first, renderer)
+    assert ax.xaxis._get_ticklabel_bboxes(first, renderer) == boxes and len(measured) == 1
+    assert [t.get_loc() for t in first] == list(range(0, 11, 2))
+    ax.set_xlim(0.0, 5.0)  # a new view: found again, labels measured again
+    assert [t.get_loc() for t in ax.xaxis._update_ticks()] == list(range(6))
+    ax.xaxis._get_ticklabel_bboxes(ax.xaxis._update_ticks(), renderer)
+    assert len(found) == 2 and len(measured) == 2
+    ax.set_position([0.1, 0.1, 0.05, 0.8])  # a new place (narrower: fewer ticks fit)
+    assert len(ax.xaxis._update_ticks()) < 6 and len(found) == 3
+    # ticks it did not find (another axis's) are measured, not kept
+    other = ax.yaxis._update_ticks()
+    ax.xaxis._get_ticklabel_bboxes(other, renderer)
+    assert len(measured) == 3
+
+
+def test_a_panel_finds_each_axis_ticks_at_most_twice(run, monkeypatch):
+    """Once where the axes were made, once where the layout puts them
+    (eight times, and the labels measured four times, without)."""
+    from matplotlib.axis import Axis
+
+    found = []
+    update = Axis._update_ticks
+    monkeypatch.setattr(Axis, "_update_ticks", lambda self: found.append(self) or update(self))
+    fig = PANELS["attitude"](run, "TEST3", 10.0)
+    plots._save(fig, io.BytesIO())
+    assert len(fig.axes) == 3
+    assert max(found.count(axis) for a in fig.axes for axis in (a.xaxis, a.yaxis)) <= 2

@@ -23,7 +23,8 @@ from ..scenario import parse_sets
 from .batch import (STOP_GRACE, Batch, BatchError, BatchInterrupted, Task, add_batch_options,
                     add_system_options, check_batch_options, command, pool_size, resume,
                     run_task)
-from .metrics import Metric, MetricsError, add_metric_option, parse_metric, unique_names
+from .metrics import (TOLERANCE, Metric, MetricsError, add_metric_option, parse_metric,
+                      unique_names)
 from .outputs import pyplot, write_json
 from .sampling import (Distribution, DistributionError, check_distributions, check_keys, draw,
                        distribution_from_table, parse_distribution, test4_distributions)
@@ -32,8 +33,6 @@ from .systems import MonolithicSystem, ScenarioSystem, warm_monolithic
 __all__ = ["STOP_GRACE", "Campaign", "CampaignError", "CampaignInterrupted", "CampaignPlan",
            "Test4Plan", "perturbed_run", "summarize", "parse_seeds", "main"]
 
-#: the paper's TEST-4 accuracy claim (Fig. 6 zoom): steady |e_r_i| within 5e-4 m
-TOLERANCE = 5e-4
 STEADY_FROM = 10.0
 #: most runs in one campaign (its manifest and the rows are held in memory)
 MAX_SEEDS = 1_000_000

@@ -41,6 +41,8 @@ TRANSIENT = (0.0, 5.0)
 STEADY = (10.0, 20.0)
 #: band of the reaching time: ``max_i |sigma_i|`` below it (m/s, rad/s)
 SIGMA_TOL = 1e-3
+#: the paper's TEST-4 accuracy claim (Fig. 6 zoom): steady |e_r_i| within 5e-4 m
+TOLERANCE = 5e-4
 
 
 class MetricsError(CosimError):

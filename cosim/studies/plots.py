@@ -206,7 +206,20 @@ PAD = 3 / 72
 def new_figure(rows: int, height: float, sharex: bool = False) -> tuple[Figure, list[Any]]:
     """A figure 8 in wide of ``rows`` axes stacked, for the Agg canvas
     (no pyplot: nothing is registered, nothing needs closing), laid out
-    near where :func:`stack_layout` will put them."""
+    near where :func:`stack_layout` will put them: one made ahead
+    (:func:`make_ahead`) if this process holds one of that shape, made
+    with the same settings, else a new one."""
+    from matplotlib import rcParams
+
+    for k, (fig, rc) in enumerate(_AHEAD.get((rows, height, sharex), [])):
+        # raw values compared: RcParams' own lookup of "backend" could pick one
+        if dict.__eq__(rcParams, rc):
+            del _AHEAD[rows, height, sharex][k]
+            return fig, list(fig.axes)
+    return _made_figure(rows, height, sharex)
+
+
+def _made_figure(rows: int, height: float, sharex: bool) -> tuple[Figure, list[Any]]:
     from matplotlib import rc_context
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
@@ -221,6 +234,40 @@ def new_figure(rows: int, height: float, sharex: bool = False) -> tuple[Figure, 
         axes = list(fig.subplots(rows, 1, sharex=sharex, squeeze=False)[:, 0])
     _place(fig, [(0.8, 0.05, 0.05 if sharex else 0.45, 0.25)] * rows)
     return fig, axes
+
+
+#: figures made ahead by :func:`make_ahead`, by :func:`new_figure`'s
+#: ``(rows, height, sharex)``, each with the settings (``rcParams``) it was made with
+_AHEAD: dict[tuple[int, float, bool], list[tuple[Figure, dict[str, Any]]]] = {}
+
+#: major tick objects made ahead on each axis of a figure made ahead: the
+#: most a linear axis draws (its locator's at most 9 intervals: 10 ticks in
+#: view) and one beyond each end, which matplotlib makes as well
+TICKS_AHEAD = 12
+
+
+def make_ahead(stop: Callable[[], bool] = lambda: False) -> None:
+    """Make the figures a run's panels ask :func:`new_figure` for
+    (:data:`FIGURES`, in :data:`DRAW_ORDER`), each axis with the tick
+    objects a drawing makes (:data:`TICKS_AHEAD` major ticks, made from
+    the axis's tick keywords as a drawing makes them, and its first minor
+    tick), until ``stop()``: what a painter does while it waits for its job,
+    about a fifth of a panel's time taken off it.  The processes forked from
+    this one inherit them; a figure that a panel's code then changes gets
+    every change, as a new one does, so the pictures are the same."""
+    from matplotlib import rcParams
+
+    rc = dict.copy(rcParams)
+    for name in DRAW_ORDER:
+        if stop():
+            return
+        fig, axes = _made_figure(*FIGURES[name])
+        _AHEAD.setdefault(FIGURES[name], []).append((fig, rc))
+        for axis in (axis for ax in axes for axis in (ax.xaxis, ax.yaxis)):
+            if stop():  # kept with the ticks made so far: a drawing makes the others
+                return
+            axis.get_major_ticks(TICKS_AHEAD)
+            axis.get_minor_ticks(1)
 
 
 #: mathematical texts a process keeps parsed: the rehearsal and a run's six
@@ -399,6 +446,37 @@ def _minor_locations(axis: Any, locator: Any) -> np.ndarray:
     return locs[(at >= lo - tol) & (at <= hi + tol)]
 
 
+def _keep_ticks(axis: Any) -> None:
+    """Make ``axis`` find its ticks and measure their labels again only
+    when its view or its place on the figure has changed: matplotlib finds
+    them (the locator's places, the formatter's labels, each tick moved
+    and labelled) at every measurement of the axis, of its label and of
+    its spine and at its draw, eight times a panel, and measures the labels
+    four times, where they are the same but after :func:`stack_layout` has
+    moved the axes.  For a figure whose texts, scales, locators and
+    formatters are set (a panel's, when it is saved)."""
+    update = getattr(axis, "_update_ticks", None)
+    measure = getattr(axis, "_get_ticklabel_bboxes", None)
+    if update is None or measure is None:  # a matplotlib without them: measured as it does
+        return
+    kept: list[Any] = [None, [], None, None]  # the view and place, ticks, their labels' boxes
+
+    def update_ticks() -> list[Any]:
+        key = (tuple(axis.get_view_interval()), axis.axes.bbox.bounds)
+        if kept[0] != key:
+            kept[:] = [key, update(), None, None]
+        return list(kept[1])
+
+    def ticklabel_boxes(ticks: list[Any], renderer: Any) -> Any:
+        if ticks != kept[1]:
+            return measure(ticks, renderer)
+        if kept[3] is not renderer:
+            kept[2], kept[3] = measure(ticks, renderer), renderer
+        return [list(boxes) for boxes in kept[2]]
+
+    axis._update_ticks, axis._get_ticklabel_bboxes = update_ticks, ticklabel_boxes
+
+
 def minor_ticks_as_collections(fig: Figure) -> None:
     """The minor ticks of every log axis of ``fig`` whose minor ticks are
     unlabelled drawn by a :class:`MinorTicks` (the same marks and grid
@@ -416,12 +494,23 @@ def minor_ticks_as_collections(fig: Figure) -> None:
             ax.add_artist(_minor_ticks_type()(axis))
 
 
+#: zlib's level for the PNGs (PIL's default is 6): the same pixels, a run's
+#: six panels encoded in 0.13 s of processor time instead of 0.21 s, in 8 %
+#: more bytes (566 kB instead of 523 kB for TEST 3); levels 1-3 are zlib's
+#: fast strategy, and 3 the smallest of them
+PNG_COMPRESSION = 3
+
+
 def _save(fig: Figure, path: Path) -> Path:
     thin_lines(fig)
     minor_ticks_as_collections(fig)
+    for axes in fig.axes:
+        for axis in (axes.xaxis, axes.yaxis):
+            _keep_ticks(axis)
     stack_layout(fig)
+    png = {"dpi": DPI, "format": "png", "pil_kwargs": {"compress_level": PNG_COMPRESSION}}
     if not isinstance(path, (str, os.PathLike)):  # a file object (the benchmark's)
-        fig.savefig(path, dpi=DPI, format="png")
+        fig.savefig(path, **png)
         return path
     # written whole or not at all: a killed command, or a helper left drawing
     # by a painter that died while the command draws the same panel, never
@@ -429,7 +518,7 @@ def _save(fig: Figure, path: Path) -> Path:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
     try:
-        fig.savefig(tmp, dpi=DPI, format="png")
+        fig.savefig(tmp, **png)
         os.replace(tmp, path)
     finally:
         tmp.unlink(missing_ok=True)
@@ -453,10 +542,18 @@ def _log_limits(ax: Any, values: Sequence[np.ndarray], bound: float | None = Non
         ax.set_ylim(pos.min() / 3.0, pos.max() * 3.0)
 
 
-def _three_by_two(t: np.ndarray, x: np.ndarray, labels: Sequence[str],
+#: the figure each panel is drawn on: :func:`new_figure`'s ``(rows, height
+#: (in), sharex)``, which a painter makes ahead (:func:`make_ahead`)
+FIGURES: dict[str, tuple[int, float, bool]] = {
+    "attitude": (3, 7, True), "velocities": (2, 6, True), "quaternion": (2, 6, True),
+    "position_error": (3, 8.5, False), "forces": (2, 6, True),
+    "sliding_vector": (3, 8.5, False)}
+
+
+def _three_by_two(name: str, t: np.ndarray, x: np.ndarray, labels: Sequence[str],
                   ylabels: Sequence[str], title: str) -> Figure:
-    """Columns 1-3 of ``x`` above, 4-6 below (linear / angular)."""
-    fig, ax = new_figure(2, 6, sharex=True)
+    """The panel ``name``: columns 1-3 of ``x`` above, 4-6 below (linear / angular)."""
+    fig, ax = new_figure(*FIGURES[name])
     for row in range(2):
         for i in range(3):
             ax[row].plot(t, x[:, 3 * row + i], label=labels[3 * row + i])
@@ -471,7 +568,7 @@ def _three_by_two(t: np.ndarray, x: np.ndarray, labels: Sequence[str],
 def attitude_figure(res: Any, title: str) -> Figure:
     """zyx Euler angles, actual and desired; the desired angles are drawn
     within 180 deg of the actual ones (:func:`desired_near_actual`)."""
-    fig, ax = new_figure(3, 7, sharex=True)
+    fig, ax = new_figure(*FIGURES["attitude"])
     t = res.t
     e = _euler_deg(res.quat)
     ed = desired_near_actual(e, _euler_deg(res.q_d))
@@ -487,7 +584,7 @@ def attitude_figure(res: Any, title: str) -> Figure:
 
 
 def quaternion_figure(res: Any, title: str) -> Figure:
-    fig, ax = new_figure(2, 6, sharex=True)
+    fig, ax = new_figure(*FIGURES["quaternion"])
     for i, n in enumerate(("$\\eta$", "$\\epsilon_1$", "$\\epsilon_2$", "$\\epsilon_3$")):
         ax[0].plot(res.t, res.quat[:, i], label=n)
     ax[0].set_ylabel("quaternion (1)")
@@ -506,10 +603,10 @@ def position_error_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     error angle ``2 acos|eta~|`` on log axes in the steady window, against the
     paper's position accuracy and the TESTs' attitude bound."""
     from controller.references import attitude_error_angle
-    from .campaign import TOLERANCE as POSITION_BOUND  # the campaigns' machinery: imported here
+    from .metrics import TOLERANCE as POSITION_BOUND
 
     t = res.t
-    fig, ax = new_figure(3, 8.5)
+    fig, ax = new_figure(*FIGURES["position_error"])
     for i, n in enumerate("xyz"):
         ax[0].plot(t, res.e_r[:, i], label=f"$e_{n}$")
     ax[0].set_ylabel("position error (m)")
@@ -549,7 +646,7 @@ def sliding_vector_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     log axis in the steady window (the 2-SM estimate: ``O(Ts^2)``)."""
     from .metrics import SIGMA_TOL, reaching_time
     t, s = res.t, np.asarray(res.sigma, float)
-    fig, ax = new_figure(3, 8.5)
+    fig, ax = new_figure(*FIGURES["sliding_vector"])
     names = [f"$\\sigma_{i}$" for i in range(1, 7)]
     for row, unit in ((0, "m/s"), (1, "rad/s")):
         for i in range(3):
@@ -582,13 +679,13 @@ def sliding_vector_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
 PANELS: dict[str, Callable[[Any, str, float], Figure]] = {
     "attitude": lambda res, title, steady_from: attitude_figure(res, title),
     "velocities": lambda res, title, steady_from: _three_by_two(
-        res.t, res.nu, ("u", "v", "w", "p", "q", "r"), ("linear (m/s)", "angular (rad/s)"),
-        f"{title}: body velocities"),
+        "velocities", res.t, res.nu, ("u", "v", "w", "p", "q", "r"),
+        ("linear (m/s)", "angular (rad/s)"), f"{title}: body velocities"),
     "quaternion": lambda res, title, steady_from: quaternion_figure(res, title),
     "position_error": position_error_figure,
     "forces": lambda res, title, steady_from: _three_by_two(
-        res.t, res.tau, [f"$\\tau_{i}$" for i in range(1, 7)], ("force (N)", "torque (N m)"),
-        f"{title}: actuator forces and torques"),
+        "forces", res.t, res.tau, [f"$\\tau_{i}$" for i in range(1, 7)],
+        ("force (N)", "torque (N m)"), f"{title}: actuator forces and torques"),
     "sliding_vector": sliding_vector_figure,
 }
 
@@ -639,10 +736,11 @@ class Painters:
     """Processes that draw a run's panels, side by side, forked from this one.
 
     One process, the painter, is forked by :meth:`start` before a command's
-    work: it imports matplotlib and draws a first figure while the command
-    loads and steps, on a core the command leaves idle.  Given the panels,
-    it reads the run's ``result.npz`` and forks a helper for each further
-    share (``workers`` shares in all, :data:`DRAW_ORDER` dealt in turn), so
+    work: it gets ready (:func:`get_ready`: imports matplotlib, draws a
+    first figure, then the panels' texts and figures ahead) while the
+    command loads and steps, on a core the command leaves idle.  Given the
+    panels, it reads the run's ``result.npz`` and forks a helper for each
+    further share (``workers`` shares in all, :data:`DRAW_ORDER` dealt in turn), so
     that the helpers start with what it loaded and warmed and none imports
     matplotlib again.  Forked once the result is in memory (``res``), the
     painter shares it with this process instead (nothing is copied or
@@ -815,9 +913,10 @@ def rehearsal_run(n: int = 201) -> PaperSignals:
 
 
 def get_ready(rehearsal: bool = True, stop: Callable[[], bool] = lambda: False) -> None:
-    """What a painter does before its first job: :func:`rehearse` (unless
-    it was forked with the result, when there is no run to wait for; until
-    ``stop()``, which says that the job has come), then
+    """What a painter does before its first job: :func:`rehearse` and
+    :func:`make_ahead` (unless it was forked with the result, when there is
+    no run to wait for; until ``stop()``, which says that the job has
+    come), then
     leave what this process holds (the command's modules, matplotlib's, the
     rehearsal's parses) to no collection of the garbage collector again
     (``gc.freeze``): it would walk them at every full collection while a
@@ -825,6 +924,7 @@ def get_ready(rehearsal: bool = True, stop: Callable[[], bool] = lambda: False) 
     as the painter and its helpers."""
     if rehearsal:
         rehearse(stop)
+        make_ahead(stop)
     if not stop():  # a tenth of a second the job does not wait for
         gc.collect()
     gc.freeze()
@@ -834,7 +934,8 @@ def rehearse(stop: Callable[[], bool] = lambda: False) -> None:
     """Import matplotlib and draw a figure with the panels' kinds of text
     (plain, mathematical, log-axis tick labels), so that the fonts, the
     parser of mathematical text and Agg are loaded before the first panel
-    (and what :func:`position_error_figure` imports); then build the panels
+    (and what the panels import: not the campaigns' machinery, whose
+    tolerance :func:`position_error_figure` draws); then build the panels
     of :func:`rehearsal_run` and measure their mathematical texts (titles,
     axis labels, legends), so that those the run's panels share with them
     are parsed already (:func:`_math_parser`); not their tick labels, whose
@@ -843,7 +944,7 @@ def rehearse(stop: Callable[[], bool] = lambda: False) -> None:
     when it is drawn, and the run's panels do not wait for the rehearsal."""
     import io
 
-    from . import campaign  # noqa: F401
+    from . import metrics  # noqa: F401 -- with the physics the panels compute with
 
     fig, ax = new_figure(2, 3)
     ax[0].plot([0.0, 1.0], [1.0, 2.0], label="$\\sigma_1$")
