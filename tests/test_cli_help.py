@@ -166,3 +166,18 @@ def test_the_reference_runs_without_loading_fmi_or_the_master(tmp_path):
     assert (loaded, code) == ("[]", "0"), out.stderr
     rows = (tmp_path / "ref" / "result.csv").read_text().count("\n")
     assert rows == 1 + 201  # the header, then t = 0, 1 ms, ..., 0.2 s
+
+
+def test_an_interrupt_outside_a_run_is_one_line_not_a_traceback(monkeypatch, capsys):
+    """Ctrl-C while a command loads (its imports, its scenario, its FMUs),
+    before a run takes it: one line and the shell's code for an interrupt."""
+    import importlib
+
+    cli = importlib.import_module("cosim.cli.main")  # the module (cosim.cli.main is its main)
+
+    def loading(args, painters):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "_run", loading)
+    assert main(["run", "TEST3", "--no-plots"]) == 130
+    assert capsys.readouterr().err == "error: interrupted\n"

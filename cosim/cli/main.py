@@ -394,6 +394,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SystemExit as exc:  # --help, or a delegated command's own exit
         _exited_with(exc.code)
         raise
+    except KeyboardInterrupt:  # Ctrl-C where no command's work took it (loading, parsing)
+        print("error: interrupted", file=sys.stderr)
+        return _exited_with(130)
     except Exception as exc:
         if not _is_bad_input(exc):
             raise
