@@ -48,6 +48,23 @@ def run(fmu_dir, extra="", base="TEST3.toml", out_dir=None, **sets):
     return Execution(sc.components, sc.connections, sc.settings, sc.events, out_dir=out_dir).run()
 
 
+def flip_member(fmu: Path, member: str) -> None:
+    """Invert 16 bytes in the middle of ``member``'s compressed data in the
+    FMU (a zip) ``fmu``, in place: a member whose CRC no longer matches."""
+    import zipfile
+
+    with zipfile.ZipFile(fmu) as zf:
+        info = zf.getinfo(member)
+    with open(fmu, "r+b") as fh:
+        fh.seek(info.header_offset + 26)
+        n, m = int.from_bytes(fh.read(2), "little"), int.from_bytes(fh.read(2), "little")
+        at = info.header_offset + 30 + n + m + info.compress_size // 2
+        fh.seek(at)
+        data = fh.read(16)
+        fh.seek(at)
+        fh.write(bytes(b ^ 0xFF for b in data))
+
+
 # -- what the plots show ---------------------------------------------------------------
 
 PANELS = ("attitude", "velocities", "quaternion", "position_error", "forces", "sliding_vector")

@@ -550,6 +550,10 @@ def test_the_written_scenario_is_test3():
 #: the other says instead of naming the field: the base's event adds a bias
 #: to plant.tau[1], which only a connected input takes
 NEEDED_BY = {"connections": "plant.tau[1] is not connected"}
+#: how a message names one entry of a table of variables (``parameter controller.a: ...``,
+#: ``start value plant.r[1]: ...``): naming the entry names the field
+ENTRY = {"parameters": r"^error: .*\bparameter \w+\.\S+: ",
+         "start": r"^error: .*\bstart value \w+\.\S+: "}
 
 
 def judge(rc: int, err: str, form: Form, value: Any, name: str) -> None:
@@ -568,7 +572,8 @@ def judge(rc: int, err: str, form: Form, value: Any, name: str) -> None:
     else:
         line = assert_refused(rc, err)
         if form.fits(value):
-            assert name in err or (name in NEEDED_BY and NEEDED_BY[name] in err), \
+            assert (name in err or (name in NEEDED_BY and NEEDED_BY[name] in err)
+                    or (name in ENTRY and re.search(ENTRY[name], err, re.M))), \
                 f"{value!r} of the form of {name} refused without naming it: {line}"
 
 
@@ -606,6 +611,12 @@ def test_a_refusal_of_a_value_of_the_fields_form_names_the_field():
     judge(2, "error: bad\n", NUMBER, "abc", "step")
     with pytest.raises(AssertionError, match="refused without naming it"):
         judge(2, "error: something else\n", NUMBER, 1e-4, "step")
+    table = FIELDS[("components", "controller", "parameters")]
+    judge(2, "error: s.toml:24: parameter controller.a: a is Real: NaN is no value to set "
+             "(give a number)\n", table, {"a": math.nan}, "parameters")
+    with pytest.raises(AssertionError, match="refused without naming it"):
+        judge(2, "error: s.toml:24: a is Real: NaN is no value\n", table, {"a": math.nan},
+              "parameters")
 
 
 @settings(max_examples=EXAMPLES, deadline=None,
@@ -613,6 +624,8 @@ def test_a_refusal_of_a_value_of_the_fields_form_names_the_field():
 @given(path=st.sampled_from(sorted(FIELDS, key=repr)), value=WRONG_VALUES)
 # a start value the FMU refuses at initialization: the message names the scenario's field
 @example(path=("components", "controller", "start"), value={"a": math.inf})
+# a parameter the master refuses before the run: the message names the entry of the table
+@example(path=("components", "controller", "parameters"), value={"a": math.nan})
 def test_any_field_of_a_scenario_with_a_wrong_value(sandbox, path, value):
     text = toml_text(replaced(path, value))
     rc, err, _ = run_scenario(sandbox, text, *CAPPED)

@@ -25,6 +25,7 @@ import pytest
 from cosim.fmi import ComponentError, component, load_component
 from cosim.scenario.resolver import ensure_project_fmus
 from fmus.build import FMUS, SOURCES_MEMBER, build, fmu_problems, sources_digests
+from conftest import flip_member
 
 ROOT = Path(__file__).resolve().parents[1]
 TS = 2e-4
@@ -173,24 +174,12 @@ def test_a_broken_or_stale_project_fmu_is_rebuilt_and_only_it(tmp_path, built, b
 # ------------------------------------------------------------------ extraction
 
 
-def _flip(fmu: Path, member: str) -> None:
-    """Invert 16 bytes in the middle of ``member``'s compressed data."""
-    with zipfile.ZipFile(fmu) as zf:
-        info = zf.getinfo(member)
-    with open(fmu, "r+b") as fh:
-        fh.seek(info.header_offset + 26)
-        n, m = int.from_bytes(fh.read(2), "little"), int.from_bytes(fh.read(2), "little")
-        at = info.header_offset + 30 + n + m + info.compress_size // 2
-        fh.seek(at)
-        data = fh.read(16)
-        fh.seek(at)
-        fh.write(bytes(b ^ 0xFF for b in data))
 
 
 def test_a_corrupted_member_is_refused_naming_file_and_member(tmp_path, built, private_tmp):
     fmu = tmp_path / "Damaged.fmu"
     shutil.copy(built / "AUVPlant.fmu", fmu)
-    _flip(fmu, PYTHONFMU_SO)
+    flip_member(fmu, PYTHONFMU_SO)
     with pytest.raises(ComponentError) as err:
         load_component("plant", fmu)
     assert str(fmu) in str(err.value) and PYTHONFMU_SO in str(err.value)

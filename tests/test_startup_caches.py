@@ -27,6 +27,7 @@ from fmus.build import (
     sources_digests,
 )
 from fmus.fmi3 import fmi3_name
+from conftest import flip_member
 
 ROOT = Path(__file__).resolve().parents[1]
 FILES = [v for name in FMUS for v in (name, fmi3_name(name))]
@@ -69,18 +70,6 @@ def crc_reads(monkeypatch) -> list[str]:
     return reads
 
 
-def _flip(fmu: Path, member: str) -> None:
-    """Invert 16 bytes in the middle of ``member``'s data, in place."""
-    with zipfile.ZipFile(fmu) as zf:
-        info = zf.getinfo(member)
-    with open(fmu, "r+b") as fh:
-        fh.seek(info.header_offset + 26)
-        n, m = int.from_bytes(fh.read(2), "little"), int.from_bytes(fh.read(2), "little")
-        at = info.header_offset + 30 + n + m + info.compress_size // 2
-        fh.seek(at)
-        data = fh.read(16)
-        fh.seek(at)
-        fh.write(bytes(b ^ 0xFF for b in data))
 
 
 # ------------------------------------------------------------------ the CRC record
@@ -106,10 +95,10 @@ def test_a_file_damaged_after_its_check_is_read_again_and_rebuilt(folder, crc_re
     if how == "replaced":
         damaged = folder / "damaged.tmp"
         shutil.copy2(fmu, damaged)
-        _flip(damaged, PYTHONFMU_SO)
+        flip_member(damaged, PYTHONFMU_SO)
         os.replace(damaged, fmu)
     else:
-        _flip(fmu, PYTHONFMU_SO)
+        flip_member(fmu, PYTHONFMU_SO)
         os.utime(fmu, ns=(before.st_atime_ns, before.st_mtime_ns))
         assert os.stat(fmu).st_mtime_ns == before.st_mtime_ns
     del crc_reads[:]
