@@ -181,3 +181,23 @@ def test_an_interrupt_outside_a_run_is_one_line_not_a_traceback(monkeypatch, cap
     monkeypatch.setattr(cli, "_run", loading)
     assert main(["run", "TEST3", "--no-plots"]) == 130
     assert capsys.readouterr().err == "error: interrupted\n"
+
+
+def test_a_reader_that_stops_early_costs_no_result_and_no_traceback(tmp_path):
+    """``auv-cosim reference TEST3 | head -1``: the command's later lines
+    find the pipe closed; it goes on, writes every result and panel, and
+    ends with its own status (0), not a traceback of a print."""
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "ref"
+    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli.main", "reference", "TEST3",
+                             "--set", "t_end=0.2", "--out", str(out)], cwd=root,
+                            env={**os.environ, "PYTHONPATH": str(root)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    first = proc.stdout.readline()
+    proc.stdout.close()  # the reader goes: every later line meets a closed pipe
+    err = proc.stderr.read()
+    assert proc.wait(timeout=300) == 0, err
+    assert first.startswith("TEST3: "), first
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert {"result.csv", "result.npz", "summary.json", "position_error.png"} <= \
+        {p.name for p in out.iterdir()}

@@ -385,6 +385,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     which case the process ends without its teardown, :func:`end_quickly`)."""
     if argv is None:
         end_quickly()
+        sys.stdout, sys.stderr = ReaderMayGo(sys.stdout), ReaderMayGo(sys.stderr)
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] in _DELEGATED:
@@ -438,6 +439,43 @@ def end_quickly() -> None:
         os._exit(status)
 
     atexit.register(end)
+
+
+class ReaderMayGo:
+    """This process's ``sys.stdout`` (or ``stderr``) where whoever reads it
+    may stop before the command ends (``auv-cosim run TEST3 | head -3``):
+    once a write finds the pipe closed, the rest of what the command prints
+    goes to ``os.devnull`` and the command goes on, so that its results and
+    plots are written whole and it ends with its own status, not a
+    traceback of the print that found the pipe closed."""
+
+    def __init__(self, stream: Any) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._reader_gone()
+            return len(text)
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._reader_gone()
+
+    def _reader_gone(self) -> None:
+        import os
+
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            os.dup2(devnull, self._stream.fileno())  # what is still buffered goes there too
+        finally:
+            os.close(devnull)
+
+    def __getattr__(self, name: str) -> Any:  # isatty, fileno, buffer, encoding, ...
+        return getattr(self._stream, name)
 
 
 def _is_bad_input(exc: Exception) -> bool:
