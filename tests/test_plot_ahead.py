@@ -55,6 +55,7 @@ def no_figures_ahead():
     plots._AHEAD.clear()
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # a diverged run's inf is drawn, not warned
 @pytest.mark.parametrize("run", list(RUNS))
 def test_panels_on_figures_made_ahead_are_the_pixels_of_new_figures(run, no_figures_ahead):
     res = RUNS[run]()
