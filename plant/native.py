@@ -69,8 +69,9 @@ def use_native(folder: str | os.PathLike) -> Optional[str]:
             except Exception as exc:  # noqa: BLE001 - a hostile manifest: refused, never raised
                 why = f"its {MANIFEST} is unusable ({type(exc).__name__}: {exc})"
     if why is not None and why != "the folder ships no native library":
-        note(f"native kernels in {folder} not used: {why}; the kernels come from numba, or "
-             f"run in Python without it")
+        served = ("the kernels come from the library in use" if _REGISTERED else
+                  "the kernels come from numba, or run in Python without it")
+        note(f"native kernels in {folder} not used: {why}; {served}")
     return why
 
 

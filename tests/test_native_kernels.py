@@ -133,7 +133,40 @@ def test_a_damaged_or_unfitting_library_is_refused_with_the_reason(fmu_dir, tmp_
     monkeypatch.setenv("AUV_NATIVE_KERNELS", "0")
     assert native.use_native(shipped) == "AUV_NATIVE_KERNELS is off"
     notes = jit.kernel_notes()
-    assert len(notes) == 7 and all("come from numba" in n for n in notes), notes
+    served = ("come from numba" if native.native_library() is None else
+              "come from the library in use")  # an FMU of an earlier test registered one
+    assert len(notes) == 7 and all(served in n for n in notes), notes
+
+
+#: in a fresh process: the library of one folder, then another build of the
+#: same sources (other bytes): refused, and noted as served by the first
+SECOND_BUILD = r"""
+import sys
+from plant import jit, native
+assert native.use_native(sys.argv[1]) is None
+why = native.use_native(sys.argv[2])
+print(why)
+print(jit.kernel_notes()[-1])
+"""
+
+
+def test_another_build_of_the_same_sources_is_noted_as_served_by_the_first(fmu_dir, tmp_path):
+    first = _shipped(fmu_dir, tmp_path, "AUVPlant")
+    other = tmp_path / "other"
+    shutil.copytree(first, other)
+    with open(other / NATIVE, "ab") as f:  # other bytes, the same code: what another build gives
+        f.write(b"\0" * 16)
+    manifest = json.loads((other / jit.MANIFEST).read_text())
+    digest = hashlib.sha256((other / NATIVE).read_bytes()).hexdigest()
+    (other / jit.MANIFEST).write_text(json.dumps(
+        dict(manifest, native=dict(manifest["native"], sha256=digest))))
+    done = subprocess.run([sys.executable, "-c", SECOND_BUILD, str(first), str(other)],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0, done.stderr[-3000:]
+    why, note = done.stdout.strip().splitlines()[-2:]
+    assert why.startswith("another native library of these sources is in use"), why
+    assert note.endswith("the kernels come from the library in use"), note
 
 
 def test_an_fmu_whose_library_is_damaged_steps_on_numba_and_logs_why(fmu_dir, tmp_path):
