@@ -83,8 +83,12 @@ def load_numba() -> Optional[Any]:
                 numba = None
             _NUMBA.append(numba)
             if numba is not None:
-                for hook in _ON_IMPORT:
-                    hook(numba)
+                try:
+                    for hook in _ON_IMPORT:
+                        hook(numba)
+                except BaseException:  # not ready: the next call runs the hooks again
+                    _NUMBA.clear()
+                    raise
             _READY.append(True)
         return _NUMBA[0]
 
@@ -149,17 +153,27 @@ def make_all() -> None:
     with _LOCK:
         numba = load_numba()
         todo = [d for d in _DEFERRED if d.compiled is None]
-        for d in todo:
-            d.compiled = d.py_func if numba is None else d._make(numba, d.py_func)
-        _MADE.set()
+        compiled = {id(d): d.py_func if numba is None else d._make(numba, d.py_func)
+                    for d in todo}
         if todo:
-            _hand_over()
+            _hand_over(compiled)
+        # published last: another thread that finds ``compiled`` set (made()
+        # reads it without the lock) calls a function whose callees were
+        # handed over, never one that would meet a Deferred global
+        for d in todo:
+            d.compiled = compiled[id(d)]
+        _MADE.set()
 
 
-def _hand_over() -> None:
+def _hand_over(compiled: dict) -> None:
     """Replace every :class:`Deferred` held by a module, by the globals of a
     deferred function (a module not in ``sys.modules``) or by its closure
-    with its compiled function."""
+    with its compiled function (``compiled`` by ``id`` of those made now,
+    else the one made before)."""
+
+    def ready(value: "Deferred") -> Any:
+        return compiled.get(id(value), value.compiled)
+
     spaces = {}
     for m in list(sys.modules.values()):
         if type(m).__name__ == "_LazyModule":  # importlib's lazy loading: not loaded here
@@ -174,16 +188,16 @@ def _hand_over() -> None:
         spaces.setdefault(id(d.py_func.__globals__), d.py_func.__globals__)
     for space in spaces.values():
         for name, value in list(space.items()):
-            if type(value) is Deferred:
-                space[name] = value.compiled
+            if type(value) is Deferred and ready(value) is not None:
+                space[name] = ready(value)
     for d in _DEFERRED:
         for cell in d.py_func.__closure__ or ():
             try:
                 value = cell.cell_contents
             except ValueError:  # an empty cell
                 continue
-            if type(value) is Deferred:
-                cell.cell_contents = value.compiled
+            if type(value) is Deferred and ready(value) is not None:
+                cell.cell_contents = ready(value)
 
 
 def inline(f: Callable) -> Any:

@@ -283,3 +283,69 @@ def test_reading_the_state_derivatives_on_the_native_kernels_imports_no_numba(fm
     assert native["numba"] is False and numba["numba"] is True
     assert native["values"] == numba["values"]
     assert len(set(native["values"])) > 2  # the derivatives are not all one value
+
+
+#: make_all on one thread, held inside the second function's make: the
+#: first function, made already, is not given to another thread before the
+#: hand-over (its callees would still be Deferred globals); it is after it
+PUBLISHED_LAST = """
+import json, threading
+from numerics import compiled
+
+inside, go = threading.Event(), threading.Event()
+
+def held(numba, f):
+    inside.set()
+    go.wait(30)
+    return numba.njit(f)
+
+def first(x):
+    return second(x) + 1
+
+def second(x):
+    return 2 * x
+
+first = compiled.deferred(first, lambda numba, f: numba.njit(f))
+second = compiled.deferred(second, held)
+maker = threading.Thread(target=compiled.make_all)
+maker.start()
+inside.wait(30)
+early = first.compiled is not None  # what made() reads without the lock
+go.set()
+maker.join()
+print(json.dumps({"early": early, "value": first(20), "handed": type(second).__name__}))
+"""
+
+
+def test_a_function_is_given_to_other_threads_only_after_the_hand_over(tmp_path):
+    out = _fresh(PUBLISHED_LAST, tmp_path)
+    assert out == {"early": False, "value": 41, "handed": "CPUDispatcher"}, out
+
+
+#: the first hook given numba raises: numba is not handed out half-ready,
+#: and the next call runs the hooks again
+HOOK_RAISES = """
+import json
+from numerics import compiled
+
+calls = []
+
+def hook(numba):
+    calls.append(1)
+    if len(calls) == 1:
+        raise RuntimeError("a hook that failed once")
+
+compiled._ON_IMPORT.append(hook)
+try:
+    compiled.load_numba()
+    first = "returned"
+except RuntimeError as exc:
+    first = str(exc)
+numba = compiled.load_numba()
+print(json.dumps({"first": first, "calls": len(calls), "numba": numba.__name__}))
+"""
+
+
+def test_numba_is_handed_out_only_once_its_hooks_ran(tmp_path):
+    out = _fresh(HOOK_RAISES, tmp_path)
+    assert out == {"first": "a hook that failed once", "calls": 2, "numba": "numba"}, out
