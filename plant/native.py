@@ -56,7 +56,8 @@ def use_native(folder: str | os.PathLike) -> Optional[str]:
     """Register the native library of the shipped kernels ``folder``.
     Returns None if it is in use (this one, or the same library registered
     before), else why not, in one line (also noted for
-    :func:`plant.jit.kernel_notes` unless the folder ships none)."""
+    :func:`plant.jit.kernel_notes`, unless the folder ships none or
+    ``AUV_NATIVE_KERNELS=0`` turned it off: that was asked for)."""
     folder = Path(folder)
     if not flag("AUV_NATIVE_KERNELS"):
         why = "AUV_NATIVE_KERNELS is off"
@@ -68,7 +69,7 @@ def use_native(folder: str | os.PathLike) -> Optional[str]:
                 why = _register(folder)
             except Exception as exc:  # noqa: BLE001 - a hostile manifest: refused, never raised
                 why = f"its {MANIFEST} is unusable ({type(exc).__name__}: {exc})"
-    if why is not None and why != "the folder ships no native library":
+    if why not in (None, "the folder ships no native library", "AUV_NATIVE_KERNELS is off"):
         served = ("the kernels come from the library in use" if _REGISTERED else
                   "the kernels come from numba, or run in Python without it")
         note(f"native kernels in {folder} not used: {why}; {served}")
@@ -88,6 +89,8 @@ def _register(folder: Path) -> Optional[str]:
     for key, value in fit().items():
         if built_for.get(key) != value:
             return f"built for {key} {built_for.get(key)!r}, this process needs {value!r}"
+    if not isinstance(library, str) or Path(library).is_absolute() or ".." in Path(library).parts:
+        return f"its {MANIFEST} names {library!r} as the library, not a file inside the folder"
     path = folder / library
     try:
         data = path.read_bytes()

@@ -20,7 +20,8 @@ import pytest
 
 from fmus.build import FMUS
 from fmus.coldstart import first_use
-from fmus.kernels import FOLDER, KERNEL_MODULES, NATIVE, NATIVE_NUMBA
+from fmus.kernels import (FOLDER, KERNEL_MODULES, NATIVE, NATIVE_NUMBA, CFuncObject,
+                          bindings_source)
 from plant import jit, native
 
 pytestmark = [
@@ -135,7 +136,7 @@ def test_a_damaged_or_unfitting_library_is_refused_with_the_reason(fmu_dir, tmp_
     notes = jit.kernel_notes()
     served = ("come from numba" if native.native_library() is None else
               "come from the library in use")  # an FMU of an earlier test registered one
-    assert len(notes) == 7 and all(served in n for n in notes), notes
+    assert len(notes) == 6 and all(served in n for n in notes), notes  # not the one asked for
 
 
 #: in a fresh process: the library of one folder, then another build of the
@@ -462,18 +463,47 @@ def test_the_build_says_why_it_makes_no_library(monkeypatch, tmp_path):
         kernels.cfunc_object(payload, "plant/x.nbc")
 
 
-def test_a_manifest_of_the_wrong_types_is_refused_not_raised(tmp_path):
+#: in a fresh process (nothing registered, so that a case gets as far as
+#: the symbols): use_native on each folder, its reasons as JSON
+REFUSALS = r"""
+import json, sys
+from plant import native
+print(json.dumps([native.use_native(folder) for folder in sys.argv[1:]]))
+"""
+
+
+def test_a_manifest_of_the_wrong_types_is_refused_not_raised(fmu_dir, tmp_path):
     """A manifest that parses but whose entries have other types (a number
-    for the library's file, for a symbol): ``use_native`` refuses it with
-    the reason, it never raises into the FMU's import."""
-    cases = {"library": 5, "symbols": {"plant.noop": 7}, "fits": [1, 2]}
-    for key, value in cases.items():
+    for the library's file, for a symbol, a list for what it fits) or that
+    names a file outside its folder: ``use_native`` refuses it with the
+    reason, it never raises into the FMU's import.  The symbol case has the
+    real library (its SHA-256 the manifest's)."""
+    shipped = _shipped(fmu_dir, tmp_path)
+    real = json.loads((shipped / jit.MANIFEST).read_text())["native"]
+    cases = {"library": (5, "not a file inside the folder"),
+             "symbols": ({"plant.noop": 7}, "unusable (TypeError"),
+             "fits": ([1, 2], "unreadable (TypeError"),
+             "outside": ("../" + NATIVE, "not a file inside the folder"),
+             "absolute": (str(shipped / NATIVE), "not a file inside the folder")}
+    for key, (value, _) in cases.items():
         folder = tmp_path / key
-        folder.mkdir()
-        native_entry = {"library": "native/lib.so", "sha256": "0" * 64,
-                        "symbols": {"plant.noop": "cfunc.x"}, "fits": native.fit()}
-        native_entry[key] = value
-        (folder / native.MANIFEST).write_text(json.dumps({"native": native_entry}))
-        why = native.use_native(folder)
-        assert why is not None and ("unusable" in why or "unreadable" in why
-                                    or "needs" in why), (key, why)
+        shutil.copytree(shipped, folder)
+        entry = dict(real, **{"library" if key in ("outside", "absolute") else key: value})
+        (folder / native.MANIFEST).write_text(json.dumps({"native": entry}))
+    done = subprocess.run([sys.executable, "-c", REFUSALS, *(str(tmp_path / k) for k in cases)],
+                          capture_output=True, text=True, timeout=300, cwd=ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert done.returncode == 0, done.stderr[-3000:]
+    reasons = json.loads(done.stdout.strip().splitlines()[-1])
+    for (key, (_, says)), why in zip(cases.items(), reasons):
+        assert why is not None and says in why, (key, why)
+
+
+def test_the_bindings_name_every_exception_variable_even_side_by_side():
+    """numba's objects hold their undefined names NUL-separated, one after
+    another (``\\0PyExc_SystemError\\0PyExc_RuntimeError\\0`` in every kernel):
+    each is bound, so that a raise of any of them gets its class."""
+    code = b"\x7fELF\0PyExc_SystemError\0PyExc_RuntimeError\0numba_gil_ensure\0PyExc_ValueError\0"
+    source = bindings_source([CFuncObject(code, "cfunc._ZN5plant4noop", ())])
+    bound = [line.strip(" &,") for line in source.splitlines() if "&PyExc_" in line]
+    assert bound == ["PyExc_RuntimeError", "PyExc_SystemError", "PyExc_ValueError"], source

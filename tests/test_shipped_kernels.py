@@ -132,9 +132,8 @@ def test_a_damaged_shipped_kernel_is_compiled_instead(fmu_dir, tmp_path):
     assert r["compiled"] == 2, r
     assert sorted(p.name for p in (home / "numba").rglob("*") if p.is_file())[0].startswith(
         "cfuncs.noop-")
-    log = [line for line in r["log"] if "AUV_NATIVE_KERNELS is off" not in line]
-    assert len(r["log"]) == 2 and len(log) == 1, r["log"]
-    assert damaged in log[0] and "damaged" in log[0], r["log"]
+    log = r["log"]  # the library turned off as asked is not logged: the damage only
+    assert len(log) == 1 and damaged in log[0] and "damaged" in log[0], log
 
 
 def test_shipped_kernels_that_do_not_fit_are_refused_with_the_reason(fmu_dir, tmp_path):
