@@ -185,13 +185,14 @@ def test_an_interrupt_outside_a_run_is_one_line_not_a_traceback(monkeypatch, cap
 
 def test_a_reader_that_stops_early_costs_no_result_and_no_traceback(tmp_path):
     """``auv-cosim reference TEST3 | head -1``: the command's later lines
-    find the pipe closed; it goes on, writes every result and panel, and
-    ends with its own status (0), not a traceback of a print."""
+    find the pipe closed (unbuffered, each line is written when printed);
+    it goes on, writes every result and panel, and ends with its own status
+    (0), not a traceback of a print."""
     root = Path(__file__).resolve().parents[1]
     out = tmp_path / "ref"
-    proc = subprocess.Popen([sys.executable, "-m", "cosim.cli.main", "reference", "TEST3",
+    proc = subprocess.Popen([sys.executable, "-m", "cosim", "reference", "TEST3",
                              "--set", "t_end=0.2", "--out", str(out)], cwd=root,
-                            env={**os.environ, "PYTHONPATH": str(root)},
+                            env={**os.environ, "PYTHONPATH": str(root), "PYTHONUNBUFFERED": "1"},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     first = proc.stdout.readline()
     proc.stdout.close()  # the reader goes: every later line meets a closed pipe
@@ -201,3 +202,34 @@ def test_a_reader_that_stops_early_costs_no_result_and_no_traceback(tmp_path):
     assert "Traceback" not in err and "BrokenPipe" not in err, err
     assert {"result.csv", "result.npz", "summary.json", "position_error.png"} <= \
         {p.name for p in out.iterdir()}
+
+
+def test_what_is_printed_after_the_reader_went_is_dropped_and_the_work_goes_on():
+    """ReaderMayGo over a pipe whose reading end is closed: more than a pipe
+    holds is written and flushed without an exception, to the end."""
+    import io
+
+    from cosim.cli.main import ReaderMayGo
+
+    reading, writing = os.pipe()
+    os.close(reading)
+    stream = ReaderMayGo(io.TextIOWrapper(io.FileIO(writing, "w"), write_through=True))
+    for i in range(2000):
+        print(f"line {i}: " + "x" * 64, file=stream)
+    stream.writelines(["and more\n"] * 10)
+    stream.flush()
+    assert i == 1999
+    stream.close()
+
+
+def test_a_command_started_without_a_stdout_runs_as_one_with_it(tmp_path):
+    """Started with its standard output closed (``>&-``: Python's
+    ``sys.stdout`` is None), the reference writes its results and ends 0."""
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "ref"
+    done = subprocess.run([sys.executable, "-m", "cosim", "reference", "TEST3", "--no-plots",
+                           "--set", "t_end=0.2", "--out", str(out)], cwd=root,
+                          env={**os.environ, "PYTHONPATH": str(root)}, stderr=subprocess.PIPE,
+                          text=True, timeout=300, preexec_fn=lambda: os.close(1))
+    assert done.returncode == 0, done.stderr
+    assert (out / "result.csv").is_file()

@@ -385,7 +385,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     which case the process ends without its teardown, :func:`end_quickly`)."""
     if argv is None:
         end_quickly()
-        sys.stdout, sys.stderr = ReaderMayGo(sys.stdout), ReaderMayGo(sys.stderr)
+        # (None where the stream was closed before the start: print() writes nothing)
+        sys.stdout, sys.stderr = (None if s is None else ReaderMayGo(s)
+                                  for s in (sys.stdout, sys.stderr))
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] in _DELEGATED:
@@ -433,8 +435,9 @@ def end_quickly() -> None:
         status = _status
         for stream in (sys.stdout, sys.stderr):
             try:
-                stream.flush()
-            except (OSError, ValueError):  # a closed pipe (| head): as Python reports it
+                if stream is not None:
+                    stream.flush()
+            except (OSError, ValueError):  # a stream that cannot be written: as Python reports it
                 status = 120
         os._exit(status)
 
@@ -459,6 +462,10 @@ class ReaderMayGo:
             self._reader_gone()
             return len(text)
 
+    def writelines(self, lines: Any) -> None:
+        for line in lines:
+            self.write(line)
+
     def flush(self) -> None:
         try:
             self._stream.flush()
@@ -468,7 +475,10 @@ class ReaderMayGo:
     def _reader_gone(self) -> None:
         import os
 
-        devnull = os.open(os.devnull, os.O_WRONLY)
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+        except OSError:  # no descriptor left: each later write fails and is dropped alike
+            return
         try:
             os.dup2(devnull, self._stream.fileno())  # what is still buffered goes there too
         finally:

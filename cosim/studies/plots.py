@@ -615,7 +615,7 @@ def position_error_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     ax[0].set_title(f"{title}: position error $e_r = r - r_d$")
 
     w, caption = _window(t, steady_from)
-    with np.errstate(over="ignore"):  # a run that diverged: its magnitudes are inf
+    with np.errstate(over="ignore"):  # a diverged run: squares of its huge values overflow to inf
         pos = np.linalg.norm(res.e_r[w], axis=1)
     att = attitude_error_angle(np.reshape(res.eta_tilde, -1)[w])
     ax[1].semilogy(t[w], pos, color="C0", label=f"$|e_r|$, largest {pos.max():.2g} m")
@@ -663,7 +663,7 @@ def sliding_vector_figure(res: Any, title: str, steady_from: float = 10.0) -> Fi
     ax[0].set_title(f"{title}: sliding vector $\\sigma = \\nu - \\nu_r$, eq. (48)")
 
     w, caption = _window(t, steady_from)
-    with np.errstate(over="ignore"):  # a run that diverged: its magnitudes are inf
+    with np.errstate(over="ignore"):  # a diverged run: squares of its huge values overflow to inf
         lin, ang = np.linalg.norm(s[w, :3], axis=1), np.linalg.norm(s[w, 3:], axis=1)
     ax[2].semilogy(t[w], lin, label=f"$|\\sigma_{{1:3}}|$ (m/s), largest {lin.max():.2g}")
     ax[2].semilogy(t[w], ang, label=f"$|\\sigma_{{4:6}}|$ (rad/s), largest {ang.max():.2g}")
