@@ -155,18 +155,21 @@ def test_the_panels_benchmark_times_each_panel_in_a_fork_of_a_warm_process(run, 
 
 
 def test_the_rehearsal_stops_when_the_job_comes():
-    asked = []
+    """The job comes once the second panel's first label is parsed: the
+    rehearsal stops there, within the panel, not at its end."""
+    def parsed():
+        return {key[0] for key in _parses().kept}
 
     def stop():
-        asked.append(True)
-        return len(asked) > 2  # the job comes while the third panel is next
+        return "linear $\\sigma$ (m/s)" in parsed()  # sliding_vector, second in the order
 
     new_figure(1, 1)
     _parses().kept.clear()
     rehearse(stop)
-    assert len(asked) == 3
-    kept = {key[0] for key in _parses().kept}
-    assert "linear $\\sigma$ (m/s)" in kept  # sliding_vector, second in the order: rehearsed
+    kept = parsed()
+    assert "$|e_r|$ (m)" in kept  # position_error, first: rehearsed whole
+    assert "linear $\\sigma$ (m/s)" in kept
+    assert "angular $\\sigma$ (rad/s)" not in kept  # the rest of the panel: left to its drawing
     assert "$\\tau_1$" not in kept  # forces, third: left to its drawing
 
 

@@ -942,7 +942,7 @@ def rehearse(stop: Callable[[], bool] = lambda: False) -> None:
     axis labels, legends), so that those the run's panels share with them
     are parsed already (:func:`_math_parser`); not their tick labels, whose
     ticks cost more to make than their parses save.  It stops before the
-    next panel once ``stop()`` is true: a text not parsed yet is parsed
+    next panel or text once ``stop()`` is true: a text not parsed yet is parsed
     when it is drawn, and the run's panels do not wait for the rehearsal."""
     import io
 
@@ -963,6 +963,8 @@ def rehearse(stop: Callable[[], bool] = lambda: False) -> None:
         fig = PANELS[name](run, "", 10.0)
         renderer = fig.canvas.get_renderer()
         for text in _texts(fig):
+            if stop():  # the job does not wait for the rest of a rehearsal panel
+                return
             if "$" in text.get_text():
                 text.get_window_extent(renderer)
 
