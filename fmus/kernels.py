@@ -102,33 +102,60 @@ def slave_instance(module: str):
 
 def exercise(modules: Sequence[str]) -> None:
     """Run the slave of each of ``modules`` through a first use's calls, on
-    the Python path."""
+    the Python path.  Where numba compiles (not where its cache holds them
+    all), say so on stderr, then after each module what is done and left
+    with an estimate: the build's longest part, up to a minute."""
+    import time
+
+    from plant import jit
+
+    compiling: list[bool] = []
+
+    def say_compiling() -> None:
+        compiling.append(True)
+        print("fmus.kernels: compiling the FMUs' kernels for the portable CPU (once for these "
+              "sources, up to a minute)...", file=sys.stderr, flush=True)
+
+    jit.on_compile(say_compiling)
+    t0 = time.monotonic()
+    for i, module in enumerate(modules, 1):
+        first_calls(module)
+        if compiling:
+            spent = time.monotonic() - t0
+            print(f"fmus.kernels: {module} compiled ({i} of {len(modules)}, {spent:.1f} s; "
+                  f"about {spent / i * (len(modules) - i):.0f} s left)", file=sys.stderr,
+                  flush=True)
+
+
+def first_calls(module: str) -> None:
+    """The calls of a first use of the slave of ``module`` (instantiate,
+    initialize, read the outputs, a step, a step with input derivatives,
+    the output derivatives)."""
     from fmus.fastpath import DSTALE, ORDER
     from fmus.slave import MAX_ORDER
 
-    for module in modules:
-        s = slave_instance(module)
-        reals = sorted(s._reals)
-        s.setup_experiment(0.0)
-        s.enter_initialization_mode()
+    s = slave_instance(module)
+    reals = sorted(s._reals)
+    s.setup_experiment(0.0)
+    s.enter_initialization_mode()
+    s.get_real(reals)
+    s.exit_initialization_mode()
+    ins = sorted(s._inputs)
+    names = {vr: name for name, vr in s.vr.items()}
+    values = [1.0 if names[vr] in ("quat[1]", "q_d[1]") else 0.0 for vr in ins]
+    if ins:
+        s.set_real(ins, values)
+    s.get_real(reals)
+    s.do_step(0.0, TS)
+    s.get_real(reals)
+    if s.INPUT_DERIVATIVES:
+        s.ctx[ORDER] = MAX_ORDER
+        s.do_step(TS, TS)
+    if s.OUTPUT_DERIVATIVES:
+        s.ctx[DSTALE] = 1.0
         s.get_real(reals)
-        s.exit_initialization_mode()
-        ins = sorted(s._inputs)
-        names = {vr: name for name, vr in s.vr.items()}
-        values = [1.0 if names[vr] in ("quat[1]", "q_d[1]") else 0.0 for vr in ins]
-        if ins:
-            s.set_real(ins, values)
-        s.get_real(reals)
-        s.do_step(0.0, TS)
-        s.get_real(reals)
-        if s.INPUT_DERIVATIVES:
-            s.ctx[ORDER] = MAX_ORDER
-            s.do_step(TS, TS)
-        if s.OUTPUT_DERIVATIVES:
-            s.ctx[DSTALE] = 1.0
-            s.get_real(reals)
-        if s.error is not None:
-            raise SystemExit(f"fmus.kernels: {module} failed its first use: {s.error}")
+    if s.error is not None:
+        raise SystemExit(f"fmus.kernels: {module} failed its first use: {s.error}")
 
 
 def collect(out: Path) -> None:
@@ -322,13 +349,17 @@ def compile_kernels(out: Path, modules: Sequence[str]) -> Optional[Path]:
                AUV_FMU_FAST="1", PYTHONPATH=os.pathsep.join(
                    [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])]))
     cmd = [sys.executable, "-m", "fmus.kernels", str(out), *modules]
-    proc = subprocess.run(cmd, env=env, cwd=ROOT, capture_output=True, text=True)
+    said: list[str] = []
+    # its own lines (the compile's progress, why there is no native library)
+    # are passed on as they come; the rest is shown only if it fails
+    with subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True) as proc:
+        for line in proc.stdout:
+            said.append(line)
+            if line.startswith("fmus.kernels: "):
+                print(line.rstrip("\n"), file=sys.stderr, flush=True)
     if proc.returncode != 0:
-        raise SystemExit(f"fmus.kernels: compiling the FMUs' kernels failed:\n"
-                         f"{proc.stdout}{proc.stderr}")
-    for line in proc.stderr.splitlines():  # why there is no native library, if there is none
-        if line.startswith("fmus.kernels: "):
-            print(line, file=sys.stderr, flush=True)
+        raise SystemExit(f"fmus.kernels: compiling the FMUs' kernels failed:\n{''.join(said)}")
     return out
 
 

@@ -230,3 +230,26 @@ def test_loading_a_cached_kernel_skips_the_targets_refresh_and_a_later_compile_s
                           text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split() == ["True", "True", "5.0", "True", "True"], done.stdout
+
+
+def test_the_portable_compile_says_what_is_done_and_left_as_it_goes(tmp_path, monkeypatch,
+                                                                    capfd):
+    """The build's longest part on a new machine, the portable compile (up
+    to a minute), says that it compiles, then a line a module with the time
+    spent and an estimate of what is left; loaded from its cache, it says
+    nothing of the kind."""
+    from fmus import kernels
+
+    monkeypatch.setattr(kernels, "_portable_cache", lambda: tmp_path / "portable")
+    modules = ["auv2sm_disturbance", "auv2sm_trajectory"]
+    assert kernels.compile_kernels(tmp_path / "first", modules) == tmp_path / "first"
+    said = [line for line in capfd.readouterr().err.splitlines()
+            if line.startswith("fmus.kernels: ")]
+    assert said[0].startswith("fmus.kernels: compiling the FMUs' kernels"), said
+    done = [line for line in said if " compiled (" in line]
+    assert [line.split(" compiled (")[0] for line in done] == [
+        f"fmus.kernels: {m}" for m in modules], said
+    assert "(1 of 2, " in done[0] and "s left)" in done[0] and "(2 of 2, " in done[1], said
+    assert kernels.compile_kernels(tmp_path / "again", modules) == tmp_path / "again"
+    assert not [line for line in capfd.readouterr().err.splitlines()
+                if "compil" in line], "a cached compile said it compiles"
