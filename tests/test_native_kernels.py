@@ -20,6 +20,7 @@ import pytest
 
 from fmus.build import FMUS
 from fmus.coldstart import first_use
+from fmu_drive import SOURCE
 from fmus.kernels import (FOLDER, KERNEL_MODULES, NATIVE, NATIVE_NUMBA, CFuncObject,
                           bindings_source)
 from plant import jit, native
@@ -194,12 +195,11 @@ def test_an_fmu_whose_library_is_damaged_steps_on_numba_and_logs_why(fmu_dir, tm
 #: plant with its default dopri5, the adaptive solver and rk4 with three
 #: substeps), the plant and the actuator as model
 #: exchange; every output, output derivative and state derivative as hex
-DRIVE = r"""
-import ctypes, importlib, json, math, sys
+DRIVE = SOURCE + r"""
+import ctypes, importlib, json, sys
 import numpy as np
 import numerics, plant, controller  # the FMUs take these (fmus/_runtime.py)
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Model, FMU2Slave
+from fmpy.fmi2 import FMU2Model
 from fmus import fastpath
 from plant import native
 from plant.ckernels import NativeKernel
@@ -214,47 +214,8 @@ def address(kernel):
 fastpath.address = address
 out = {}
 
-def inputs(ins, k):
-    vals = [math.sin(0.37 * k + i) * (10.0 if "tau" in v.name or "delta" in v.name else 0.1)
-            for i, v in enumerate(ins)]
-    for i, v in enumerate(ins):
-        if v.name in ("quat[1]", "q_d[1]"):
-            vals[i] += 1.0
-    return vals
-
 def cosim(fmu, key, solver=None, substeps=1):
-    md = read_model_description(fmu)
-    ins = [v for v in md.modelVariables if v.causality == "input"]
-    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=key)
-    s.instantiate()
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    if solver:
-        s.setString([vr["solver"]], [solver])
-        s.setInteger([vr["substeps"]], [substeps])
-    s.exitInitializationMode()
-    rows, t, h = [], 0.0, 2e-4
-    derivs = md.coSimulation.maxOutputDerivativeOrder or 0
-    for k in range(80):
-        if ins:
-            s.setReal([v.valueReference for v in ins], inputs(ins, k))
-            if md.coSimulation.canInterpolateInputs:
-                for order in (1, 2, 3):
-                    s.setRealInputDerivatives(
-                    [v.valueReference for v in ins], [order] * len(ins),
-                    [math.cos(0.1 * k + order + i) for i in range(len(ins))])
-        s.doStep(t, h)
-        t += h
-        row = s.getReal(outs)
-        for order in range(1, derivs + 1):
-            row += s.getRealOutputDerivatives(outs, [order] * len(outs))
-        rows.append([float(x).hex() for x in row])
-    s.terminate()
-    s.freeInstance()
-    out[key] = rows
+    out[key] = co_simulate(fmu, key, 80, solver, substeps)
 
 def model_exchange(fmu, key):
     md = read_model_description(fmu)

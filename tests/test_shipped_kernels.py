@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from fmu_drive import SOURCE
 from fmus.build import FMUS
 from fmus.coldstart import first_use, fresh_env
 from fmus.kernels import FOLDER
@@ -22,46 +23,12 @@ pytestmark = pytest.mark.skipif(not jit.HAVE_NUMBA, reason="the kernels are numb
 #: run in a fresh process with fmpy only: each FMU for 60 steps with
 #: changing inputs (and, for the plant, input derivatives), every output
 #: and output derivative read after every step; prints them as hex floats
-DRIVE = r"""
-import json, math, sys
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
-out, log = {}, []
+DRIVE = SOURCE + r"""
+import json, sys
+out = {}
 for fmu in sys.argv[1:]:
-    md = read_model_description(fmu)
-    ins = [v for v in md.modelVariables if v.causality == "input"]
-    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
-    s = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmu),
-                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="drive")
-    s.instantiate(loggingOn=True)
-    s.setupExperiment(startTime=0.0)
-    s.enterInitializationMode()
-    s.exitInitializationMode()
-    rows, t, h = [], 0.0, 2e-4
-    derivs = md.coSimulation.maxOutputDerivativeOrder or 0
-    for k in range(60):
-        vals = [math.sin(0.37 * k + i) * (10.0 if "tau" in v.name or "delta" in v.name
-                                          else 0.1) for i, v in enumerate(ins)]
-        for v, name in ((vals, "quat[1]"), (vals, "q_d[1]")):
-            names = [x.name for x in ins]
-            if name in names:
-                v[names.index(name)] += 1.0
-        if ins:
-            s.setReal([v.valueReference for v in ins], vals)
-            if md.coSimulation.canInterpolateInputs:
-                for order in (1, 2, 3):
-                    s.setRealInputDerivatives([v.valueReference for v in ins], [order] * len(ins),
-                                              [math.cos(0.1 * k + order + i)
-                                               for i in range(len(ins))])
-        s.doStep(t, h)
-        t += h
-        row = s.getReal(outs)
-        for order in range(1, derivs + 1):
-            row += s.getRealOutputDerivatives(outs, [order] * len(outs))
-        rows.append([float(x).hex() for x in row])
-    s.terminate()
-    s.freeInstance()
-    out[md.coSimulation.modelIdentifier] = rows
+    name = read_model_description(fmu).coSimulation.modelIdentifier
+    out[name] = co_simulate(fmu, "drive", 60, logging=True)
 print(json.dumps(out))
 """
 
