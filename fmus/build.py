@@ -61,7 +61,7 @@ from fmus import FMUS
 from fmus import fmi3
 from fmus._runtime import PACKAGES
 from fmus.kernels import FOLDER as KERNELS
-from fmus.kernels import compile_kernels, slave_instance, toolchain
+from fmus.kernels import compile_kernels, say_done, slave_instance, toolchain
 
 from .location import default_fmu_dir
 
@@ -547,11 +547,8 @@ def _build_into(out: Path, names: Sequence[str], digests: dict[str, str],
         t0 = time.monotonic()
         for i, name in enumerate(names, 1):
             _build_one(out, name, project, shim, digests[name], standalone, win64_shim)
-            if len(names) > 1:  # what is done and what is left (fmus is below cosim.progress)
-                spent = time.monotonic() - t0
-                print(f"fmus.build: {name}.fmu built ({i} of {len(names)}, {spent:.1f} s; "
-                      f"about {spent / i * (len(names) - i):.0f} s left)", file=sys.stderr,
-                      flush=True)
+            if len(names) > 1:  # what is done and what is left
+                say_done(f"fmus.build: {name}.fmu built", i, len(names), t0)
 
 
 def _build_one(out: Path, name: str, project: list[Path], shim: Path | None, digest: str,

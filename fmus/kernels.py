@@ -121,10 +121,18 @@ def exercise(modules: Sequence[str]) -> None:
     for i, module in enumerate(modules, 1):
         first_calls(module)
         if compiling:
-            spent = time.monotonic() - t0
-            print(f"fmus.kernels: {module} compiled ({i} of {len(modules)}, {spent:.1f} s; "
-                  f"about {spent / i * (len(modules) - i):.0f} s left)", file=sys.stderr,
-                  flush=True)
+            say_done(f"fmus.kernels: {module} compiled", i, len(modules), t0)
+
+
+def say_done(what: str, done: int, total: int, since: float) -> None:
+    """``what (done of total, spent; about ... left)`` on stderr: a build's
+    line of progress (a log line, not a bar: ``fmus`` is below
+    :mod:`cosim.progress`), the time left estimated from the mean so far."""
+    import time
+
+    spent = time.monotonic() - since
+    print(f"{what} ({done} of {total}, {spent:.1f} s; about "
+          f"{spent / done * (total - done):.0f} s left)", file=sys.stderr, flush=True)
 
 
 def first_calls(module: str) -> None:
