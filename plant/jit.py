@@ -142,11 +142,11 @@ class _Shipped:
             data = (self.folder / name).read_bytes()
         except OSError as exc:
             note(f"shipped kernels: {self.folder / name} is unreadable ({exc}); "
-                  f"compiling it here instead")
+                 f"compiling it here instead")
             return None
         if hashlib.sha256(data).hexdigest() != digest:
             note(f"shipped kernels: {self.folder / name} is damaged (its SHA-256 is not "
-                  f"the manifest's); compiling it here instead")
+                 f"the manifest's); compiling it here instead")
             return None
         return data
 
@@ -333,7 +333,7 @@ def _kernel_cache_class(_caching: Any) -> type:
                         return self._impl.rebuild(target_context, payload)
                 except Exception as exc:  # noqa: BLE001 - never worse than compiling
                     note(f"shipped kernels: {self._impl.filename_base} in {shipped.folder} "
-                          f"failed to load ({type(exc).__name__}: {exc}); compiling it here")
+                         f"failed to load ({type(exc).__name__}: {exc}); compiling it here")
             return None
 
     return _KernelCache
@@ -354,10 +354,9 @@ def njit(fn: Callable | None = None, *, inline: bool = False) -> Any:
     """
     kw: dict[str, Any] = {"inline": "always"} if inline else {}
 
-    def make(numba: Any, f: Callable) -> Any:
+    def make(numba: Any, f: Callable) -> Any:  # (only where HAVE_NUMBA: deferred() says)
         dispatcher = numba.njit(**kw)(f)
-        if HAVE_NUMBA:  # what cache=True does, with the cache above
-            dispatcher._cache = _KernelCache(f)
+        dispatcher._cache = _KernelCache(f)  # what cache=True does, with the cache above
         return dispatcher
 
     def wrap(f: Callable) -> Any:

@@ -459,6 +459,8 @@ def _keep_ticks(axis: Any) -> None:
     measure = getattr(axis, "_get_ticklabel_bboxes", None)
     if update is None or measure is None:  # a matplotlib without them: measured as it does
         return
+    if getattr(update, "keeps_ticks", False):  # a figure saved again: kept already
+        return
     kept: list[Any] = [None, [], None, None]  # the view and place, ticks, their labels' boxes
 
     def update_ticks() -> list[Any]:
@@ -474,6 +476,7 @@ def _keep_ticks(axis: Any) -> None:
             kept[2], kept[3] = measure(ticks, renderer), renderer
         return [list(boxes) for boxes in kept[2]]
 
+    update_ticks.keeps_ticks = True  # type: ignore[attr-defined]
     axis._update_ticks, axis._get_ticklabel_bboxes = update_ticks, ticklabel_boxes
 
 
