@@ -25,10 +25,11 @@ from conftest import SCENARIOS, run
 COLUMNS = 49
 
 
-def start_run(fmu_dir, out, tmpdir, *args):
-    """``python -m cosim run TEST3.toml`` in a child with a private $TMPDIR."""
+def start_run(fmu_dir, out, tmpdir, *args, **extra_env):
+    """``python -m cosim run TEST3.toml`` in a child with a private $TMPDIR
+    (and the environment variables ``extra_env``)."""
     tmpdir.mkdir(exist_ok=True)
-    env = dict(os.environ, AUV_FMU_DIR=str(fmu_dir), TMPDIR=str(tmpdir))
+    env = dict(os.environ, AUV_FMU_DIR=str(fmu_dir), TMPDIR=str(tmpdir), **extra_env)
     return subprocess.Popen([sys.executable, "-m", "cosim", "run", str(SCENARIOS / "TEST3.toml"),
                              "--out", str(out), "--no-plots", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -77,7 +78,10 @@ def test_sigterm_and_sighup_stop_the_run_and_keep_csv_npz_and_no_temp_folders(
 def test_a_second_run_on_a_busy_output_folder_is_refused_and_the_first_completes(
         fmu_dir, tmp_path, monkeypatch, capsys):
     out = tmp_path / "out"
-    first = start_run(fmu_dir, out, tmp_path / "tmp", "--stop", "20")
+    # the Python loop (the same rows, some 2 s of stepping where the compiled
+    # loop takes 0.4 s): still running when the second run, in this process,
+    # asks for its folder on a loaded machine
+    first = start_run(fmu_dir, out, tmp_path / "tmp", "--stop", "20", AUV_NATIVE_LOOP="0")
     wait_for_rows(first, out / "result.csv")
     monkeypatch.setenv("AUV_FMU_DIR", str(fmu_dir))
     rc = cli(["run", str(SCENARIOS / "TEST3.toml"), "--stop", "0.1", "--no-plots",
